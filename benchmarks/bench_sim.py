@@ -1,0 +1,111 @@
+"""SimpleSim speed: env-steps per second of each front end (issue #2).
+
+    python benchmarks/bench_sim.py [--steps N] [--quick]
+
+(a) the Gymnasium single env (gymnasium.make, random actions),
+(b) the Gymnasium VectorEnv with 256 envs,
+(c) the jitted core under vmap, whole rollouts under lax.scan, at 1, 256, 4096
+    and 16384 envs.
+Targets on the 2-core reference machine: (a) >= 20,000 steps/s, (c) >= 1,000,000
+env-steps/s at the best batch size. Compilation is excluded (a warm-up call).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import reload  # noqa: F401  (registers the ids)
+from reload.sim import core
+from reload.sim.params import SimParams
+
+
+def bench_single(steps: int) -> float:
+    env = gym.make("reload/SimpleSim-v0")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(steps, 2)).astype(np.float32)
+    for a in actions[:500]:  # warm-up (compilation)
+        if env.step(a)[3]:
+            env.reset()
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def bench_vector(num_envs: int, steps: int) -> float:
+    env = gym.make_vec("reload/SimpleSim-v0", num_envs=num_envs,
+                       vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step(rng.uniform(-1, 1, (num_envs, 2)).astype(np.float32))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(rng.uniform(-1, 1, (num_envs, 2)).astype(np.float32))
+    return steps * num_envs / (time.perf_counter() - t0)
+
+
+def make_rollout(num_envs: int, length: int, params: SimParams):
+    """A jitted rollout of ``length`` steps of ``num_envs`` envs with random
+    actions, auto-resetting (the shape of an on-policy training loop)."""
+
+    def one_step(carry, _):
+        keys, state, k_act = carry
+        k_act, k = jax.random.split(k_act)
+        acts = jax.random.uniform(k, (num_envs, 2), minval=-1, maxval=1)
+        keys, obs, state, reward, done, _ = jax.vmap(
+            lambda k, s, a: core.step_autoreset(k, s, a, params))(keys, state, acts)
+        return (keys, state, k_act), reward.sum()
+
+    @jax.jit
+    def rollout(keys):
+        keys, _, state = jax.vmap(lambda k: core.reset_stream(k, params))(keys)
+        carry = (keys, state, jax.random.PRNGKey(1))
+        _, rewards = jax.lax.scan(one_step, carry, None, length=length)
+        return rewards.sum()
+
+    return rollout
+
+
+def bench_core(num_envs: int, total_steps: int) -> float:
+    params = SimParams()
+    length = max(16, total_steps // num_envs)
+    fn = make_rollout(num_envs, length, params)
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(num_envs))
+    fn(keys).block_until_ready()
+    t0 = time.perf_counter()
+    fn(keys).block_until_ready()
+    return num_envs * length / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=20000, help="steps of the single env")
+    ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    args = ap.parse_args()
+    steps = 2000 if args.quick else args.steps
+    total = 200_000 if args.quick else 4_000_000
+    print(f"devices: {jax.devices()}  jax {jax.__version__}")
+    print(f"(a) Gymnasium single env, random actions: {bench_single(steps):>12,.0f} steps/s")
+    print(f"(b) Gymnasium VectorEnv, 256 envs:       "
+          f"{bench_vector(256, 20 if args.quick else 200):>12,.0f} env-steps/s")
+    best = 0.0
+    for n in (1, 256, 4096, 16384):
+        tot = min(total, 20_000) if n == 1 else total
+        r = bench_core(n, tot)
+        best = max(best, r)
+        print(f"(c) jitted core, vmap x {n:>5} under lax.scan: {r:>12,.0f} env-steps/s")
+    print(f"best core throughput: {best:,.0f} env-steps/s")
+
+
+if __name__ == "__main__":
+    main()

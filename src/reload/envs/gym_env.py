@@ -1,0 +1,259 @@
+"""Gymnasium front ends over the JAX core: a single :class:`SimpleSimEnv` and a
+batched :class:`SimpleSimVectorEnv` (one jitted call steps every env).
+
+Both draw their randomness from one stream key per environment: ``reset(seed=s)``
+sets the stream to ``PRNGKey(s)``; every reset and step consumes one split of it
+(see :func:`reload.sim.core.step_autoreset`). The vector env gives sub-env ``i``
+the seed ``s + i``, so it reproduces ``N`` single envs seeded ``s, s+1, ...``.
+
+Episodes end by truncation (``truncated=True``) when the budget reaches 0.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from reload.envs import spaces as sp
+from reload.sim import core, packing
+from reload.sim.params import SimParams
+
+RENDER_MODES = ["human", "rgb_array"]
+
+
+def make_params(params: SimParams | None = None, **options: Any) -> SimParams:
+    """SimParams from an optional base and keyword options (validated)."""
+    base = params if params is not None else SimParams()
+    return base.replace(**options) if options else base
+
+
+def _seed_key(seed: int | None) -> jax.Array:
+    if seed is None:
+        seed = int(np.random.SeedSequence().generate_state(1)[0])
+    return jax.random.PRNGKey(int(seed))
+
+
+def _info_to_numpy(info: dict[str, jax.Array]) -> dict[str, np.ndarray]:
+    return {k: np.asarray(v) for k, v in info.items()}
+
+
+class SimpleSimEnv(gym.Env):
+    """SimpleSim as a Gymnasium environment.
+
+    Keyword options are :class:`~reload.sim.params.SimParams` fields (for example
+    ``fov=45, max_targets=3, observation="absolute", action="discrete"``), or a
+    whole ``params=SimParams(...)``. ``render_mode`` is ``None``, ``"human"``
+    (a pygame window) or ``"rgb_array"`` (frames from :meth:`render`).
+
+    ``info`` after every step: ``mean_entropy`` (T,), ``in_view`` (T,) bool,
+    ``confidence`` (T,) this step's noisy true-class confidences (0 where not in
+    view), ``max_available`` (the episode's 10 * (1 - 0.1717) * B). ``reset``'s
+    info holds ``num_targets``, ``budget`` and ``max_available``.
+    """
+
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 15}
+
+    def __init__(self, render_mode: str | None = None, params: SimParams | None = None,
+                 **options: Any):
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode={render_mode!r}: must be None or one of {RENDER_MODES}")
+        self.params = make_params(params, **options)
+        self.render_mode = render_mode
+        self.observation_space = sp.observation_space(self.params)
+        self.action_space = sp.action_space(self.params)
+        p = self.params
+        # The whole (key, state) travels as one packed float32 vector, and the
+        # step's results come back as one float vector: see reload.sim.packing.
+        key0 = jax.random.PRNGKey(0)
+        carry = jax.eval_shape(lambda k: core.reset_stream(k, p)[::2], key0)
+        self._carry_layout = packing.layout_of(carry)
+        t = p.max_targets
+        # result vector: obs, reward, done, mean_entropy, in_view, confidence, max_available
+        n_obs = self.observation_space.shape[0]
+        self._slices = {}
+        i = 0
+        for name, n in (("obs", n_obs), ("reward", 1), ("done", 1), ("mean_entropy", t),
+                        ("in_view", t), ("confidence", t), ("max_available", 1)):
+            self._slices[name] = slice(i, i + n)
+            i += n
+
+        def reset_packed(key):
+            key, obs, state = core.reset_stream(key, p)
+            return packing.pack((key, state)), obs
+
+        def step_packed(carry_vec, action):
+            key, state = packing.unpack(carry_vec, self._carry_layout)
+            key, obs, state, reward, done, info = core.step_stream(key, state, action, p)
+            res = jnp.concatenate([
+                obs, reward[None], done.astype(jnp.float32)[None], info["mean_entropy"],
+                info["in_view"].astype(jnp.float32), info["confidence"],
+                info["max_available"][None],
+            ])
+            return packing.pack((key, state)), res
+
+        self._reset_fn = jax.jit(reset_packed)
+        self._step_fn = jax.jit(step_packed)
+        self._carry: jax.Array | None = None
+        self._renderer = None
+        self._trail: list[tuple[float, float]] = []
+        self._last_info: dict[str, Any] = {}
+        self._last_reward = 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None or self._carry is None:
+            key = _seed_key(seed)
+        else:
+            key = self._key
+        self._carry, obs = self._reset_fn(key)
+        obs = np.asarray(obs)
+        info = {
+            "num_targets": int(self.state.num_targets),
+            "budget": int(self.state.budget),
+            "max_available": float(core.max_available(self.state.initial_budget, self.params)),
+        }
+        self._last_info, self._last_reward = {}, 0.0
+        if self.render_mode is not None:
+            self._trail = [tuple(np.asarray(self.state.robot_pos).tolist())]
+            if self.render_mode == "human":
+                self.render()
+        return np.asarray(obs), info
+
+    def step(self, action):
+        if self._carry is None:
+            raise RuntimeError("SimpleSimEnv.step() called before reset()")
+        a = sp.validate_actions(action, self.params, where=f"{type(self).__name__}.step action")
+        self._carry, res = self._step_fn(self._carry, a)
+        res = np.asarray(res)
+        sl = self._slices
+        obs = res[sl["obs"]]
+        reward = float(res[sl["reward"]][0])
+        done = bool(res[sl["done"]][0])
+        info = {
+            "mean_entropy": res[sl["mean_entropy"]],
+            "in_view": res[sl["in_view"]] > 0.5,
+            "confidence": res[sl["confidence"]],
+            "max_available": res[sl["max_available"]][0],
+        }
+        if self.render_mode is not None:
+            self._trail.append(tuple(np.asarray(self.state.robot_pos).tolist()))
+            self._last_info, self._last_reward = info, reward
+            if self.render_mode == "human":
+                self.render()
+        return obs, reward, False, done, info
+
+    @property
+    def _key(self) -> jax.Array:
+        return jnp.asarray(packing.unpack_numpy(np.asarray(self._carry), self._carry_layout)[0])
+
+    @property
+    def state(self) -> core.SimState | None:
+        """The current :class:`~reload.sim.core.SimState` (NumPy arrays), or None."""
+        if self._carry is None:
+            return None
+        return packing.unpack_numpy(np.asarray(self._carry), self._carry_layout)[1]
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to make()")
+            return None
+        if self.state is None:
+            raise RuntimeError("render() called before reset()")
+        if self._renderer is None:
+            from reload.render.renderer import SimRenderer
+
+            self._renderer = SimRenderer(self.params, mode=self.render_mode,
+                                         fps=self.metadata["render_fps"])
+        return self._renderer.draw(self.state, info=self._last_info, reward=self._last_reward,
+                                   trail=self._trail)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class SimpleSimVectorEnv(VectorEnv):
+    """``num_envs`` SimpleSim environments stepped together in one jitted call.
+
+    Auto-resets in the same step (``AutoresetMode.SAME_STEP``): when a sub-env's
+    episode ends, the returned observation is the first of its next episode, and
+    ``info["final_obs"]`` holds the last observation of the one that ended
+    (``info["final_return"]`` its return). Options are as for
+    :class:`SimpleSimEnv`.
+    """
+
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 15,
+                "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 8, render_mode: str | None = None,
+                 params: SimParams | None = None, **options: Any):
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r}: must be an integer >= 1")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode={render_mode!r}: must be None or one of {RENDER_MODES}")
+        self.params = p = make_params(params, **options)
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self.single_observation_space = sp.observation_space(p)
+        self.single_action_space = sp.action_space(p)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
+                                                              self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self._reset_fn = jax.jit(jax.vmap(lambda k: core.reset_stream(k, p)))
+        self._step_fn = jax.jit(jax.vmap(lambda k, s, a: core.step_autoreset(k, s, a, p)))
+        self._keys = None
+        self.state = None
+        self._single = None
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = np.random.SeedSequence().generate_state(self.num_envs).astype(np.int64)
+        elif isinstance(seed, (int, np.integer)):
+            seeds = int(seed) + np.arange(self.num_envs)
+        else:
+            seeds = np.asarray(seed)
+            if seeds.shape != (self.num_envs,):
+                raise ValueError(f"reset(seed=...): a list of seeds needs {self.num_envs} "
+                                 f"entries, got {seeds.shape}")
+        keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds, dtype=jnp.uint32))
+        self._keys, obs, self.state = self._reset_fn(keys)
+        info = {
+            "num_targets": np.asarray(self.state.num_targets),
+            "budget": np.asarray(self.state.budget),
+            "max_available": np.asarray(core.max_available(self.state.initial_budget,
+                                                           self.params)),
+        }
+        return np.asarray(obs), info
+
+    def step(self, actions):
+        if self.state is None:
+            raise RuntimeError("SimpleSimVectorEnv.step() called before reset()")
+        a = sp.validate_actions(actions, self.params, batch=self.num_envs,
+                                where=f"{type(self).__name__}.step actions")
+        self._keys, obs, self.state, reward, done, info = self._step_fn(self._keys, self.state, a)
+        done = np.asarray(done)
+        return (np.asarray(obs), np.asarray(reward), np.zeros_like(done), done,
+                _info_to_numpy(info))
+
+    def render(self):
+        """Render sub-env 0 (``rgb_array`` frames, or the ``human`` window)."""
+        if self.render_mode is None or self.state is None:
+            return None
+        if self._single is None:
+            from reload.render.renderer import SimRenderer
+
+            self._single = SimRenderer(self.params, mode=self.render_mode,
+                                       fps=self.metadata["render_fps"])
+        s0 = jax.tree.map(lambda x: x[0], self.state)
+        return self._single.draw(s0, info={}, reward=0.0, trail=[])
+
+    def close_extras(self, **kwargs):
+        if self._single is not None:
+            self._single.close()
+            self._single = None

@@ -1,0 +1,506 @@
+"""SimpleSim as pure JAX functions (SPEC.md sections 1-5).
+
+The style is gymnax's: explicit :class:`SimState`, a frozen
+:class:`~reload.sim.params.SimParams`, and pure functions::
+
+    obs, state = reset(key, params)
+    obs, state, reward, done, info = step(key, state, action, params)
+
+``step`` does not auto-reset (see :func:`step_autoreset` and the gymnax adapter
+for that). Every function is jit-able and vmap-able; the work per step is O(1)
+per target thanks to running sums of entropy, observation count and class
+probabilities.
+
+Semantics decided here where SPEC.md leaves a choice:
+
+* **Target under the robot.** When the distance between the robot's centre and a
+  target's centre is below ``params.under_robot_eps``, the target is treated as
+  lying an infinitesimal distance straight ahead of the robot: it is in view
+  (unless a wall blocks it), its distance is that small distance, and it is seen
+  from the direction ``heading + 180`` (so ``alpha`` is measured against that
+  direction). This is the limit of approaching the target head-on, and it never
+  produces NaN.
+* **Non-finite actions** inside the pure core are replaced by 0 (stay). The
+  Gymnasium front ends raise an error instead, before calling the core.
+* **Out-of-range actions** are clipped to ``[-1, 1]`` (continuous) or
+  ``[0, 4]`` (discrete) by the core.
+* **Walls** (``num_walls > 0``) are axis-aligned rectangles drawn per episode;
+  targets and the robot start outside them (rejection sampling with a fixed
+  number of tries; the last try is kept if all fail).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from reload.sim.params import SimParams
+
+Array = jax.Array
+_SPAWN_TRIES = 16
+
+
+class SimState(NamedTuple):
+    """Everything that changes during an episode. Shapes for T = max_targets,
+    N = num_classes, W = num_walls."""
+
+    robot_pos: Array  # (2,) float32
+    robot_heading: Array  # () float32, degrees in [0, 360)
+    target_pos: Array  # (T, 2)
+    target_heading: Array  # (T,) degrees in [0, 360)
+    target_class: Array  # (T,) int32
+    num_targets: Array  # () int32, M
+    budget: Array  # () int32, remaining steps
+    initial_budget: Array  # () int32, B
+    entropy_sum: Array  # (T,) sum of H over the steps target m was in view
+    obs_count: Array  # (T,) int32 number of observations of target m
+    prob_sum: Array  # (T, N) sum of the observed probability vectors
+    walls: Array  # (W, 4) [xmin, ymin, xmax, ymax]
+    time: Array  # () int32, steps taken this episode
+    episode_return: Array  # () float32
+
+
+# ---------------------------------------------------------------------------
+# small geometry helpers
+# ---------------------------------------------------------------------------
+def wrap_angle(deg: Array) -> Array:
+    """Wrap degrees to (-180, 180]."""
+    return 180.0 - jnp.mod(180.0 - deg, 360.0)
+
+
+def target_mask(state: SimState, params: SimParams) -> Array:
+    """(T,) bool: which target slots are in use this episode."""
+    return jnp.arange(params.max_targets) < state.num_targets
+
+
+def mean_entropy(state: SimState) -> Array:
+    """Hbar_m (SPEC 4): the mean entropy of target m's observations, 1 while unseen."""
+    count = state.obs_count.astype(jnp.float32)
+    return jnp.where(state.obs_count > 0, state.entropy_sum / jnp.maximum(count, 1.0), 1.0)
+
+
+def _segments_cross(p1: Array, p2: Array, q1: Array, q2: Array) -> Array:
+    """Whether segment p1-p2 properly crosses segment q1-q2 (broadcasting)."""
+
+    def orient(a, b, c):
+        return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (
+            c[..., 0] - a[..., 0]
+        )
+
+    d1 = orient(q1, q2, p1)
+    d2 = orient(q1, q2, p2)
+    d3 = orient(p1, p2, q1)
+    d4 = orient(p1, p2, q2)
+    return (d1 * d2 < 0) & (d3 * d4 < 0)
+
+
+def sight_blocked(robot_pos: Array, target_pos: Array, walls: Array) -> Array:
+    """(T,) bool: a wall blocks the robot-to-target line when the segment crosses
+    either diagonal of the wall's rectangle (SPEC 1)."""
+    if walls.shape[0] == 0:
+        return jnp.zeros(target_pos.shape[:-1], dtype=bool)
+    p1 = robot_pos[None, None, :]  # (1,1,2)
+    p2 = target_pos[:, None, :]  # (T,1,2)
+    a = walls[None, :, 0:2]  # (1,W,2) lower-left
+    c = walls[None, :, 2:4]  # upper-right
+    b = jnp.stack([walls[:, 2], walls[:, 1]], axis=-1)[None]  # lower-right
+    d = jnp.stack([walls[:, 0], walls[:, 3]], axis=-1)[None]  # upper-left
+    crosses = _segments_cross(p1, p2, a, c) | _segments_cross(p1, p2, b, d)
+    return jnp.any(crosses, axis=-1)
+
+
+def _inside_walls(points: Array, walls: Array, margin: float) -> Array:
+    """(...,) bool: whether points lie within ``margin`` of any wall rectangle."""
+    if walls.shape[0] == 0:
+        return jnp.zeros(points.shape[:-1], dtype=bool)
+    p = points[..., None, :]
+    inside = (
+        (p[..., 0] > walls[:, 0] - margin)
+        & (p[..., 0] < walls[:, 2] + margin)
+        & (p[..., 1] > walls[:, 1] - margin)
+        & (p[..., 1] < walls[:, 3] + margin)
+    )
+    return jnp.any(inside, axis=-1)
+
+
+def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
+    """Push a robot that overlaps a wall out along the axis of larger centre
+    offset (SPEC 1). The robot is taken as its bounding square."""
+    for i in range(walls.shape[0]):  # W is static and small
+        xmin, ymin, xmax, ymax = walls[i, 0], walls[i, 1], walls[i, 2], walls[i, 3]
+        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+        hw, hh = 0.5 * (xmax - xmin) + radius, 0.5 * (ymax - ymin) + radius
+        ox, oy = pos[0] - cx, pos[1] - cy
+        overlap = (jnp.abs(ox) < hw) & (jnp.abs(oy) < hh)
+        sx = jnp.where(ox >= 0, 1.0, -1.0)
+        sy = jnp.where(oy >= 0, 1.0, -1.0)
+        along_x = jnp.abs(ox) >= jnp.abs(oy)
+        pushed = jnp.where(
+            along_x, jnp.stack([cx + sx * hw, pos[1]]), jnp.stack([pos[0], cy + sy * hh])
+        )
+        pos = jnp.where(overlap, pushed, pos)
+    return pos
+
+
+# ---------------------------------------------------------------------------
+# reset
+# ---------------------------------------------------------------------------
+def _draw_count(u: Array, maximum: int) -> Array:
+    """1 + round((maximum - 1) * U), U ~ Uniform(0, 1) (SPEC 1)."""
+    return (1 + jnp.round((maximum - 1) * u)).astype(jnp.int32)
+
+
+def _spawn_points(u: Array, walls: Array, params: SimParams) -> Array:
+    """Points uniform in [lo, hi]^2 from uniforms ``u`` of shape (n, tries, 2):
+    each point takes its first try that lands clear of the walls (the first try
+    when there are no walls, or when every try fails)."""
+    pts = params.lo + (params.hi - params.lo) * u
+    if walls.shape[0] == 0:
+        return pts[:, 0]
+    bad = _inside_walls(pts, walls, params.robot_radius)  # (n, tries)
+    first_ok = jnp.argmin(bad, axis=1)  # first False
+    return jnp.take_along_axis(pts, first_ok[:, None, None], axis=1)[:, 0]
+
+
+def _reset_draws(params: SimParams) -> dict[str, tuple[int, ...]]:
+    """The uniform draws a reset needs, by name and shape (one RNG call in all)."""
+    t, w = params.max_targets, params.num_walls
+    tries = _SPAWN_TRIES if w else 1
+    return {
+        "wall_size": (w, 2), "wall_corner": (w, 2), "robot_pos": (1, tries, 2),
+        "robot_heading": (), "target_pos": (t, tries, 2), "target_heading": (t,),
+        "target_class": (t,), "num_targets": (), "budget": (),
+    }
+
+
+def bits_to_uniform(bits: Array) -> Array:
+    """uint32 random bits -> float32 uniforms in the open interval (0, 1)
+    (23 mantissa bits, offset by half a step so that 0 and 1 never occur, which
+    keeps the inverse normal CDF finite)."""
+    return ((bits >> 9).astype(jnp.float32) + 0.5) * (1.0 / (1 << 23))
+
+
+def _uniform_draws(key: Array, n: int, with_key: bool) -> tuple[Array | None, Array]:
+    """One RNG call: ``n`` uniforms in (0, 1), and (if ``with_key``) the next
+    stream key from the same call. Each RNG call costs several small kernels on
+    CPU, so one call per reset or step is what keeps the simulator fast; taking
+    the next key from the generator's output is what ``jax.random.split`` does."""
+    extra = 2 if with_key else 0
+    bits = jax.random.bits(key, (n + extra,), jnp.uint32)
+    nxt = bits[:2] if with_key else None
+    return nxt, bits_to_uniform(bits[extra:])
+
+
+def _named(flat: Array, shapes: dict[str, tuple[int, ...]]) -> dict[str, Array]:
+    out, i = {}, 0
+    for name, shape in shapes.items():
+        n = _prod(shape)
+        out[name] = flat[i : i + n].reshape(shape)
+        i += n
+    return out
+
+
+def _prod(shape: tuple[int, ...]) -> int:
+    n = 1
+    for d in shape:
+        n *= d
+    return n
+
+
+def num_reset_draws(params: SimParams) -> int:
+    return sum(_prod(s) for s in _reset_draws(params).values())
+
+
+def num_step_draws(params: SimParams) -> int:
+    return params.max_targets * (params.num_classes + 1)
+
+
+def reset(key: Array, params: SimParams = SimParams()) -> tuple[Array, SimState]:
+    """Start an episode: draw M, B, walls, targets and the robot's pose (SPEC 1)."""
+    _, u = _uniform_draws(key, num_reset_draws(params), with_key=False)
+    return reset_from_uniforms(u, params)
+
+
+def reset_from_uniforms(u: Array, params: SimParams) -> tuple[Array, SimState]:
+    """:func:`reset` given its ``num_reset_draws(params)`` uniforms in (0, 1)."""
+    u = _named(u, _reset_draws(params))
+    t = params.max_targets
+    if params.num_walls:
+        size = params.wall_min_size + (params.wall_max_size - params.wall_min_size) * u["wall_size"]
+        corner = u["wall_corner"] * (params.world_size - size)
+        walls = jnp.concatenate([corner, corner + size], axis=-1)
+    else:
+        walls = jnp.zeros((0, 4), jnp.float32)
+    budget = _draw_count(u["budget"], params.max_budget)
+    state = SimState(
+        robot_pos=_spawn_points(u["robot_pos"], walls, params)[0],
+        robot_heading=360.0 * u["robot_heading"],
+        target_pos=_spawn_points(u["target_pos"], walls, params),
+        target_heading=360.0 * u["target_heading"],
+        target_class=jnp.minimum(
+            jnp.floor(u["target_class"] * params.num_classes), params.num_classes - 1
+        ).astype(jnp.int32),
+        num_targets=_draw_count(u["num_targets"], params.max_targets),
+        budget=budget,
+        initial_budget=budget,
+        entropy_sum=jnp.zeros((t,), jnp.float32),
+        obs_count=jnp.zeros((t,), jnp.int32),
+        prob_sum=jnp.zeros((t, params.num_classes), jnp.float32),
+        walls=walls,
+        time=jnp.zeros((), jnp.int32),
+        episode_return=jnp.zeros((), jnp.float32),
+    )
+    return observe(state, params), state
+
+
+def make_state(
+    params: SimParams = SimParams(),
+    *,
+    robot_pos,
+    robot_heading,
+    target_pos,
+    target_heading=None,
+    target_class=None,
+    budget: int = 100,
+    walls=None,
+) -> SimState:
+    """Build a state by hand (tests, planners, demos). ``target_pos`` holds the M
+    targets in use; the other slots are filled with zeros."""
+    tp = jnp.asarray(target_pos, jnp.float32).reshape(-1, 2)
+    m = tp.shape[0]
+    if not 1 <= m <= params.max_targets:
+        raise ValueError(f"make_state: need 1..{params.max_targets} targets, got {m}")
+    pad = params.max_targets - m
+    th = jnp.zeros((m,)) if target_heading is None else jnp.asarray(target_heading, jnp.float32)
+    tc = jnp.zeros((m,), jnp.int32) if target_class is None else jnp.asarray(target_class)
+    w = jnp.zeros((0, 4)) if walls is None else jnp.asarray(walls, jnp.float32).reshape(-1, 4)
+    return SimState(
+        robot_pos=jnp.asarray(robot_pos, jnp.float32),
+        robot_heading=jnp.asarray(robot_heading, jnp.float32),
+        target_pos=jnp.pad(tp, ((0, pad), (0, 0))),
+        target_heading=jnp.pad(th.reshape(m), (0, pad)),
+        target_class=jnp.pad(tc.reshape(m).astype(jnp.int32), (0, pad)),
+        num_targets=jnp.asarray(m, jnp.int32),
+        budget=jnp.asarray(budget, jnp.int32),
+        initial_budget=jnp.asarray(budget, jnp.int32),
+        entropy_sum=jnp.zeros((params.max_targets,), jnp.float32),
+        obs_count=jnp.zeros((params.max_targets,), jnp.int32),
+        prob_sum=jnp.zeros((params.max_targets, params.num_classes), jnp.float32),
+        walls=w.astype(jnp.float32),
+        time=jnp.zeros((), jnp.int32),
+        episode_return=jnp.zeros((), jnp.float32),
+    )
+
+
+# ---------------------------------------------------------------------------
+# motion
+# ---------------------------------------------------------------------------
+def action_to_twist(action: Array, params: SimParams) -> tuple[Array, Array]:
+    """(linear units, angular degrees) of one step, from either action format."""
+    if params.action == "discrete":
+        a = jnp.clip(jnp.asarray(action).astype(jnp.int32).reshape(()), 0, 4)
+        move = jnp.array([0.0, 0.0, params.discrete_move, 0.0, -params.discrete_move])
+        turn = jnp.array([0.0, -params.discrete_turn, 0.0, params.discrete_turn, 0.0])
+        return move[a], turn[a]
+    a = jnp.asarray(action, jnp.float32).reshape(2)
+    a = jnp.clip(jnp.where(jnp.isfinite(a), a, 0.0), -1.0, 1.0)
+    return params.linear_step * a[0], params.angular_step * a[1]
+
+
+def move(state: SimState, action: Array, params: SimParams) -> SimState:
+    """Turn, then drive along the new heading, then clamp and leave walls (SPEC 2)."""
+    dist, turn = action_to_twist(action, params)
+    heading = jnp.mod(state.robot_heading + turn, 360.0)
+    rad = jnp.deg2rad(heading)
+    pos = state.robot_pos + dist * jnp.stack([jnp.cos(rad), jnp.sin(rad)])
+    pos = jnp.clip(pos, params.lo, params.hi)
+    if params.num_walls:
+        pos = push_out_of_walls(pos, state.walls, params.robot_radius)
+        pos = jnp.clip(pos, params.lo, params.hi)
+    return state._replace(robot_pos=pos, robot_heading=heading)
+
+
+# ---------------------------------------------------------------------------
+# sensing
+# ---------------------------------------------------------------------------
+class Geometry(NamedTuple):
+    distance: Array  # (T,)
+    bearing_error: Array  # (T,) bearing to target minus heading, in (-180, 180]
+    alpha: Array  # (T,) viewing angle off the target's front, in [0, 180]
+    in_fov: Array  # (T,) bool, within the cone and not blocked (slot mask not applied)
+
+
+def geometry(state: SimState, params: SimParams) -> Geometry:
+    """Distances, bearings and viewing angles of every target slot."""
+    rad = jnp.deg2rad(state.robot_heading)
+    fwd = jnp.stack([jnp.cos(rad), jnp.sin(rad)])
+    delta = state.target_pos - state.robot_pos  # robot -> target
+    dist = jnp.sqrt(jnp.sum(delta**2, axis=-1))
+    under = dist < params.under_robot_eps
+    # the documented rule: a target under the robot sits just ahead of it
+    safe = jnp.where(under[:, None], fwd[None, :], delta)
+    bearing = jnp.rad2deg(jnp.arctan2(safe[:, 1], safe[:, 0]))
+    err = wrap_angle(bearing - state.robot_heading)
+    to_robot = bearing + 180.0  # direction from the target to the robot
+    alpha = jnp.abs(wrap_angle(to_robot - state.target_heading))
+    in_fov = jnp.abs(err) <= 0.5 * params.fov
+    if params.num_walls:
+        in_fov = in_fov & ~sight_blocked(state.robot_pos, state.target_pos, state.walls)
+    return Geometry(dist, err, alpha, in_fov)
+
+
+def true_class_confidence(distance: Array, alpha: Array, params: SimParams) -> Array:
+    """The noiseless detector confidence on the true class (SPEC 3)."""
+    wsum = params.distance_weight + params.orientation_weight
+    dist_factor = jnp.exp(-params.distance_falloff * distance / params.diagonal)
+    orient_factor = 1.0 - alpha / 180.0
+    return (params.distance_weight * dist_factor + params.orientation_weight * orient_factor) / wsum
+
+
+def entropy(p: Array, num_classes: int) -> Array:
+    """H = -sum p log_N p over the last axis, with 0 log 0 = 0."""
+    return -jnp.sum(jax.scipy.special.xlogy(p, p), axis=-1) / jnp.log(float(num_classes))
+
+
+def detect(u: Array, state: SimState, params: SimParams) -> tuple[Array, Array, Geometry]:
+    """Simulated detections of every target slot: ((T, N) probability vectors,
+    (T,) noisy true-class confidence, geometry), from ``num_step_draws(params)``
+    uniforms ``u`` in (0, 1). Rows of targets out of view are still computed;
+    callers mask them with ``geometry.in_fov``."""
+    g = geometry(state, params)
+    t, n = params.max_targets, params.num_classes
+    # column 0 becomes the Gaussian noise (inverse CDF), the others the
+    # Uniform(0, 1) split of the false classes
+    u = u.reshape(t, n + 1)
+    c = true_class_confidence(g.distance, g.alpha, params)
+    noise = jax.scipy.special.ndtri(u[:, 0])
+    c = jnp.clip(c + params.noise_std * noise, 0.0, 1.0)
+    # the other N - 1 classes share 1 - c_noisy in proportion to Uniform(0, 1) draws
+    s = u[:, 1:]
+    onehot = jax.nn.one_hot(state.target_class, n, dtype=jnp.float32)
+    s = s * (1.0 - onehot)
+    share = s / jnp.maximum(jnp.sum(s, axis=-1, keepdims=True), 1e-12)
+    probs = onehot * c[:, None] + share * (1.0 - c)[:, None]
+    return probs, c, g
+
+
+# ---------------------------------------------------------------------------
+# observation
+# ---------------------------------------------------------------------------
+def body_frame_offsets(state: SimState) -> Array:
+    """(T, 2) target offsets in the robot's body frame: x to the right, y forward."""
+    rad = jnp.deg2rad(state.robot_heading)
+    c, s = jnp.cos(rad), jnp.sin(rad)
+    delta = state.target_pos - state.robot_pos
+    right = delta[:, 0] * s - delta[:, 1] * c
+    fwd = delta[:, 0] * c + delta[:, 1] * s
+    return jnp.stack([right, fwd], axis=-1)
+
+
+def observe(state: SimState, params: SimParams) -> Array:
+    """The observation vector (SPEC 5), float32.
+
+    relative: [budget, M, dx_0..dx_{T-1}, dy_0..dy_{T-1}, H_0..H_{T-1}]
+    absolute: [budget, M, x, y, heading, tx_0.., ty_0.., H_0..]
+    Slots beyond M are zeros; raw units, as in the thesis.
+    """
+    mask = target_mask(state, params).astype(jnp.float32)
+    hbar = mean_entropy(state) * mask
+    head = jnp.stack([state.budget, state.num_targets]).astype(jnp.float32)
+    if params.observation == "relative":
+        off = body_frame_offsets(state) * mask[:, None]
+        parts = [head, off[:, 0], off[:, 1], hbar]
+    else:
+        pos = state.target_pos * mask[:, None]
+        robot = jnp.concatenate([state.robot_pos, state.robot_heading[None]])
+        parts = [head, robot, pos[:, 0], pos[:, 1], hbar]
+    return jnp.concatenate(parts).astype(jnp.float32)
+
+
+def max_available(initial_budget: Array, params: SimParams) -> Array:
+    """The thesis's "maximum available reward" 10 * (1 - 0.1717) * B (SPEC 4)."""
+    return params.reward_scale * (1.0 - params.reference_min_entropy) * initial_budget
+
+
+# ---------------------------------------------------------------------------
+# step
+# ---------------------------------------------------------------------------
+def step(
+    key: Array, state: SimState, action: Array, params: SimParams = SimParams()
+) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
+    """One step: move, clamp, budget -= 1, sense every target, reward (SPEC 2-4).
+
+    ``done`` is True when the budget reaches 0 (a truncation: the episode has
+    exactly B steps). No auto-reset.
+    """
+    _, u = _uniform_draws(key, num_step_draws(params), with_key=False)
+    return step_from_uniforms(u, state, action, params)
+
+
+def step_from_uniforms(
+    u: Array, state: SimState, action: Array, params: SimParams
+) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
+    """:func:`step` given its ``num_step_draws(params)`` uniforms in (0, 1)."""
+    state = move(state, action, params)
+    state = state._replace(budget=state.budget - 1, time=state.time + 1)
+    probs, conf, g = detect(u, state, params)
+    mask = target_mask(state, params)
+    seen = g.in_fov & mask
+    h = entropy(probs, params.num_classes)
+    seen_f = seen.astype(jnp.float32)
+    state = state._replace(
+        entropy_sum=state.entropy_sum + h * seen_f,
+        obs_count=state.obs_count + seen.astype(jnp.int32),
+        prob_sum=state.prob_sum + probs * seen_f[:, None],
+    )
+    hbar = mean_entropy(state)
+    m = state.num_targets.astype(jnp.float32)
+    reward = params.reward_scale * jnp.sum(jnp.where(mask, 1.0 - hbar, 0.0)) / m
+    state = state._replace(episode_return=state.episode_return + reward)
+    done = state.budget <= 0
+    info = {
+        "mean_entropy": jnp.where(mask, hbar, 0.0),
+        "in_view": seen,
+        "confidence": jnp.where(seen, conf, 0.0),
+        "max_available": max_available(state.initial_budget, params),
+    }
+    return observe(state, params), state, reward, done, info
+
+
+# ---------------------------------------------------------------------------
+# key streams: how the Gymnasium fronts (and the evaluation harness) draw
+# ---------------------------------------------------------------------------
+def reset_stream(key: Array, params: SimParams = SimParams()) -> tuple[Array, Array, SimState]:
+    """Reset from a stream key: ``(next_key, obs, state)``, one RNG call."""
+    nxt, u = _uniform_draws(key, num_reset_draws(params), with_key=True)
+    obs, state = reset_from_uniforms(u, params)
+    return nxt, obs, state
+
+
+def step_stream(
+    key: Array, state: SimState, action: Array, params: SimParams = SimParams()
+) -> tuple[Array, Array, SimState, Array, Array, dict[str, Any]]:
+    """Step from a stream key: ``(next_key, obs, state, reward, done, info)``."""
+    nxt, u = _uniform_draws(key, num_step_draws(params), with_key=True)
+    return (nxt, *step_from_uniforms(u, state, action, params))
+
+
+def step_autoreset(
+    key: Array, state: SimState, action: Array, params: SimParams = SimParams()
+) -> tuple[Array, Array, SimState, Array, Array, dict[str, Any]]:
+    """:func:`step_stream`, then, when the episode ends, :func:`reset_stream`
+    from the next key, exactly as a single env would on ``reset()``.
+
+    Returns ``(key, obs, state, reward, done, info)``; ``info`` also holds
+    ``final_obs`` (the last observation of the ended episode, or the current one)
+    and ``final_return``.
+    """
+    key, obs, state, reward, done, info = step_stream(key, state, action, params)
+    key_re, obs_re, state_re = reset_stream(key, params)
+    info = dict(info, final_obs=obs, final_return=state.episode_return)
+    state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state_re, state)
+    obs = jnp.where(done, obs_re, obs)
+    key = jnp.where(done, key_re, key)
+    return key, obs, state, reward, done, info

@@ -1,0 +1,231 @@
+"""Every constant of SimpleSim, in one frozen, validated, hashable object.
+
+The defaults are the thesis's final design (SPEC.md sections 1-5). A
+:class:`SimParams` is a pytree with no leaves: every field is static, so it can
+be passed straight to ``jax.jit``-compiled functions (a new value compiles a new
+version, which is what we want for shapes such as ``max_targets``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import jax
+
+DEFAULT_CLASS_NAMES: tuple[str, ...] = (
+    "apple",
+    "carrot",
+    "cat",
+    "dog",
+    "person",
+    "chair",
+    "tv-monitor",
+    "potted-plant",
+    "book",
+    "coffee-mug",
+)
+
+OBSERVATION_TYPES = ("relative", "absolute")
+ACTION_TYPES = ("continuous", "discrete")
+
+
+class ParamError(ValueError):
+    """A SimParams field is outside its allowed range."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SimParams:
+    """SimpleSim's constants. Units are world units and degrees.
+
+    World (SPEC 1): ``world_size``, ``robot_radius``, ``target_radius``.
+    Spawning (SPEC 1): ``max_targets``, ``max_budget``, ``num_walls``,
+    ``wall_min_size``, ``wall_max_size``.
+    Motion (SPEC 2): ``linear_step`` (units per unit of v), ``angular_step``
+    (degrees per unit of w), ``discrete_move``, ``discrete_turn``.
+    Detector (SPEC 3): ``fov``, ``num_classes``, ``class_names``,
+    ``distance_weight``, ``orientation_weight`` (4:1), ``distance_falloff``,
+    ``noise_std``, ``under_robot_eps``.
+    Information and reward (SPEC 4): ``reward_scale``,
+    ``reference_min_entropy`` (the thesis's 0.1717, used for "max available").
+    Interface (SPEC 5): ``observation`` ("relative" or "absolute") and
+    ``action`` ("continuous" or "discrete").
+    """
+
+    world_size: float = 500.0
+    robot_radius: float = 25.0
+    target_radius: float = 25.0
+    fov: float = 30.0
+    num_classes: int = 10
+    class_names: tuple[str, ...] | None = None
+    max_targets: int = 5
+    max_budget: int = 400
+    linear_step: float = 20.0
+    angular_step: float = 20.0
+    discrete_move: float = 6.0
+    discrete_turn: float = 5.0
+    distance_weight: float = 4.0
+    orientation_weight: float = 1.0
+    distance_falloff: float = 3.0
+    noise_std: float = 0.1
+    num_walls: int = 0
+    wall_min_size: float = 50.0
+    wall_max_size: float = 200.0
+    reward_scale: float = 10.0
+    reference_min_entropy: float = 0.1717
+    under_robot_eps: float = 1e-3
+    observation: str = "relative"
+    action: str = "continuous"
+
+    def __post_init__(self) -> None:
+        def fail(field: str, allowed: str) -> None:
+            raise ParamError(
+                f"SimParams.{field}={getattr(self, field)!r} is invalid: must be {allowed}"
+            )
+
+        def finite(field: str) -> None:
+            v = getattr(self, field)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                fail(field, "a finite number")
+
+        def integer(field: str) -> None:
+            v = getattr(self, field)
+            if isinstance(v, bool) or not isinstance(v, int):
+                fail(field, "an integer")
+
+        for f in (
+            "world_size", "robot_radius", "target_radius", "fov", "linear_step",
+            "angular_step", "discrete_move", "discrete_turn", "distance_weight",
+            "orientation_weight", "distance_falloff", "noise_std", "wall_min_size",
+            "wall_max_size", "reward_scale", "reference_min_entropy", "under_robot_eps",
+        ):
+            finite(f)
+        for f in ("num_classes", "max_targets", "max_budget", "num_walls"):
+            integer(f)
+
+        if not 0.0 < self.fov < 180.0:
+            fail("fov", "in the open interval (0, 180) degrees")
+        if self.num_classes < 2:
+            fail("num_classes", ">= 2")
+        if self.max_targets < 1:
+            fail("max_targets", ">= 1")
+        if self.max_budget < 1:
+            fail("max_budget", ">= 1")
+        if self.robot_radius <= 0:
+            fail("robot_radius", "> 0")
+        if self.target_radius <= 0:
+            fail("target_radius", "> 0")
+        if self.world_size <= 2 * max(self.robot_radius, self.target_radius):
+            fail("world_size", f"> 2 * max(robot_radius, target_radius) = "
+                 f"{2 * max(self.robot_radius, self.target_radius)} (the world must be larger "
+                 "than the robot)")
+        if self.noise_std < 0:
+            fail("noise_std", ">= 0")
+        if self.distance_weight < 0:
+            fail("distance_weight", ">= 0")
+        if self.orientation_weight < 0:
+            fail("orientation_weight", ">= 0")
+        if self.distance_weight + self.orientation_weight <= 0:
+            fail("distance_weight", "such that distance_weight + orientation_weight > 0")
+        if self.distance_falloff < 0:
+            fail("distance_falloff", ">= 0")
+        if self.linear_step < 0:
+            fail("linear_step", ">= 0")
+        if self.angular_step < 0:
+            fail("angular_step", ">= 0")
+        if self.num_walls < 0:
+            fail("num_walls", ">= 0")
+        if self.num_walls > 0:
+            if self.wall_min_size <= 0:
+                fail("wall_min_size", "> 0")
+            if self.wall_max_size < self.wall_min_size:
+                fail("wall_max_size", f">= wall_min_size ({self.wall_min_size})")
+            if self.wall_max_size > self.world_size:
+                fail("wall_max_size", f"<= world_size ({self.world_size}) so walls fit")
+            # a wall must leave room for the robot to move around it
+            if self.wall_max_size + 2 * self.robot_radius > self.world_size - 2 * self.robot_radius:
+                fail(
+                    "wall_max_size",
+                    f"<= world_size - 4 * robot_radius ({self.world_size - 4 * self.robot_radius}) "
+                    "so a wall cannot cut the world in two",
+                )
+        if not 0.0 <= self.reference_min_entropy < 1.0:
+            fail("reference_min_entropy", "in [0, 1)")
+        if self.under_robot_eps <= 0:
+            fail("under_robot_eps", "> 0")
+        if self.observation not in OBSERVATION_TYPES:
+            fail("observation", f"one of {OBSERVATION_TYPES}")
+        if self.action not in ACTION_TYPES:
+            fail("action", f"one of {ACTION_TYPES}")
+        if self.class_names is not None:
+            names = tuple(self.class_names)
+            object.__setattr__(self, "class_names", names)
+            if len(names) != self.num_classes:
+                fail("class_names", f"a sequence of num_classes={self.num_classes} names")
+        elif self.num_classes == len(DEFAULT_CLASS_NAMES):
+            object.__setattr__(self, "class_names", DEFAULT_CLASS_NAMES)
+        else:
+            object.__setattr__(
+                self, "class_names", tuple(f"class-{i}" for i in range(self.num_classes))
+            )
+
+    # Derived constants -------------------------------------------------------
+    @property
+    def diagonal(self) -> float:
+        """D of SPEC 3: the world's diagonal."""
+        return self.world_size * math.sqrt(2.0)
+
+    @property
+    def lo(self) -> float:
+        """Lowest allowed robot/target centre coordinate."""
+        return self.robot_radius
+
+    @property
+    def hi(self) -> float:
+        return self.world_size - self.robot_radius
+
+    @property
+    def obs_size(self) -> int:
+        if self.observation == "relative":
+            return 2 + 3 * self.max_targets
+        return 5 + 3 * self.max_targets
+
+    def replace(self, **changes: Any) -> SimParams:
+        """A copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ParamError(
+                f"unknown SimParams field(s) {sorted(unknown)}; valid fields: {field_names()}"
+            )
+        return dataclasses.replace(self, **changes)
+
+
+def field_names() -> list[str]:
+    return [f.name for f in dataclasses.fields(SimParams)]
+
+
+def coerce_option(name: str, value: str) -> Any:
+    """Turn a ``KEY=VALUE`` string from the command line into a typed field value."""
+    fields = {f.name: f for f in dataclasses.fields(SimParams)}
+    if name not in fields:
+        raise ParamError(f"unknown env option {name!r}; valid options: {sorted(fields)}")
+    default = getattr(SimParams(), name)
+    try:
+        if name == "class_names":
+            return tuple(s.strip() for s in value.split(","))
+        if isinstance(default, bool):
+            return value.lower() in ("1", "true", "yes")
+        if isinstance(default, int):
+            return int(value)
+        if isinstance(default, float):
+            return float(value)
+    except ValueError as e:
+        raise ParamError(
+            f"env option {name}={value!r}: expected {type(default).__name__}"
+        ) from e
+    return value
+
+
+# A pytree with no leaves: params are static under jit and vmap.
+jax.tree_util.register_pytree_node(SimParams, lambda p: ((), p), lambda p, _: p)
