@@ -1,0 +1,65 @@
+"""Policies behind one protocol (:class:`reload.policies.base.Policy`).
+
+``get_policy(name)`` knows the built-in names below; any other string that is a
+path to a checkpoint file (``.ckpt``) loads a trained policy. ``register_policy``
+adds your own factory under a name.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Callable
+from typing import Any
+
+from reload.policies.base import CallablePolicy, ObsView, Policy, RandomPolicy, view
+from reload.policies.handcrafted import HandcraftedPolicy
+
+# name -> "module:attribute" (imported lazily) or a factory
+_REGISTRY: dict[str, str | Callable[..., Policy]] = {
+    "random": RandomPolicy,
+    "handcrafted": HandcraftedPolicy,
+    "planner": "reload.policies.planner:PlannerPolicy",
+    "oracle": "reload.policies.oracle:OraclePolicy",
+    "pretrained": "reload.train.checkpoint:pretrained_policy",
+}
+
+
+def register_policy(name: str, factory: Callable[..., Policy] | str) -> None:
+    """Make ``get_policy(name)`` build a policy with ``factory()``."""
+    _REGISTRY[name] = factory
+
+
+def policy_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def _resolve(factory: str | Callable[..., Policy]) -> Callable[..., Policy]:
+    if isinstance(factory, str):
+        mod, attr = factory.split(":")
+        return getattr(importlib.import_module(mod), attr)
+    return factory
+
+
+def get_policy(spec: str | Policy | Callable[..., Any], **kwargs: Any) -> Policy:
+    """A policy from a registered name, a checkpoint path, a Policy, or a callable."""
+    if isinstance(spec, Policy):
+        return spec
+    if callable(spec) and not isinstance(spec, str):
+        return CallablePolicy(spec)
+    if not isinstance(spec, str):
+        raise TypeError(f"get_policy: expected a name, path or Policy, got {type(spec).__name__}")
+    if spec in _REGISTRY:
+        return _resolve(_REGISTRY[spec])(**kwargs)
+    if spec.endswith(".ckpt") or os.path.isfile(spec) or os.path.isdir(spec):
+        from reload.train.checkpoint import load_policy
+
+        return load_policy(spec, **kwargs)
+    raise ValueError(
+        f"unknown policy {spec!r}: valid names are {policy_names()}, or a path to a "
+        "checkpoint file written by `reload train`"
+    )
+
+
+__all__ = ["CallablePolicy", "HandcraftedPolicy", "ObsView", "Policy", "RandomPolicy",
+           "get_policy", "policy_names", "register_policy", "view"]

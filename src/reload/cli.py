@@ -1,0 +1,35 @@
+"""The ``reload`` command line (Typer). Each subpackage adds its commands in a
+``register(app)`` function of its own ``cli`` module."""
+
+from __future__ import annotations
+
+import typer
+
+app = typer.Typer(
+    name="reload",
+    help="ReLOaD: RL-based active object detection in SimpleSim (simulate, evaluate, "
+    "train, plan, render, reproduce the thesis).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_show_locals=False,
+)
+
+_COMMAND_MODULES = [
+    "reload.evaluate.cli",
+]
+
+
+def _register_all() -> None:
+    import importlib
+
+    for mod in _COMMAND_MODULES:
+        importlib.import_module(mod).register(app)
+
+
+def main() -> None:
+    _register_all()
+    app()
+
+
+if __name__ == "__main__":
+    main()

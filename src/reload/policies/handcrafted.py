@@ -1,0 +1,87 @@
+"""The thesis's hand-crafted policy (SPEC.md section 6), exactly.
+
+At the episode's first step it sets ``time_per_target = floor(B / M)``. It keeps
+a current target and counts the steps spent on it, travel included. When it has
+no current target, or the count exceeds ``time_per_target``, it removes the
+current target from the unvisited list, picks the nearest unvisited one
+(Euclidean distance) and restarts the count at 1; otherwise the count grows by
+one. Each step: heading error ``e`` = bearing to the current target minus the
+heading, wrapped to (-180, 180]; if ``|e| > HEADING_TOLERANCE`` it turns in
+place, ``w = clip(e / 20, -1, 1)``, ``v = 0``; else, if the distance is over 20,
+it drives, ``v = min(1, distance / 20)``, ``w = 0``; else it stays. With no
+unvisited target left it stays.
+
+The original compares ``e`` with 0 exactly (in float64); in float32 a turn by
+``e`` leaves an error of a few ulp, so we treat ``|e| <= 1e-3`` degrees as 0.
+It reads only the observation (relative or absolute format, see
+:func:`reload.policies.base.view`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from reload.policies.base import Policy, twist_or_discrete, view
+from reload.sim.params import SimParams
+
+HEADING_TOLERANCE = 1e-3  # degrees
+
+
+class HandcraftedCarry(NamedTuple):
+    started: jax.Array  # () bool
+    time_per_target: jax.Array  # () int32
+    current: jax.Array  # () int32, -1 = none
+    count: jax.Array  # () int32
+    visited: jax.Array  # (T,) bool: removed from the unvisited list
+
+
+def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
+    """One decision: ``(v, w, new_carry)`` in twist units (before format)."""
+    o = view(obs, params)
+    m = o.num_targets.astype(jnp.int32)
+    budget = o.budget.astype(jnp.int32)
+    tpt = jnp.where(carry.started, carry.time_per_target, budget // jnp.maximum(m, 1))
+    switch = (carry.current < 0) | (carry.count > tpt)
+    t = params.max_targets
+    idx = jnp.arange(t)
+    visited = jnp.where(switch & (idx == carry.current), True, carry.visited)
+    candidates = o.mask & ~visited
+    dist = o.distance
+    nearest = jnp.argmin(jnp.where(candidates, dist, jnp.inf)).astype(jnp.int32)
+    any_left = jnp.any(candidates)
+    current = jnp.where(switch, jnp.where(any_left, nearest, -1), carry.current)
+    count = jnp.where(switch, 1, carry.count + 1)
+    new = HandcraftedCarry(jnp.array(True), tpt, current, count, visited)
+
+    c = jnp.maximum(current, 0)
+    e = o.heading_error[c]
+    d = dist[c]
+    turning = jnp.abs(e) > HEADING_TOLERANCE
+    w = jnp.where(turning, jnp.clip(e / params.angular_step, -1.0, 1.0), 0.0)
+    v = jnp.where(~turning & (d > params.linear_step), jnp.minimum(1.0, d / params.linear_step),
+                  0.0)
+    has = current >= 0
+    return jnp.where(has, v, 0.0), jnp.where(has, w, 0.0), new
+
+
+class HandcraftedPolicy(Policy):
+    """Visit the nearest unvisited target for floor(B / M) steps each (SPEC 6)."""
+
+    name = "handcrafted"
+
+    def init(self, params: SimParams) -> HandcraftedCarry:
+        t = params.max_targets
+        return HandcraftedCarry(
+            started=jnp.array(False),
+            time_per_target=jnp.zeros((), jnp.int32),
+            current=jnp.array(-1, jnp.int32),
+            count=jnp.zeros((), jnp.int32),
+            visited=jnp.zeros((t,), bool),
+        )
+
+    def act(self, key, obs, carry, state, params):
+        v, w, carry = handcrafted_decide(obs, carry, params)
+        return twist_or_discrete(v, w, params), carry
