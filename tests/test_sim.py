@@ -1,0 +1,297 @@
+"""SimpleSim core semantics (SPEC.md sections 1-5)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import reload  # noqa: F401
+from reload.sim import core
+from reload.sim.params import ParamError, SimParams
+
+P = SimParams()
+D = 500 * math.sqrt(2)
+STEP = jax.jit(lambda k, s, a: core.step(k, s, a, P))
+
+
+def conf_by_hand(d: float, alpha: float) -> float:
+    """The detector of SPEC 3, written out independently of the code."""
+    return 0.8 * math.exp(-3 * d / D) + 0.2 * (1 - alpha / 180)
+
+
+def stay_and_look(state, params=P):
+    """One 'stay' step; returns (reward, info)."""
+    _, _, r, _, info = core.step(jax.random.PRNGKey(0), state, jnp.zeros(2), params)
+    return float(r), jax.tree.map(np.asarray, info)
+
+
+# ---------------------------------------------------------------- detector ---
+@pytest.mark.parametrize(
+    "offset, facing, alpha",
+    [
+        # the robot at (250, 250) looks along +x (heading 0)
+        (0.0, 180.0, 0.0),  # target under the robot: seen as if straight ahead, from the front
+        (100.0, 180.0, 0.0),  # front view at distance 100 (target faces the robot)
+        (100.0, 90.0, 90.0),  # side view
+        (100.0, 270.0, 90.0),  # the other side
+        (100.0, 0.0, 180.0),  # back view
+        (100.0, 135.0, 45.0),
+    ],
+)
+def test_detector_at_hand_computed_poses(offset, facing, alpha):
+    params = P.replace(noise_std=0.0)
+    s = core.make_state(params, robot_pos=[250.0, 250.0], robot_heading=0.0,
+                        target_pos=[[250.0 + offset, 250.0]], target_heading=[facing],
+                        target_class=[3], budget=10)
+    _, info = stay_and_look(s, params)
+    assert info["in_view"][0]
+    assert info["confidence"][0] == pytest.approx(conf_by_hand(offset, alpha), abs=1e-5)
+
+
+def test_detector_values_by_hand():
+    # spelled-out numbers for the doc: front at 100 = 0.8 * exp(-300 / 707.1) + 0.2
+    assert conf_by_hand(100, 0) == pytest.approx(0.7234, abs=1e-4)
+    assert conf_by_hand(0, 0) == 1.0
+    assert conf_by_hand(100, 180) == pytest.approx(0.5234, abs=1e-4)
+
+
+def test_observation_is_a_probability_vector_with_true_class_confidence():
+    params = P.replace(noise_std=0.0)
+    s = core.make_state(params, robot_pos=[100.0, 100.0], robot_heading=45.0,
+                        target_pos=[[200.0, 200.0]], target_heading=[225.0], target_class=[7])
+    s = core.move(s, jnp.zeros(2), params)
+    probs, c, g = core.detect(jnp.full((core.num_step_draws(params),), 0.5), s, params)
+    p = np.asarray(probs[0])
+    assert p.sum() == pytest.approx(1.0, abs=1e-6)
+    assert p[7] == pytest.approx(conf_by_hand(100 * math.sqrt(2), 0.0), abs=1e-5)
+    # equal uniforms: the false classes share the rest equally
+    np.testing.assert_allclose(np.delete(p, 7), (1 - p[7]) / 9, rtol=1e-5)
+
+
+def test_noise_has_the_documented_spread():
+    """c_noisy = clip(c + N(0, 0.1^2)): with c = 0.5 the clip never binds much."""
+    s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=0.0,
+                        target_pos=[[250.0 + 200.0, 250.0]], target_heading=[90.0])
+    s = s._replace(target_heading=jnp.array([90.0, 0, 0, 0, 0]))
+    keys = jax.random.split(jax.random.PRNGKey(1), 4000)
+    conf = jax.vmap(lambda k: core.step(k, s, jnp.zeros(2), P)[4]["confidence"][0])(keys)
+    c0 = conf_by_hand(200, 90)
+    assert float(jnp.mean(conf)) == pytest.approx(c0, abs=0.01)
+    assert float(jnp.std(conf)) == pytest.approx(0.1, abs=0.01)
+
+
+def test_out_of_fov_yields_no_observation():
+    s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=0.0,
+                        target_pos=[[250.0, 400.0], [400.0, 250.0 + 100 * math.tan(math.radians(14))],
+                                    [400.0, 250.0 + 150 * math.tan(math.radians(16))]])
+    _, info = stay_and_look(s)
+    assert info["in_view"].tolist()[:3] == [False, True, False]
+    assert info["confidence"][0] == 0.0
+
+
+def test_target_under_robot_is_never_nan():
+    s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=33.0,
+                        target_pos=[[250.0, 250.0]], target_heading=[0.0])
+    obs, s2, r, _, info = core.step(jax.random.PRNGKey(0), s, jnp.zeros(2), P)
+    assert np.all(np.isfinite(np.asarray(obs)))
+    assert np.isfinite(float(r))
+    assert bool(info["in_view"][0])  # documented rule: under the robot counts as straight ahead
+    # seen from direction heading + 180 = 213 deg; target faces 0 -> alpha = 147
+    c_mean = conf_by_hand(0.0, 147.0)
+    assert abs(float(info["confidence"][0]) - c_mean) < 0.5
+
+
+# ------------------------------------------------------------------ entropy ---
+def test_entropy_log_base_n():
+    assert float(core.entropy(jnp.full((10,), 0.1), 10)) == pytest.approx(1.0, abs=1e-6)
+    assert float(core.entropy(jnp.eye(10)[3], 10)) == 0.0
+    p = jnp.array([0.5, 0.5, 0.0, 0.0])
+    assert float(core.entropy(p, 4)) == pytest.approx(math.log(2) / math.log(4))
+
+
+def test_reward_is_eq_4_4_with_running_means():
+    """R = 10/M * sum(1 - Hbar_m); Hbar is the mean entropy over in-view steps, 1 if unseen."""
+    params = P.replace(noise_std=0.0)
+    s = core.make_state(params, robot_pos=[250.0, 250.0], robot_heading=0.0,
+                        target_pos=[[300.0, 250.0], [250.0, 450.0]], target_heading=[180.0, 0.0],
+                        budget=5)
+    hs = []
+    key = jax.random.PRNGKey(3)
+    for t in range(3):
+        key, k = jax.random.split(key)
+        u = core._uniform_draws(k, core.num_step_draws(params), False)[1]
+        probs, _, _ = core.detect(u, core.move(s, jnp.zeros(2), params)._replace(
+            budget=s.budget - 1), params)
+        hs.append(float(core.entropy(probs[0], 10)))
+        _, s, r, _, info = core.step_from_uniforms(u, s, jnp.zeros(2), params)
+        hbar0 = np.mean(hs)
+        assert float(info["mean_entropy"][0]) == pytest.approx(hbar0, abs=1e-5)
+        assert float(info["mean_entropy"][1]) == 1.0  # never seen
+        assert float(r) == pytest.approx(10 / 2 * ((1 - hbar0) + 0.0), abs=1e-4)
+    assert int(s.obs_count[0]) == 3 and int(s.obs_count[1]) == 0
+
+
+# ------------------------------------------------------------------- motion ---
+def test_twist_turns_then_drives_and_clamps():
+    s = core.make_state(P, robot_pos=[100.0, 100.0], robot_heading=0.0, target_pos=[[0.0, 0.0]])
+    s = core.move(s, jnp.array([1.0, 1.0]), P)  # turn 20 deg left, then 20 forward
+    np.testing.assert_allclose(float(s.robot_heading), 20.0, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(s.robot_pos),
+                               [100 + 20 * math.cos(math.radians(20)),
+                                100 + 20 * math.sin(math.radians(20))], atol=1e-4)
+    s = core.make_state(P, robot_pos=[30.0, 470.0], robot_heading=135.0, target_pos=[[0.0, 0.0]])
+    s = core.move(s, jnp.array([1.0, 0.0]), P)
+    np.testing.assert_allclose(np.asarray(s.robot_pos), [25.0, 475.0])
+    s = core.move(s, jnp.array([5.0, -3.0]), P)  # clipped to (1, -1)
+    np.testing.assert_allclose(float(s.robot_heading), 115.0, atol=1e-4)
+
+
+@pytest.mark.parametrize("a, dpos, dhead", [(0, (0, 0), 0), (1, (0, 0), -5), (2, (6, 0), 0),
+                                            (3, (0, 0), 5), (4, (-6, 0), 0)])
+def test_discrete_actions(a, dpos, dhead):
+    params = P.replace(action="discrete")
+    s = core.make_state(params, robot_pos=[200.0, 200.0], robot_heading=0.0,
+                        target_pos=[[0.0, 0.0]])
+    s2 = core.move(s, jnp.array(a), params)
+    np.testing.assert_allclose(np.asarray(s2.robot_pos), [200 + dpos[0], 200 + dpos[1]], atol=1e-4)
+    assert float(core.wrap_angle(s2.robot_heading - dhead)) == pytest.approx(0.0, abs=1e-4)
+
+
+def test_episode_has_exactly_b_steps_and_truncates():
+    key = jax.random.PRNGKey(5)
+    obs, s = core.reset(key, P)
+    b = int(s.budget)
+    for t in range(b):
+        obs, s, r, done, _ = STEP(jax.random.fold_in(key, t), s, jnp.array([0.3, 0.2]))
+        assert bool(done) == (t == b - 1)
+    assert int(s.budget) == 0
+
+
+def test_spawn_distribution():
+    """M = 1 + round(4U), B = 1 + round(399U): end values half as likely as inner ones."""
+    keys = jax.random.split(jax.random.PRNGKey(0), 20000)
+    _, s = jax.vmap(lambda k: core.reset(k, P))(keys)
+    m = np.asarray(s.num_targets)
+    freq = np.bincount(m, minlength=6)[1:] / len(m)
+    np.testing.assert_allclose(freq, [0.125, 0.25, 0.25, 0.25, 0.125], atol=0.015)
+    b = np.asarray(s.budget)
+    assert b.min() >= 1 and b.max() <= 400 and abs(b.mean() - 200.5) < 3
+    pos = np.asarray(s.target_pos)
+    assert pos.min() >= 25 and pos.max() <= 475
+    assert np.all((np.asarray(s.robot_heading) >= 0) & (np.asarray(s.robot_heading) < 360))
+
+
+# -------------------------------------------------------------------- walls ---
+def test_walls_block_sight_and_motion():
+    params = P.replace(num_walls=1)
+    wall = [[200.0, 200.0, 300.0, 300.0]]
+    s = core.make_state(params, robot_pos=[100.0, 250.0], robot_heading=0.0,
+                        target_pos=[[400.0, 250.0], [400.0, 420.0]], walls=wall)
+    _, info = stay_and_look(s, params)
+    assert not info["in_view"][0]  # behind the wall
+    s = core.make_state(params, robot_pos=[150.0, 250.0], robot_heading=0.0,
+                        target_pos=[[400.0, 250.0]], walls=wall)
+    s = core.move(s, jnp.array([1.0, 0.0]), params)  # would end at x = 170 > 200 - 25 - ... overlap
+    s = core.move(s, jnp.array([1.0, 0.0]), params)
+    assert float(s.robot_pos[0]) <= 175.0 + 1e-4  # pushed back out along x
+
+
+def test_reset_with_walls_spawns_outside_them():
+    params = P.replace(num_walls=3)
+    keys = jax.random.split(jax.random.PRNGKey(2), 200)
+    _, s = jax.vmap(lambda k: core.reset(k, params))(keys)
+    w = np.asarray(s.walls)
+    assert w.shape == (200, 3, 4)
+    size = w[..., 2:] - w[..., :2]
+    assert size.min() >= 50 - 1e-3 and size.max() <= 200 + 1e-3
+    inside = jax.vmap(lambda p, ww: core._inside_walls(p, ww, 0.0))(s.target_pos, s.walls)
+    assert float(jnp.mean(inside)) < 0.01
+
+
+# -------------------------------------------------------------- properties ---
+state_strategy = st.fixed_dictionaries({
+    "robot": st.tuples(st.floats(25, 475), st.floats(25, 475)),
+    "heading": st.floats(0, 359.99),
+    "targets": st.lists(st.tuples(st.floats(25, 475), st.floats(25, 475), st.floats(0, 359.99)),
+                        min_size=1, max_size=5),
+    "actions": st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3)), min_size=1, max_size=6),
+    "seed": st.integers(0, 2**31 - 1),
+})
+
+
+@settings(max_examples=60, deadline=None)
+@given(state_strategy)
+def test_invariants_over_random_states_and_actions(x):
+    s = core.make_state(P, robot_pos=x["robot"], robot_heading=x["heading"],
+                        target_pos=[t[:2] for t in x["targets"]],
+                        target_heading=[t[2] for t in x["targets"]], budget=50)
+    key = jax.random.PRNGKey(x["seed"])
+    m = len(x["targets"])
+    for i, a in enumerate(x["actions"]):
+        k = jax.random.fold_in(key, i)
+        u = core._uniform_draws(k, core.num_step_draws(P), False)[1]
+        moved = core.move(s, jnp.array(a), P)._replace(budget=s.budget - 1)
+        probs, _, g = core.detect(u, moved, P)
+        obs, s, r, done, info = STEP(k, s, jnp.array(a))
+        pos = np.asarray(s.robot_pos)
+        assert np.all(pos >= 25 - 1e-4) and np.all(pos <= 475 + 1e-4)
+        p = np.asarray(probs)[:m]
+        np.testing.assert_allclose(p.sum(-1), 1.0, atol=1e-5)
+        assert p.min() >= 0 and p.max() <= 1 + 1e-6
+        h = np.asarray(info["mean_entropy"])[:m]
+        assert np.all((h >= -1e-6) & (h <= 1 + 1e-6))
+        assert -1e-5 <= float(r) <= 10 + 1e-4
+        outside = ~np.asarray(g.in_fov)[:m]
+        assert not np.any(np.asarray(info["in_view"])[:m] & outside)
+        assert np.all(np.asarray(info["confidence"])[:m][outside] == 0)
+        assert np.all(np.isfinite(np.asarray(obs)))
+
+
+# ------------------------------------------------------------------ params ---
+@pytest.mark.parametrize("field, value, words", [
+    ("fov", 0.0, "fov"), ("fov", 180.0, "(0, 180)"), ("fov", -5.0, "fov"),
+    ("max_targets", 0, ">= 1"), ("max_budget", 0, "max_budget"), ("num_classes", 1, ">= 2"),
+    ("world_size", 40.0, "larger than the robot"), ("noise_std", -0.1, "noise_std"),
+    ("num_walls", -1, "num_walls"), ("observation", "pixels", "relative"),
+    ("action", "joystick", "continuous"), ("max_targets", 2.5, "integer"),
+])
+def test_bad_params_raise_naming_the_field(field, value, words):
+    with pytest.raises(ParamError) as e:
+        SimParams(**{field: value})
+    assert field in str(e.value) and words in str(e.value)
+
+
+def test_walls_that_cannot_fit():
+    with pytest.raises(ParamError, match="wall_max_size"):
+        SimParams(num_walls=2, wall_max_size=600.0)
+    with pytest.raises(ParamError, match="wall_max_size"):
+        SimParams(num_walls=2, wall_min_size=100.0, wall_max_size=50.0)
+    with pytest.raises(ParamError, match="unknown SimParams field"):
+        P.replace(fvo=3)
+
+
+def test_class_names_default_and_generated():
+    assert P.class_names[0] == "apple" and P.class_names[-1] == "coffee-mug"
+    assert SimParams(num_classes=3).class_names == ("class-0", "class-1", "class-2")
+    with pytest.raises(ParamError, match="class_names"):
+        SimParams(num_classes=3, class_names=("a", "b"))
+
+
+def test_same_key_same_episode():
+    def rollout(seed):
+        key = jax.random.PRNGKey(seed)
+        key, obs, s = core.reset_stream(key, P)
+        out = [obs]
+        for _ in range(20):
+            key, obs, s, r, d, _ = core.step_stream(key, s, jnp.array([0.5, 0.1]), P)
+            out.append(obs)
+        return np.stack(out)
+
+    np.testing.assert_array_equal(rollout(4), rollout(4))
+    assert not np.array_equal(rollout(4), rollout(5))
