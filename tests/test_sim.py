@@ -88,7 +88,8 @@ def test_noise_has_the_documented_spread():
 
 def test_out_of_fov_yields_no_observation():
     s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=0.0,
-                        target_pos=[[250.0, 400.0], [400.0, 250.0 + 100 * math.tan(math.radians(14))],
+                        target_pos=[[250.0, 400.0],
+                                    [400.0, 250.0 + 150 * math.tan(math.radians(14))],
                                     [400.0, 250.0 + 150 * math.tan(math.radians(16))]])
     _, info = stay_and_look(s)
     assert info["in_view"].tolist()[:3] == [False, True, False]
@@ -123,7 +124,7 @@ def test_reward_is_eq_4_4_with_running_means():
                         budget=5)
     hs = []
     key = jax.random.PRNGKey(3)
-    for t in range(3):
+    for _ in range(3):
         key, k = jax.random.split(key)
         u = core._uniform_draws(k, core.num_step_draws(params), False)[1]
         probs, _, _ = core.detect(u, core.move(s, jnp.zeros(2), params)._replace(
