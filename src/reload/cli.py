@@ -14,6 +14,18 @@ app = typer.Typer(
     pretty_exceptions_show_locals=False,
 )
 
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", help="print the version and exit"),
+) -> None:
+    """ReLOaD: RL-based active object detection in SimpleSim."""
+    if version:
+        from reload import __version__
+
+        typer.echo(f"reload {__version__}")
+        raise typer.Exit()
+
+
 _COMMAND_MODULES = [
     "reload.evaluate.cli",
 ]

@@ -1,0 +1,95 @@
+"""The evaluation harness, its metrics and reports.
+
+>>> from reload.evaluate import run_evaluation
+>>> out = run_evaluation(["handcrafted", "random"], episodes=1000, seed=0)
+>>> out["handcrafted"].summary["pct_max"]   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Sequence
+from typing import Any
+
+from reload.evaluate.harness import EpisodeResults, PolicyError, evaluate
+from reload.evaluate.io import load_results, save_results
+from reload.evaluate.metrics import paired_comparison, summarize
+from reload.sim.params import SimParams, coerce_option
+
+
+@dataclasses.dataclass
+class Evaluation:
+    results: EpisodeResults
+    summary: dict
+    out_dir: str | None = None
+
+
+def parse_env_options(options: Sequence[str] | dict[str, Any] | None) -> dict[str, Any]:
+    """``["fov=45", "max_targets=3"]`` -> typed SimParams fields (clear errors)."""
+    if options is None:
+        return {}
+    if isinstance(options, dict):
+        return dict(options)
+    out = {}
+    for item in options:
+        if "=" not in item:
+            raise ValueError(f"env option {item!r}: expected KEY=VALUE")
+        k, v = item.split("=", 1)
+        out[k.strip()] = coerce_option(k.strip(), v.strip())
+    return out
+
+
+def run_evaluation(
+    policies: Sequence[Any],
+    episodes: int = 1000,
+    seed: int = 0,
+    env_options: Sequence[str] | dict[str, Any] | None = None,
+    out_dir: str | os.PathLike | None = None,
+    progress: bool = False,
+    record_paths: int = 0,
+    batch_size: int = 250,
+) -> dict[str, Evaluation]:
+    """Evaluate each policy on the same ``episodes`` seeded episodes; write
+    ``out_dir/<policy>/`` for each if ``out_dir`` is given."""
+    params = SimParams().replace(**parse_env_options(env_options))
+    from reload.policies import get_policy
+
+    pols = [get_policy(p) for p in policies]
+    names = [p.name for p in pols]
+    if len(set(names)) != len(names):
+        raise ValueError(f"run_evaluation: policy names must be unique, got {names}")
+    out: dict[str, Evaluation] = {}
+    bar = None
+    if progress:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+        bar = Progress("[progress.description]{task.description}", BarColumn(),
+                       MofNCompleteColumn(), TimeRemainingColumn(), transient=False)
+        bar.start()
+    try:
+        for pol in pols:
+            cb = None
+            if bar is not None:
+                task = bar.add_task(f"evaluate {pol.name}", total=episodes)
+                cb = lambda done, total, task=task: bar.update(task, completed=done)  # noqa: E731
+            r = evaluate(pol, episodes, seed, params, batch_size=batch_size,
+                         record_paths=record_paths, progress=cb)
+            summ = summarize(r)
+            d = None
+            if out_dir is not None:
+                d = str(save_results(r, os.path.join(out_dir, _safe(pol.name)), summ))
+            out[pol.name] = Evaluation(r, summ, d)
+    finally:
+        if bar is not None:
+            bar.stop()
+    return out
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+__all__ = ["EpisodeResults", "Evaluation", "PolicyError", "evaluate", "load_results",
+           "paired_comparison", "parse_env_options", "run_evaluation", "save_results",
+           "summarize"]

@@ -1,5 +1,81 @@
-"""``reload evaluate`` (filled in by the evaluation work)."""
+"""``reload evaluate``: compare policies on the same seeded episodes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
 
 
-def register(app) -> None:  # pragma: no cover - replaced below
-    pass
+def summary_tables(evals: dict, console: Console) -> None:
+    """Print the headline table and the per-number-of-targets table."""
+    t = Table(title="Evaluation (95% bootstrap CIs)")
+    for col in ("policy", "episodes", "mean ± std", "95% CI", "IQM", "% of max", "% CI"):
+        t.add_column(col, justify="right" if col != "policy" else "left")
+    for name, ev in evals.items():
+        s = ev.summary
+        t.add_row(name, str(s["episodes"]), f"{s['mean']:.1f} ± {s['std']:.1f}",
+                  f"[{s['ci95'][0]:.1f}, {s['ci95'][1]:.1f}]", f"{s['iqm']:.1f}",
+                  f"{s['pct_max']:.2f}%",
+                  f"[{s['pct_max_ci95'][0]:.2f}, {s['pct_max_ci95'][1]:.2f}]")
+    console.print(t)
+    m_t = Table(title="By number of targets: mean return (% of max available)")
+    m_t.add_column("policy")
+    ms = sorted({m for ev in evals.values() for m in ev.summary["by_num_targets"]}, key=int)
+    for m in ms:
+        m_t.add_column(f"M={m}", justify="right")
+    for name, ev in evals.items():
+        by = ev.summary["by_num_targets"]
+        m_t.add_row(name, *[f"{by[m]['mean']:.0f} ({by[m]['pct_max']:.1f}%)" if m in by else "-"
+                            for m in ms])
+    console.print(m_t)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("evaluate")
+    def evaluate_cmd(
+        policy: Annotated[list[str], typer.Option(
+            "--policy", "-p", help="policy name (random, handcrafted, planner, oracle, "
+            "pretrained) or checkpoint path; repeat to compare")] = ["handcrafted"],  # noqa: B006
+        episodes: Annotated[int, typer.Option(min=1, help="number of episodes")] = 1000,
+        seed: Annotated[int, typer.Option(help="seed of the episode set")] = 0,
+        env_option: Annotated[list[str] | None, typer.Option(
+            "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable)")] = None,
+        out: Annotated[Path | None, typer.Option(help="write OUT/<policy>/episodes.csv, "
+                                                 "summary.json, paths.npz")] = None,
+        record_paths: Annotated[int, typer.Option(help="keep the paths of the first K "
+                                                  "episodes (for figures)")] = 0,
+        quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
+    ) -> None:
+        """Evaluate policies on the same seeded episodes with the thesis's metrics."""
+        from reload.cliutil import fail
+        from reload.evaluate import paired_comparison, run_evaluation
+        from reload.evaluate.harness import PolicyError
+
+        console = Console(width=max(Console().width, 110))
+        try:
+            evals = run_evaluation(policy, episodes, seed, env_option, out,
+                                   progress=not quiet, record_paths=record_paths)
+        except (ValueError, PolicyError, FileNotFoundError) as e:
+            fail(str(e))
+        summary_tables(evals, console)
+        names = list(evals)
+        comparisons = []
+        for other in names[1:]:
+            c = paired_comparison(evals[other].results, evals[names[0]].results)
+            comparisons.append(c)
+            console.print(
+                f"paired: {other} - {names[0]} = {c['mean_difference']:+.1f} "
+                f"[{c['ci95'][0]:+.1f}, {c['ci95'][1]:+.1f}] per episode, "
+                f"{other} better in {100 * c['a_wins']:.0f}% of episodes, "
+                f"Wilcoxon p = {c['wilcoxon_p']:.2g}")
+        if out is not None:
+            from reload.evaluate.io import atomic_write_json
+
+            atomic_write_json(Path(out) / "comparison.json", {
+                "seed": seed, "episodes": episodes, "policies": names,
+                "summaries": {n: evals[n].summary for n in names}, "paired": comparisons})
+            console.print(f"results written to {out}/")

@@ -1,0 +1,151 @@
+"""Saving and loading evaluation results, atomically.
+
+A directory ``D`` of one policy's results holds ``episodes.csv`` (one row per
+episode: policy, episode, num_targets, budget, return, max_available,
+obs_count_i, final_entropy_i), ``summary.json`` (every metric, the seed, the
+env params and versions) and, if paths were recorded, ``paths.npz``. Every file
+is written to a temporary name in the same directory and renamed into place,
+so a crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from reload.evaluate.harness import EpisodeResults
+from reload.sim.params import SimParams
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[str], Any]) -> Path:
+    """Call ``write(tmp_path)`` then rename the temporary file onto ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    return atomic_write(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_jsonable)
+                             + "\n")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, tuple):
+        return list(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def params_to_dict(p: SimParams) -> dict[str, Any]:
+    d = dataclasses.asdict(p)
+    d["class_names"] = list(p.class_names)
+    return d
+
+
+def params_from_dict(d: dict[str, Any]) -> SimParams:
+    d = dict(d)
+    if d.get("class_names") is not None:
+        d["class_names"] = tuple(d["class_names"])
+    return SimParams(**d)
+
+
+def to_frame(r: EpisodeResults) -> pd.DataFrame:
+    """One row per episode, in the shared ``episodes.csv`` format."""
+    cols: dict[str, Any] = {
+        "policy": r.policy,
+        "episode": r.episode,
+        "num_targets": r.num_targets,
+        "budget": r.budget,
+        "return": r.episode_return,
+        "max_available": r.max_available,
+    }
+    for i in range(r.obs_count.shape[1]):
+        cols[f"obs_count_{i}"] = r.obs_count[:, i]
+    for i in range(r.final_entropy.shape[1]):
+        cols[f"final_entropy_{i}"] = r.final_entropy[:, i]
+    return pd.DataFrame(cols)
+
+
+def versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {}
+    for pkg in ("reload", "jax", "jaxlib", "numpy", "gymnasium"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def save_results(r: EpisodeResults, out_dir: str | os.PathLike,
+                 summary: dict | None = None) -> Path:
+    """Write ``episodes.csv``, ``summary.json`` (and ``paths.npz``) into ``out_dir``."""
+    from reload.evaluate.metrics import summarize
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    df = to_frame(r)
+    atomic_write(out / "episodes.csv", lambda tmp: df.to_csv(tmp, index=False, float_format="%.6g"))
+    if r.paths is not None:
+        def write_npz(tmp):
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, paths=r.paths, targets=r.targets,
+                                    num_targets=r.num_targets[: len(r.paths)],
+                                    budget=r.budget[: len(r.paths)])
+        atomic_write(out / "paths.npz", write_npz)
+    summary = summary if summary is not None else summarize(r)
+    meta = {"params": params_to_dict(r.params), "versions": versions(),
+            "num_episodes": r.num_episodes}
+    atomic_write_json(out / "summary.json", {**summary, **meta})
+    return out
+
+
+def load_results(in_dir: str | os.PathLike) -> EpisodeResults:
+    """Read back what :func:`save_results` wrote."""
+    d = Path(in_dir)
+    csv, js = d / "episodes.csv", d / "summary.json"
+    for f in (csv, js):
+        if not f.is_file():
+            raise FileNotFoundError(f"load_results: {f} is missing (not an evaluation directory)")
+    meta = json.loads(js.read_text())
+    params = params_from_dict(meta["params"])
+    df = pd.read_csv(csv)
+    t = params.max_targets
+    paths = targets = None
+    if (d / "paths.npz").is_file():
+        with np.load(d / "paths.npz") as z:
+            paths, targets = z["paths"], z["targets"]
+    return EpisodeResults(
+        policy=str(df["policy"].iloc[0]), seed=int(meta.get("seed", 0)), params=params,
+        episode=df["episode"].to_numpy(), num_targets=df["num_targets"].to_numpy(),
+        budget=df["budget"].to_numpy(), episode_return=df["return"].to_numpy(np.float64),
+        max_available=df["max_available"].to_numpy(np.float64),
+        obs_count=df[[f"obs_count_{i}" for i in range(t)]].to_numpy(),
+        final_entropy=df[[f"final_entropy_{i}" for i in range(t)]].to_numpy(np.float32),
+        paths=paths, targets=targets,
+    )
