@@ -28,6 +28,7 @@ def _root(
 
 _COMMAND_MODULES = [
     "reload.evaluate.cli",
+    "reload.reproduce",
 ]
 
 
