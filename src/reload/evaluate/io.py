@@ -1,8 +1,11 @@
 """Saving and loading evaluation results, atomically.
 
 A directory ``D`` of one policy's results holds ``episodes.csv`` (one row per
-episode: policy, episode, num_targets, budget, return, max_available,
-obs_count_i, final_entropy_i), ``summary.json`` (every metric, the seed, the
+episode: policy, seed (of the run; episode ``e`` is drawn from
+``fold_in(PRNGKey(seed), e)``), episode, num_targets, budget, return,
+max_available, obs_count_i (the steps target i was in view, which are also its
+observations: the simulated detector observes every target in view once per
+step), final_entropy_i), ``summary.json`` (every metric, the seed, the
 env params and versions) and, if paths were recorded, ``paths.npz``. Every file
 is written to a temporary name in the same directory and renamed into place,
 so a crash never leaves a half-written file.
@@ -77,6 +80,7 @@ def to_frame(r: EpisodeResults) -> pd.DataFrame:
     """One row per episode, in the shared ``episodes.csv`` format."""
     cols: dict[str, Any] = {
         "policy": r.policy,
+        "seed": r.seed,
         "episode": r.episode,
         "num_targets": r.num_targets,
         "budget": r.budget,
