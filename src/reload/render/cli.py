@@ -1,0 +1,113 @@
+"""``reload play``, ``reload record`` and ``reload plot``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+_ENV_HELP = "A SimParams field for the simulator, KEY=VALUE (repeatable), e.g. -e max_targets=3"
+
+
+def _params(env: list[str] | None):
+    from reload.sim.params import ParamError, SimParams, coerce_option
+
+    opts = {}
+    for item in env or []:
+        if "=" not in item:
+            raise typer.BadParameter(f"--env {item!r}: expected KEY=VALUE", param_hint="--env")
+        k, v = item.split("=", 1)
+        try:
+            opts[k.strip()] = coerce_option(k.strip(), v.strip())
+        except ParamError as e:
+            raise typer.BadParameter(str(e), param_hint="--env") from None
+    try:
+        return SimParams().replace(**opts)
+    except ParamError as e:
+        raise typer.BadParameter(str(e), param_hint="--env") from None
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("play")
+    def play_cmd(
+        seed: int = typer.Option(0, "--seed", "-s", help="Seed of the first episode (then +1)."),
+        fps: int = typer.Option(15, "--fps", help="Frames per second of the window."),
+        env: list[str] = typer.Option(None, "--env", "-e", help=_ENV_HELP),
+        keys: str = typer.Option(None, "--keys", help="A scripted key sequence instead of the "
+                                 "keyboard, comma separated, e.g. 'up,up,left+up,space,esc' "
+                                 "(for demos and headless checks)."),
+    ) -> None:
+        """Drive the robot yourself: arrows = twist, space = stay, P = pause,
+        R = new episode, Esc = quit. The episode's summary is printed at its end."""
+        import os
+
+        from reload.render.play import play
+
+        if keys is not None:
+            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        script = [k for k in keys.split(",") if k.strip()] if keys is not None else None
+        try:
+            log = play(_params(env), seed=seed, fps=fps, scripted_keys=script)
+        except ValueError as e:
+            raise typer.BadParameter(str(e), param_hint="--keys") from None
+        typer.echo(f"{sum(len(p) for p in log.poses)} steps over {len(log.poses)} episode(s)")
+
+    @app.command("record")
+    def record_cmd(
+        out: Path = typer.Argument(..., help="Output video: OUT.mp4 or OUT.gif."),
+        policy: str = typer.Option(..., "--policy", "-p", help="A policy name (random, "
+                                   "handcrafted, planner, oracle, pretrained) or a checkpoint."),
+        episodes: int = typer.Option(1, "--episodes", "-k", min=1, help="Episodes to record."),
+        seed: int = typer.Option(0, "--seed", "-s", help="Evaluation seed: episode e is the "
+                                 "harness's episode e of this seed."),
+        fps: int = typer.Option(15, "--fps", min=1),
+        max_steps: int = typer.Option(None, "--max-steps", min=1,
+                                      help="Cut each episode after this many steps."),
+        scale: float = typer.Option(None, "--scale", min=0.1, max=2.0,
+                                    help="Frame scale (default 1 for mp4, 0.5 for gif)."),
+        env: list[str] = typer.Option(None, "--env", "-e", help=_ENV_HELP),
+    ) -> None:
+        """Record videos of any policy with the scoreboard."""
+        from reload.render.video import FORMATS, record
+
+        if out.suffix.lower() not in FORMATS:
+            raise typer.BadParameter(f"{str(out)!r} must end in .mp4 or .gif", param_hint="OUT")
+        if scale is None:
+            scale = 0.5 if out.suffix.lower() == ".gif" else 1.0
+        try:
+            res = record(policy, out, episodes=episodes, seed=seed, params=_params(env), fps=fps,
+                         max_steps=max_steps, scale=scale)
+        except ValueError as e:
+            raise typer.BadParameter(str(e), param_hint="--policy") from None
+        for s in res["episodes"]:
+            pct = 100 * s["return"] / s["max_available"]
+            typer.echo(f"episode {s['episode']}: {s['num_targets']} targets, {s['steps']} of "
+                       f"{s['budget']} steps, return {s['return']:.1f} ({pct:.1f}% of max)")
+        typer.echo(f"wrote {res['frames']} frames to {res['path']}")
+
+    @app.command("plot")
+    def plot_cmd(
+        results_dir: Path = typer.Argument(..., help="Directory searched for episodes.csv, "
+                                           "paths.npz and curves.csv (recursively)."),
+        out: Path = typer.Option(None, "--out", "-o", help="Figure directory "
+                                 "(default RESULTS_DIR/figures)."),
+    ) -> None:
+        """Draw the thesis's figures (4.3, 5.1-5.9) from saved results, as PNG and PDF."""
+        from reload.render.figures import plot_all
+
+        if not results_dir.is_dir():
+            raise typer.BadParameter(f"{str(results_dir)!r} is not a directory",
+                                     param_hint="RESULTS_DIR")
+        try:
+            res = plot_all(results_dir, out)
+        except ValueError as e:
+            typer.echo(f"error: {e}", err=True)
+            raise typer.Exit(1) from None
+        made = 0
+        for name, v in res.items():
+            if isinstance(v, Path):
+                made += 1
+                typer.echo(f"{name}: {v} (+ .pdf)")
+            else:
+                typer.echo(f"{name}: {v}")
+        typer.echo(f"{made} of {len(res)} figures drawn")

@@ -1,0 +1,213 @@
+"""``reload play``: drive the robot yourself.
+
+Turn-based: every key press (or every frame while an arrow key is held) is one
+simulator step, so the budget only runs down while you act.
+
+========  ==========================================
+key       action
+========  ==========================================
+Up/Down   drive forward / backward (v = +1 / -1)
+Left/Right turn left / right (w = +1 / -1)
+(arrows combine: Up+Left drives forward while turning left)
+Space     stay (one step with the zero twist)
+P         pause / resume
+R         abandon this episode and start a new one
+Esc       quit (closing the window does too)
+========  ==========================================
+
+With the discrete action variant the keys map to the five discrete actions
+(Up 2, Down 4, Left 3, Right 1, Space 0).
+
+For tests and demos, :func:`play` takes ``scripted_keys``: a list of key names
+(``"up"``, ``"down"``, ``"left"``, ``"right"``, ``"space"``, ``"p"``, ``"r"``,
+``"esc"``, or combinations such as ``"up+left"``). Each entry is posted as
+pygame ``KEYDOWN`` events for one frame and goes through the same event loop as
+real key presses; the session ends when the script runs out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import pygame  # noqa: E402
+
+from reload.sim.params import SimParams  # noqa: E402
+
+KEY_NAMES: dict[str, int] = {
+    "up": pygame.K_UP, "down": pygame.K_DOWN, "left": pygame.K_LEFT, "right": pygame.K_RIGHT,
+    "space": pygame.K_SPACE, "p": pygame.K_p, "r": pygame.K_r, "esc": pygame.K_ESCAPE,
+}
+_ARROWS = (pygame.K_UP, pygame.K_DOWN, pygame.K_LEFT, pygame.K_RIGHT)
+
+
+@dataclasses.dataclass
+class PlayLog:
+    """What happened in a play session (returned by :func:`play`)."""
+
+    poses: list[list[tuple[float, float, float]]]  # per episode: (x, y, heading) after each step
+    actions: list[list[object]]  # per episode: the actions sent
+    summaries: list[dict]  # one per finished or abandoned episode
+
+
+def keys_to_action(keys: set[int], params: SimParams):
+    """The action for a set of pressed keys (arrows and/or space)."""
+    v = (pygame.K_UP in keys) - (pygame.K_DOWN in keys)
+    w = (pygame.K_LEFT in keys) - (pygame.K_RIGHT in keys)
+    if params.action == "discrete":
+        if w > 0:
+            return 3
+        if w < 0:
+            return 1
+        return {1: 2, -1: 4}.get(v, 0)
+    return np.array([v, w], dtype=np.float32)
+
+
+def parse_script(script: Sequence[str]) -> list[list[int]]:
+    """Key names -> pygame key codes, per frame; a clear error for unknown names."""
+    frames = []
+    for i, entry in enumerate(script):
+        codes = []
+        for name in str(entry).lower().split("+"):
+            name = name.strip()
+            if name not in KEY_NAMES:
+                raise ValueError(f"scripted_keys[{i}] = {entry!r}: unknown key {name!r}; "
+                                 f"valid keys: {sorted(KEY_NAMES)} (combine with '+')")
+            codes.append(KEY_NAMES[name])
+        frames.append(codes)
+    return frames
+
+
+def episode_summary(state, params: SimParams, ended_early: bool = False) -> dict:
+    """A dict describing a (possibly unfinished) episode from its state."""
+    m = int(np.asarray(state.num_targets))
+    count = np.asarray(state.obs_count)[:m].astype(int)
+    hbar = np.where(count > 0, np.asarray(state.entropy_sum)[:m] / np.maximum(count, 1), 1.0)
+    prob = np.asarray(state.prob_sum)[:m]
+    true = np.asarray(state.target_class)[:m].astype(int)
+    guess = [int(np.argmax(prob[i])) if count[i] > 0 else None for i in range(m)]
+    b0 = int(np.asarray(state.initial_budget))
+    ret = float(np.asarray(state.episode_return))
+    max_av = params.reward_scale * (1.0 - params.reference_min_entropy) * b0
+    return {
+        "steps": int(np.asarray(state.time)), "budget": b0, "num_targets": m,
+        "return": ret, "max_available": max_av, "percent_of_max": 100.0 * ret / max_av,
+        "obs_count": count.tolist(), "mean_entropy": [float(h) for h in hbar],
+        "true_class": [params.class_names[c] for c in true],
+        "best_guess": [params.class_names[g] if g is not None else None for g in guess],
+        "ended_early": ended_early,
+    }
+
+
+def format_summary(s: dict) -> str:
+    head = "episode ended early" if s["ended_early"] else "episode finished"
+    lines = [f"{head}: {s['steps']} of {s['budget']} steps, return {s['return']:.1f} "
+             f"= {s['percent_of_max']:.1f}% of max available ({s['max_available']:.1f})"]
+    for i in range(s["num_targets"]):
+        g = s["best_guess"][i]
+        verdict = "not seen" if g is None else ("right" if g == s["true_class"][i] else "wrong")
+        lines.append(f"  target {i} ({s['true_class'][i]}): {s['obs_count'][i]} observations, "
+                     f"mean entropy {s['mean_entropy'][i]:.3f}, best guess {g} ({verdict})")
+    return "\n".join(lines)
+
+
+def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
+         scripted_keys: Sequence[str] | None = None, max_episodes: int | None = None,
+         print_fn: Callable[[str], None] = print) -> PlayLog:
+    """Play SimpleSim from the keyboard in a pygame window (see the module doc).
+
+    Episode ``k`` of the session uses ``reset(seed=seed + k)``. Returns a
+    :class:`PlayLog`. With ``scripted_keys`` the keys come from the list
+    (headless with ``SDL_VIDEODRIVER=dummy``) and the session ends after it.
+    """
+    from reload.envs.gym_env import SimpleSimEnv
+    from reload.render.renderer import SimRenderer
+
+    params = params or SimParams()
+    script = parse_script(scripted_keys) if scripted_keys is not None else None
+    env = SimpleSimEnv(params=params)
+    renderer = SimRenderer(params, mode="human", fps=fps)
+    renderer.title = "you drive: arrows move, space stays, P pause, R new, Esc quit"
+    if script is None:
+        pygame.key.set_repeat(250, 1000 // max(1, int(fps)))
+    log = PlayLog(poses=[], actions=[], summaries=[])
+    episode = 0
+
+    def new_episode():
+        env.reset(seed=seed + episode)
+        st = env.state
+        log.poses.append([])
+        log.actions.append([])
+        return [tuple(np.asarray(st.robot_pos).tolist())]
+
+    def finish(ended_early: bool):
+        s = episode_summary(env.state, params, ended_early)
+        log.summaries.append(s)
+        print_fn(format_summary(s))
+
+    trail = new_episode()
+    info: dict = {}
+    reward = 0.0
+    paused = False
+    frame = 0
+    try:
+        while True:
+            if script is not None:
+                if frame >= len(script):
+                    break
+                for code in script[frame]:
+                    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=code, mod=0))
+            frame += 1
+            pressed: set[int] = set()
+            quit_now = restart = False
+            for ev in pygame.event.get():
+                if ev.type == pygame.QUIT:
+                    quit_now = True
+                elif ev.type == pygame.KEYDOWN:
+                    if ev.key == pygame.K_ESCAPE:
+                        quit_now = True
+                    elif ev.key == pygame.K_p:
+                        paused = not paused
+                    elif ev.key == pygame.K_r:
+                        restart = True
+                    elif ev.key in _ARROWS or ev.key == pygame.K_SPACE:
+                        pressed.add(ev.key)
+            if quit_now:
+                if env.state.time > 0:
+                    finish(ended_early=True)
+                break
+            if restart:
+                if env.state.time > 0:
+                    finish(ended_early=True)
+                episode += 1
+                trail, info, reward = new_episode(), {}, 0.0
+                pressed.clear()
+            if script is None and not paused:
+                held = pygame.key.get_pressed()
+                pressed |= {k for k in _ARROWS if held[k]}
+            if pressed and not paused:
+                action = keys_to_action(pressed, params)
+                _, reward, _, done, info = env.step(action)
+                st = env.state
+                pose = (float(st.robot_pos[0]), float(st.robot_pos[1]), float(st.robot_heading))
+                log.poses[-1].append(pose)
+                log.actions[-1].append(action)
+                trail.append(pose[:2])
+                if done:
+                    finish(ended_early=False)
+                    renderer.draw(env.state, info=info, reward=reward, trail=trail,
+                                  message="episode over")
+                    episode += 1
+                    if max_episodes is not None and episode >= max_episodes:
+                        break
+                    trail, info, reward = new_episode(), {}, 0.0
+            renderer.draw(env.state, info=info, reward=reward, trail=trail,
+                          message="PAUSED (P to resume)" if paused else None)
+    finally:
+        renderer.close()
+        env.close()
+    return log

@@ -1,0 +1,303 @@
+"""A pygame renderer for SimpleSim: a window (``"human"``) or frames (``"rgb_array"``).
+
+The frame is ``HEIGHT x WIDTH`` pixels: on the left the world (square, y up, so
+it is flipped onto pygame's y-down screen), on the right a scoreboard and a
+panel of per-target confidence histograms (the thesis's fig. 4.3)::
+
+    r = SimRenderer(params, mode="rgb_array")
+    frame = r.draw(state, info=info, reward=reward, trail=[(x, y), ...])  # (H, W, 3) uint8
+    r.close()
+
+World layer, bottom to top: background and grid, walls, the FOV cone (opaque,
+``COLORS["fov"]``), the trail of past positions, the targets (per-class icons
+with index and facing arrow, a green ring while in view), the robot (a disc of
+``COLORS["robot"]`` with a heading nose). ``state`` may hold NumPy or JAX arrays.
+
+Headless use: set ``SDL_VIDEODRIVER=dummy`` (the ``rgb_array`` mode never opens
+a window, so it needs no display at all).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import pygame  # noqa: E402
+
+from reload.render import icons  # noqa: E402
+from reload.sim.params import SimParams  # noqa: E402
+
+WORLD_PX = 720  # side of the world view in pixels
+PANEL_W = 400  # width of the scoreboard / histogram panel
+WIDTH = WORLD_PX + PANEL_W  # 1120 = 70 * 16 (video encoders like multiples of 16)
+HEIGHT = WORLD_PX  # 720
+
+COLORS: dict[str, tuple[int, int, int]] = {
+    "background": (250, 250, 246),
+    "grid": (225, 225, 218),
+    "border": (60, 60, 60),
+    "wall": (90, 90, 100),
+    "fov": (255, 236, 150),
+    "trail": (70, 110, 200),
+    "robot": (30, 60, 160),
+    "robot_nose": (255, 255, 255),
+    "panel": (36, 38, 46),
+    "text": (235, 235, 235),
+    "dim": (150, 150, 160),
+    "bar": (120, 125, 140),
+    "good": (90, 200, 120),
+}
+
+MODES = ("human", "rgb_array")
+
+
+def _short(name: str) -> str:
+    """A short axis label: the last part of a hyphenated name, at most 6 letters
+    ("tv-monitor" -> "monito" is unhelpful, so two-letter first parts win)."""
+    parts = name.split("-")
+    if len(parts) > 1:
+        name = parts[0] if len(parts[0]) <= 3 else parts[-1]
+    return name[:6]
+
+
+def _np(x: Any) -> np.ndarray:
+    return np.asarray(x)
+
+
+class SimRenderer:
+    """Draw SimpleSim states. ``mode`` is ``"human"`` (a pygame window, paced to
+    ``fps`` frames per second) or ``"rgb_array"`` (``draw`` returns the frame)."""
+
+    def __init__(self, params: SimParams | None = None, mode: str = "human", fps: int = 15):
+        if mode not in MODES:
+            raise ValueError(f"SimRenderer: mode={mode!r} must be one of {MODES}")
+        if not (isinstance(fps, (int, float)) and fps > 0):
+            raise ValueError(f"SimRenderer: fps={fps!r} must be a positive number")
+        self.params = params or SimParams()
+        self.mode = mode
+        self.fps = fps
+        self.width, self.height = WIDTH, HEIGHT
+        self.scale = WORLD_PX / self.params.world_size  # pixels per world unit
+        pygame.font.init()
+        self._window = None
+        self._clock = None
+        if mode == "human":
+            pygame.display.init()
+            self._window = pygame.display.set_mode((WIDTH, HEIGHT))
+            pygame.display.set_caption("ReLOaD SimpleSim")
+            self._clock = pygame.time.Clock()
+        self.surface = pygame.Surface((WIDTH, HEIGHT))
+        self._font = pygame.font.Font(None, 22)
+        self._small = pygame.font.Font(None, 17)
+        self._big = pygame.font.Font(None, 28)
+        self._tiny = pygame.font.Font(None, 15)
+        self.title = ""  # an optional caption under the header (policy, episode)
+        self._badge = pygame.font.Font(None, max(14, round(0.7 * self.params.target_radius
+                                                           * self.scale)))
+        self._closed = False
+
+    # -- coordinates ---------------------------------------------------------
+    def world_to_px(self, x: float, y: float) -> tuple[float, float]:
+        """Screen position (column, row) of a world point; world y is up."""
+        return float(x) * self.scale, (self.params.world_size - float(y)) * self.scale
+
+    # -- drawing -------------------------------------------------------------
+    def draw(self, state, info: dict | None = None, reward: float = 0.0,
+             trail: Sequence[tuple[float, float]] = (), message: str | None = None):
+        """Draw one frame. Returns an (H, W, 3) uint8 array in ``rgb_array``
+        mode, None in ``human`` mode (where the window is updated and the clock
+        ticks). ``info`` is the last step's info (empty after a reset);
+        ``message`` is an optional banner (for example "PAUSED")."""
+        if self._closed:
+            raise RuntimeError("SimRenderer.draw() called after close()")
+        info = info or {}
+        s = self.surface
+        s.fill(COLORS["background"])
+        self._draw_world(state, info, trail)
+        self._draw_panel(state, info, float(reward))
+        if message:
+            img = self._big.render(message, True, (255, 255, 255))
+            box = img.get_rect(center=(WORLD_PX // 2, 28)).inflate(24, 12)
+            pygame.draw.rect(s, (180, 40, 40), box, border_radius=6)
+            s.blit(img, img.get_rect(center=box.center))
+        if self.mode == "human":
+            self._window.blit(s, (0, 0))
+            pygame.event.pump()
+            pygame.display.flip()
+            self._clock.tick(self.fps)
+            return None
+        # surfarray is (W, H, 3); frames are (H, W, 3)
+        return np.ascontiguousarray(pygame.surfarray.array3d(s).transpose(1, 0, 2))
+
+    def _draw_world(self, state, info: dict, trail) -> None:
+        p, s, k = self.params, self.surface, self.scale
+        s.set_clip(pygame.Rect(0, 0, WORLD_PX, WORLD_PX))
+        for g in np.arange(100.0, p.world_size, 100.0):  # grid every 100 units
+            x, _ = self.world_to_px(g, 0)
+            _, y = self.world_to_px(0, g)
+            pygame.draw.line(s, COLORS["grid"], (round(x), 0), (round(x), WORLD_PX))
+            pygame.draw.line(s, COLORS["grid"], (0, round(y)), (WORLD_PX, round(y)))
+
+        robot = _np(state.robot_pos).astype(float)
+        heading = float(_np(state.robot_heading))
+        rx, ry = self.world_to_px(*robot)
+        # FOV cone: no range limit, so it reaches the edge of the world
+        reach = 1.5 * WORLD_PX
+        pts = [(rx, ry)]
+        for a in np.linspace(heading - p.fov / 2, heading + p.fov / 2, 9):
+            r = math.radians(a)
+            pts.append((rx + reach * math.cos(r), ry - reach * math.sin(r)))
+        pygame.draw.polygon(s, COLORS["fov"], pts)
+
+        for w in _np(state.walls).reshape(-1, 4):
+            x0, y1 = self.world_to_px(w[0], w[1])
+            x1, y0 = self.world_to_px(w[2], w[3])
+            pygame.draw.rect(s, COLORS["wall"], pygame.Rect(round(x0), round(y0),
+                                                            round(x1 - x0), round(y1 - y0)))
+
+        if len(trail) >= 2:
+            tp = [self.world_to_px(float(x), float(y)) for x, y in trail]
+            pygame.draw.lines(s, COLORS["trail"], False, tp, 2)
+        for x, y in list(trail)[:: max(1, len(trail) // 60)]:
+            cx, cy = self.world_to_px(float(x), float(y))
+            pygame.draw.circle(s, COLORS["trail"], (round(cx), round(cy)), 2)
+
+        m = int(_np(state.num_targets))
+        in_view = _np(info.get("in_view", np.zeros(p.max_targets, bool))).astype(bool)
+        names = p.class_names
+        tpos, thead, tcls = _np(state.target_pos), _np(state.target_heading), _np(
+            state.target_class)
+        for i in range(m):
+            c = int(tcls[i])
+            icons.draw_target(s, center=self.world_to_px(*tpos[i]), radius=p.target_radius * k,
+                              facing_deg=float(thead[i]), class_id=c, class_name=names[c],
+                              index=i, in_view=bool(in_view[i]), font=self._badge)
+
+        rr = p.robot_radius * k
+        pygame.draw.circle(s, COLORS["robot"], (round(rx), round(ry)), round(rr))
+        pygame.draw.circle(s, (10, 20, 60), (round(rx), round(ry)), round(rr), 2)
+        h = math.radians(heading)
+        ux, uy = math.cos(h), -math.sin(h)
+        px, py = -uy, ux
+        tip = (rx + ux * 0.95 * rr, ry + uy * 0.95 * rr)
+        back = (rx + ux * 0.45 * rr, ry + uy * 0.45 * rr)
+        wid = 0.3 * rr
+        pygame.draw.polygon(s, COLORS["robot_nose"], [tip, (back[0] + px * wid, back[1] + py * wid),
+                                                      (back[0] - px * wid, back[1] - py * wid)])
+        s.set_clip(None)
+        pygame.draw.rect(s, COLORS["border"], pygame.Rect(0, 0, WORLD_PX, WORLD_PX), 2)
+
+    def _text(self, txt: str, pos: tuple[int, int], font=None, color=None) -> int:
+        font = font or self._font
+        img = font.render(txt, True, color or COLORS["text"])
+        self.surface.blit(img, pos)
+        return img.get_height()
+
+    def _draw_panel(self, state, info: dict, reward: float) -> None:
+        p, s = self.params, self.surface
+        x0 = WORLD_PX
+        pygame.draw.rect(s, COLORS["panel"], pygame.Rect(x0, 0, PANEL_W, HEIGHT))
+        x = x0 + 14
+        y = 10
+        y += self._text("ReLOaD SimpleSim", (x, y), self._big) + 4
+        if self.title:
+            y += self._text(self.title, (x, y), self._small, COLORS["dim"]) + 4
+        budget = int(_np(state.budget))
+        b0 = max(1, int(_np(state.initial_budget)))
+        t = int(_np(state.time))
+        y += self._text(f"step {t}    budget left {budget} / {b0}", (x, y)) + 3
+        bar = pygame.Rect(x, y, PANEL_W - 28, 8)
+        pygame.draw.rect(s, (70, 72, 84), bar)
+        pygame.draw.rect(s, COLORS["good"], pygame.Rect(x, y, round(bar.w * budget / b0), 8))
+        y += 14
+        ret = float(_np(state.episode_return))
+        max_av = p.reward_scale * (1.0 - p.reference_min_entropy) * b0
+        y += self._text(f"step reward {reward:6.2f}  (max {p.reward_scale:g})", (x, y)) + 2
+        y += self._text(f"return so far {ret:8.1f}", (x, y)) + 2
+        y += self._text(f"max available {max_av:8.1f}  ({100 * ret / max_av:5.1f}% so far)",
+                        (x, y)) + 8
+
+        # per-target table
+        m = int(_np(state.num_targets))
+        count = _np(state.obs_count).astype(float)
+        ent_sum = _np(state.entropy_sum).astype(float)
+        hbar = np.where(count > 0, ent_sum / np.maximum(count, 1), 1.0)
+        conf = _np(info.get("confidence", np.zeros(p.max_targets))).astype(float)
+        in_view = _np(info.get("in_view", np.zeros(p.max_targets, bool))).astype(bool)
+        tcls = _np(state.target_class)
+        cols = (0, 26, 150, 225, 300)
+        for cx, head in zip(cols, ("#", "class", "conf", "mean H", "obs"), strict=True):
+            self._text(head, (x + cx, y), self._small, COLORS["dim"])
+        y += 16
+        for i in range(m):
+            c = int(tcls[i])
+            color = icons.IN_VIEW if in_view[i] else COLORS["text"]
+            pygame.draw.rect(s, icons.class_color(c), pygame.Rect(x + 12, y + 3, 9, 9))
+            self._text(str(i), (x + cols[0], y), self._small, color)
+            self._text(p.class_names[c][:16], (x + cols[1], y), self._small, color)
+            self._text(f"{conf[i]:.2f}" if in_view[i] else "-", (x + cols[2], y), self._small,
+                       color)
+            self._text(f"{hbar[i]:.3f}", (x + cols[3], y), self._small, color)
+            self._text(f"{int(count[i])}", (x + cols[4], y), self._small, color)
+            y += 17
+        y += 6
+        self._draw_histograms(state, y, m)
+
+    def _draw_histograms(self, state, y: int, m: int) -> None:
+        """Fig. 4.3: each target's mean confidence per class, prob_sum / obs_count."""
+        p, s = self.params, self.surface
+        x = WORLD_PX + 14
+        w = PANEL_W - 28
+        self._text("mean confidence per class (fig. 4.3)", (x, y), self._small, COLORS["dim"])
+        y += 16
+        if m == 0:
+            return
+        prob = _np(state.prob_sum).astype(float)
+        count = _np(state.obs_count).astype(float)
+        tcls = _np(state.target_class)
+        n = p.num_classes
+        avail = HEIGHT - y - 22  # room for the class labels at the bottom
+        h = min(90, avail // m)
+        chart_h = h - 16
+        slot = w / n
+        for i in range(m):
+            top = y + 14
+            seen = count[i] > 0
+            mean = prob[i] / count[i] if seen else np.zeros(n)
+            label = f"target {i}: {p.class_names[int(tcls[i])]}"
+            if seen:
+                guess = int(np.argmax(mean))
+                ok = "right" if guess == int(tcls[i]) else "WRONG"
+                label += f"   best guess {p.class_names[guess]} ({ok})"
+            else:
+                label += "   not seen yet"
+            self._text(label, (x, y), self._small)
+            frame = pygame.Rect(x, top, w, chart_h)
+            pygame.draw.rect(s, (52, 54, 64), frame)
+            pygame.draw.line(s, (80, 82, 94), (x, top + chart_h // 2), (x + w, top + chart_h // 2))
+            img = self._tiny.render("1", True, COLORS["dim"])
+            s.blit(img, img.get_rect(topright=(x - 2, top)))
+            for c in range(n):
+                bh = round(chart_h * float(np.clip(mean[c], 0, 1)))
+                col = icons.class_color(c) if c == int(tcls[i]) else COLORS["bar"]
+                bx = x + round(c * slot) + 2
+                pygame.draw.rect(s, col, pygame.Rect(bx, top + chart_h - bh,
+                                                     max(1, round(slot) - 4), bh))
+            y += h
+        for c in range(n):  # class labels once, under the last chart
+            img = self._tiny.render(_short(p.class_names[c]), True, COLORS["dim"])
+            cx = x + round((c + 0.5) * slot)
+            s.blit(img, img.get_rect(midtop=(cx, y + 1)))
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._window is not None:
+            pygame.display.quit()
+            self._window = None

@@ -1,0 +1,169 @@
+"""Videos of any policy: ``record(policy, "out.mp4" | "out.gif", episodes=K, seed=S)``.
+
+Episodes are drawn exactly as the evaluation harness draws them
+(:mod:`reload.evaluate.harness`): episode ``e`` of seed ``s`` uses
+``k = fold_in(PRNGKey(s), e)``, the environment stream ``fold_in(k, 0)`` (through
+:func:`reload.sim.core.reset_stream` / :func:`~reload.sim.core.step_stream`) and the
+policy keys ``fold_in(fold_in(k, 1), t)`` at step ``t``. So the video of episode
+``e`` shows the same episode, with the same return, as row ``e`` of
+``reload evaluate`` with that seed.
+
+Each episode gives ``B + 1`` frames (the start and one per step, B its budget),
+or ``max_steps + 1`` when ``max_steps`` cuts it short. ``.mp4`` goes through
+imageio-ffmpeg (H.264), ``.gif`` through imageio's pillow plugin. The file is
+written to a temporary name beside the target and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from reload.sim import core
+from reload.sim.params import SimParams
+
+FORMATS = (".mp4", ".gif")
+
+
+def _episode_keys(seed: int, episode: int) -> tuple[jax.Array, jax.Array]:
+    k = jax.random.fold_in(jax.random.PRNGKey(seed), episode)
+    return jax.random.fold_in(k, 0), jax.random.fold_in(k, 1)
+
+
+def rollout_frames(policy, params: SimParams | None = None, *, episodes: int = 1, seed: int = 0,
+                   max_steps: int | None = None, scale: float = 1.0,
+                   summaries: list | None = None) -> Iterator[np.ndarray]:
+    """Yield rgb frames of ``episodes`` episodes of ``policy`` (a name, a checkpoint
+    path or a :class:`~reload.policies.base.Policy`). A dict per episode
+    (``episode``, ``return``, ``max_available``, ``steps``) is appended to
+    ``summaries`` when given."""
+    from reload.policies import get_policy
+    from reload.render.renderer import SimRenderer
+
+    params = params or SimParams()
+    pol = get_policy(policy)
+    if getattr(pol, "params_override", None) is not None:
+        params = pol.params_override(params)
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"record: episodes={episodes!r} must be an integer >= 1")
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"record: max_steps={max_steps!r} must be >= 1")
+
+    reset = jax.jit(lambda k: core.reset_stream(k, params))
+    step = jax.jit(lambda k, s, a: core.step_stream(k, s, a, params))
+    if pol.jittable:
+        act = jax.jit(lambda k, o, c, s: pol.act(k, o, c, s, params))
+    renderer = SimRenderer(params, mode="rgb_array")
+    try:
+        for e in range(episodes):
+            env_key, pol_key = _episode_keys(seed, e)
+            key, obs, state = reset(env_key)
+            carry = pol.init(params)
+            trail = [tuple(np.asarray(state.robot_pos).tolist())]
+            info: dict = {}
+            reward = 0.0
+            renderer.title = f"policy {pol.name}   episode {e} (seed {seed})"
+            yield _scaled(renderer.draw(state, info=info, reward=reward, trail=trail), scale)
+            horizon = int(state.budget) if max_steps is None else min(int(state.budget),
+                                                                       max_steps)
+            for t in range(horizon):
+                if pol.jittable:
+                    action, carry = act(jax.random.fold_in(pol_key, t), obs, carry, state)
+                else:
+                    action = np.asarray(pol.act_batch(np.asarray(obs)[None]))[0]
+                key, obs, state, r, _, info = step(key, state, action)
+                reward = float(r)
+                trail.append(tuple(np.asarray(state.robot_pos).tolist()))
+                info = jax.device_get(info)
+                yield _scaled(renderer.draw(state, info=info, reward=reward, trail=trail), scale)
+            if summaries is not None:
+                summaries.append({
+                    "episode": e, "steps": int(state.time), "budget": int(state.initial_budget),
+                    "num_targets": int(state.num_targets),
+                    "return": float(state.episode_return),
+                    "max_available": float(core.max_available(state.initial_budget, params)),
+                })
+    finally:
+        renderer.close()
+
+
+def _scaled(frame: np.ndarray, scale: float) -> np.ndarray:
+    if scale == 1.0:
+        return frame
+    import pygame
+
+    h, w = frame.shape[:2]
+    # keep both sides multiples of 16 (what H.264 encoders want)
+    nw, nh = max(16, int(round(w * scale / 16)) * 16), max(16, int(round(h * scale / 16)) * 16)
+    surf = pygame.surfarray.make_surface(frame.transpose(1, 0, 2))
+    small = pygame.transform.smoothscale(surf, (nw, nh))
+    return np.ascontiguousarray(pygame.surfarray.array3d(small).transpose(1, 0, 2))
+
+
+def write_video(frames, out: str | os.PathLike, fps: int = 15) -> int:
+    """Write frames to ``out`` (.mp4 or .gif), atomically. Returns the frame count."""
+    import imageio.v2 as imageio
+
+    out = Path(out)
+    ext = out.suffix.lower()
+    if ext not in FORMATS:
+        raise ValueError(f"record: output {str(out)!r} must end in one of {FORMATS}")
+    if not (isinstance(fps, (int, float)) and fps > 0):
+        raise ValueError(f"record: fps={fps!r} must be a positive number")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=ext, dir=out.parent)
+    os.close(fd)
+    n = 0
+    try:
+        if ext == ".mp4":
+            writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
+                                        quality=7, macro_block_size=16,
+                                        ffmpeg_log_level="error")
+        else:
+            # the pillow GIF writer takes the frame duration in milliseconds
+            writer = imageio.get_writer(tmp, format="GIF", mode="I", duration=1000.0 / fps,
+                                        loop=0)
+        with writer:
+            for frame in frames:
+                writer.append_data(frame)
+                n += 1
+        if n == 0:
+            raise ValueError("record: no frames to write")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return n
+
+
+def record(policy, out: str | os.PathLike, *, episodes: int = 1, seed: int = 0,
+           params: SimParams | None = None, fps: int = 15, max_steps: int | None = None,
+           scale: float = 1.0, progress: Callable[[int], None] | None = None) -> dict:
+    """Record ``episodes`` episodes of ``policy`` to ``out`` (.mp4 or .gif).
+
+    Returns ``{"path", "frames", "episodes": [per-episode dicts]}``.
+    """
+    ext = Path(out).suffix.lower()
+    if ext not in FORMATS:  # fail before compiling anything
+        raise ValueError(f"record: output {str(out)!r} must end in one of {FORMATS}")
+    summaries: list[dict] = []
+    frames = rollout_frames(policy, params, episodes=episodes, seed=seed, max_steps=max_steps,
+                            scale=scale, summaries=summaries)
+    if progress is not None:
+        frames = _counting(frames, progress)
+    n = write_video(frames, out, fps=fps)
+    return {"path": str(out), "frames": n, "episodes": summaries}
+
+
+def _counting(frames, progress):
+    for i, f in enumerate(frames):
+        progress(i + 1)
+        yield f
