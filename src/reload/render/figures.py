@@ -28,6 +28,7 @@ pyplot, so nothing depends on a display or global state.
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
 from collections.abc import Sequence
@@ -527,10 +528,28 @@ def confidence_example(params: SimParams | None = None, seed: int = 0,
     confidence per class (``prob_sum / obs_count``), true classes and counts."""
     import jax
 
+    p = params or SimParams()
+    run, name = _episode_runner(p, policy)
+    for e in range(50):
+        st = jax.device_get(run(jax.random.fold_in(jax.random.PRNGKey(seed), e)))
+        if int(st.num_targets) >= min(min_targets, p.max_targets):
+            break
+    m = int(st.num_targets)
+    count = np.asarray(st.obs_count)[:m]
+    prob = np.asarray(st.prob_sum)[:m]
+    mean = np.where(count[:, None] > 0, prob / np.maximum(count, 1)[:, None], np.nan)
+    return {"mean_confidence": mean, "true_class": np.asarray(st.target_class)[:m],
+            "obs_count": count, "episode": e, "policy": name}
+
+
+@functools.lru_cache(maxsize=4)
+def _episode_runner(p: SimParams, policy: str):
+    """A jitted ``key -> final state`` of one episode (cached per params and name)."""
+    import jax
+
     from reload.policies import get_policy
     from reload.sim import core
 
-    p = params or SimParams()
     pol = get_policy(policy)
 
     def episode(key):
@@ -551,17 +570,7 @@ def confidence_example(params: SimParams | None = None, seed: int = 0,
             p.max_budget))
         return final
 
-    run = jax.jit(episode)
-    for e in range(50):
-        st = jax.device_get(run(jax.random.fold_in(jax.random.PRNGKey(seed), e)))
-        if int(st.num_targets) >= min(min_targets, p.max_targets):
-            break
-    m = int(st.num_targets)
-    count = np.asarray(st.obs_count)[:m]
-    prob = np.asarray(st.prob_sum)[:m]
-    mean = np.where(count[:, None] > 0, prob / np.maximum(count, 1)[:, None], np.nan)
-    return {"mean_confidence": mean, "true_class": np.asarray(st.target_class)[:m],
-            "obs_count": count, "episode": e, "policy": pol.name}
+    return jax.jit(episode), pol.name
 
 
 def fig_confidence_histogram(mean_confidence: np.ndarray, true_class: Sequence[int], out, *,

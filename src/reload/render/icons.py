@@ -186,8 +186,9 @@ def draw_icon(surface: pygame.Surface, class_id: int, class_name: str, center: t
 
 def draw_target(surface: pygame.Surface, *, center: tuple[float, float], radius: float,
                 facing_deg: float, class_id: int, class_name: str, index: int, in_view: bool,
-                font: pygame.font.Font) -> None:
-    """A whole target: disc, class icon, in-view ring, facing arrow, index badge.
+                font: pygame.font.Font, badge: bool = True) -> None:
+    """A whole target: disc, class icon, in-view ring, facing arrow, index badge
+    (``badge=False`` leaves the badge for :func:`draw_badge`, to draw it on top).
 
     ``facing_deg`` is the world heading (counter-clockwise from +x, y up); the
     screen's y axis points down, so the arrow's screen direction is (cos, -sin).
@@ -212,7 +213,14 @@ def draw_target(surface: pygame.Surface, *, center: tuple[float, float], radius:
     head_base = (cx + ux * 1.2 * r, cy + uy * 1.2 * r)
     pygame.draw.polygon(surface, INK, [tip, (head_base[0] + px * w, head_base[1] + py * w),
                                        (head_base[0] - px * w, head_base[1] - py * w)])
-    # index badge at the upper left
+    if badge:
+        draw_badge(surface, center=(cx, cy), radius=r, index=index, font=font)
+
+
+def draw_badge(surface: pygame.Surface, *, center: tuple[float, float], radius: float,
+               index: int, font: pygame.font.Font) -> None:
+    """The target's index in a dark disc at its upper left."""
+    cx, cy, r = float(center[0]), float(center[1]), max(4.0, float(radius))
     bx, by = round(cx - 0.8 * r), round(cy - 0.8 * r)
     br = max(7, round(0.32 * r))
     pygame.draw.circle(surface, INK, (bx, by), br)

@@ -10,8 +10,9 @@ panel of per-target confidence histograms (the thesis's fig. 4.3)::
 
 World layer, bottom to top: background and grid, walls, the FOV cone (opaque,
 ``COLORS["fov"]``), the trail of past positions, the targets (per-class icons
-with index and facing arrow, a green ring while in view), the robot (a disc of
-``COLORS["robot"]`` with a heading nose). ``state`` may hold NumPy or JAX arrays.
+with index and facing arrow, a green ring while in view), the robot (a ring of
+``COLORS["robot"]`` with a solid hub at its centre and a heading wedge; index
+badges go on top). ``state`` may hold NumPy or JAX arrays.
 
 Headless use: set ``SDL_VIDEODRIVER=dummy`` (the ``rgb_array`` mode never opens
 a window, so it needs no display at all).
@@ -131,8 +132,10 @@ class SimRenderer:
             pygame.display.flip()
             self._clock.tick(self.fps)
             return None
-        # surfarray is (W, H, 3); frames are (H, W, 3)
-        return np.ascontiguousarray(pygame.surfarray.array3d(s).transpose(1, 0, 2))
+        # row-major RGB bytes are exactly an (H, W, 3) frame (surfarray would give
+        # (W, H, 3) and a transposing copy, ten times slower)
+        buf = pygame.image.tobytes(s, "RGB")
+        return np.frombuffer(buf, np.uint8).reshape(HEIGHT, WIDTH, 3).copy()
 
     def _draw_world(self, state, info: dict, trail) -> None:
         p, s, k = self.params, self.surface, self.scale
@@ -176,19 +179,29 @@ class SimRenderer:
             c = int(tcls[i])
             icons.draw_target(s, center=self.world_to_px(*tpos[i]), radius=p.target_radius * k,
                               facing_deg=float(thead[i]), class_id=c, class_name=names[c],
-                              index=i, in_view=bool(in_view[i]), font=self._badge)
+                              index=i, in_view=bool(in_view[i]), font=self._badge,
+                              badge=False)
 
+        # the robot: a thick ring with a solid hub and a heading wedge, so that a
+        # target it drives over stays visible through it
         rr = p.robot_radius * k
-        pygame.draw.circle(s, COLORS["robot"], (round(rx), round(ry)), round(rr))
-        pygame.draw.circle(s, (10, 20, 60), (round(rx), round(ry)), round(rr), 2)
+        c = (round(rx), round(ry))
+        pygame.draw.circle(s, COLORS["robot"], c, round(rr), max(3, round(0.24 * rr)))
+        pygame.draw.circle(s, COLORS["robot"], c, max(3, round(0.3 * rr)))
         h = math.radians(heading)
         ux, uy = math.cos(h), -math.sin(h)
         px, py = -uy, ux
-        tip = (rx + ux * 0.95 * rr, ry + uy * 0.95 * rr)
-        back = (rx + ux * 0.45 * rr, ry + uy * 0.45 * rr)
+        tip = (rx + ux * 1.15 * rr, ry + uy * 1.15 * rr)
+        back = (rx + ux * 0.2 * rr, ry + uy * 0.2 * rr)
         wid = 0.3 * rr
-        pygame.draw.polygon(s, COLORS["robot_nose"], [tip, (back[0] + px * wid, back[1] + py * wid),
-                                                      (back[0] - px * wid, back[1] - py * wid)])
+        pygame.draw.polygon(s, COLORS["robot"], [tip, (back[0] + px * wid, back[1] + py * wid),
+                                                 (back[0] - px * wid, back[1] - py * wid)])
+        pygame.draw.circle(s, COLORS["robot_nose"], (round(rx + ux * 0.62 * rr),
+                                                     round(ry + uy * 0.62 * rr)),
+                           max(2, round(0.09 * rr)))
+        for i in range(m):  # index badges on top of everything
+            icons.draw_badge(s, center=self.world_to_px(*tpos[i]), radius=p.target_radius * k,
+                             index=i, font=self._badge)
         s.set_clip(None)
         pygame.draw.rect(s, COLORS["border"], pygame.Rect(0, 0, WORLD_PX, WORLD_PX), 2)
 

@@ -16,8 +16,10 @@ written to a temporary name beside the target and renamed when complete.
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -28,6 +30,14 @@ from reload.sim import core
 from reload.sim.params import SimParams
 
 FORMATS = (".mp4", ".gif")
+
+
+@functools.lru_cache(maxsize=8)
+def _env_fns(params: SimParams):
+    """Jitted reset and step for ``params`` (cached: SimParams is hashable)."""
+    reset = jax.jit(lambda k: core.reset_stream(k, params))
+    step = jax.jit(lambda k, s, a: core.step_stream(k, s, a, params))
+    return reset, step
 
 
 def _episode_keys(seed: int, episode: int) -> tuple[jax.Array, jax.Array]:
@@ -54,8 +64,7 @@ def rollout_frames(policy, params: SimParams | None = None, *, episodes: int = 1
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"record: max_steps={max_steps!r} must be >= 1")
 
-    reset = jax.jit(lambda k: core.reset_stream(k, params))
-    step = jax.jit(lambda k, s, a: core.step_stream(k, s, a, params))
+    reset, step = _env_fns(params)
     if pol.jittable:
         act = jax.jit(lambda k, o, c, s: pol.act(k, o, c, s, params))
     renderer = SimRenderer(params, mode="rgb_array")
@@ -121,9 +130,13 @@ def write_video(frames, out: str | os.PathLike, fps: int = 15) -> int:
     n = 0
     try:
         if ext == ".mp4":
-            writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
-                                        quality=7, macro_block_size=16,
-                                        ffmpeg_log_level="error")
+            with warnings.catch_warnings():
+                # imageio-ffmpeg starts ffmpeg with fork+exec; JAX warns about any fork,
+                # but the child execs at once, so nothing of JAX runs in it
+                warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+                writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
+                                            quality=7, macro_block_size=16,
+                                            ffmpeg_log_level="error")
         else:
             # the pillow GIF writer takes the frame duration in milliseconds
             writer = imageio.get_writer(tmp, format="GIF", mode="I", duration=1000.0 / fps,
