@@ -210,6 +210,16 @@ def test_recorded_mp4_and_gif_have_the_expected_frame_counts(tmp_path):
     assert gif["frames"] == len(frames) == sum(min(b, 5) + 1 for b in budgets)
 
 
+def test_record_takes_a_numpy_policy_function(tmp_path):
+    def spin(obs):
+        return np.tile([0.0, 1.0], (len(obs), 1))
+
+    p = P.replace(max_budget=6)
+    res = record(spin, tmp_path / "s.gif", episodes=1, seed=0, params=p, scale=0.25)
+    assert res["frames"] == res["episodes"][0]["budget"] + 1
+    assert len(imageio.mimread(tmp_path / "s.gif")) == res["frames"]
+
+
 def test_record_rejects_unknown_formats(tmp_path):
     with pytest.raises(ValueError, match=".mp4"):
         record("random", tmp_path / "x.avi")

@@ -71,7 +71,14 @@ _RC = {"font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "legend.font
 
 
 def _label(name: str) -> str:
-    return _DISPLAY.get(str(name).lower(), str(name))
+    """Display name: "sac" -> "SAC", "sac-absolute" -> "SAC-absolute", ..."""
+    name = str(name)
+    head, sep, rest = name.partition("-")
+    if name.lower() in _DISPLAY:
+        return _DISPLAY[name.lower()]
+    if sep and head.lower() in _DISPLAY:
+        return _DISPLAY[head.lower()] + sep + rest
+    return name
 
 
 def _colors(names: Sequence[str]) -> dict[str, str]:
@@ -326,12 +333,14 @@ def fig_return_by_targets(episodes: pd.DataFrame, out) -> Path:
     pols = _ordered(df["policy"].unique())
     cols = _colors(pols)
     ms = sorted(int(m) for m in df["num_targets"].unique())
-    fig = _new_figure()
+    fig = _new_figure(_grouped_width(df))
     ax = fig.add_subplot()
     w = 0.8 / len(pols)
+    top = 0.0
     for j, p in enumerate(pols):
         g = df[df["policy"] == p].groupby("num_targets")["return"]
         mean, sd = g.mean().reindex(ms), g.std().reindex(ms).fillna(0)
+        top = max(top, float(np.nanmax((mean + sd).to_numpy())))
         xs = np.arange(len(ms)) + (j - (len(pols) - 1) / 2) * w
         ax.bar(xs, mean, width=w * 0.95, yerr=sd, capsize=3, color=cols[p], edgecolor="k",
                lw=0.5, label=_label(p), error_kw={"lw": 1.0})
@@ -339,10 +348,16 @@ def fig_return_by_targets(episodes: pd.DataFrame, out) -> Path:
     ax.set_xlabel("number of targets M")
     ax.set_ylabel("episode return")
     ax.set_title("Return by number of targets (error bars: 1 s.d.)")
-    ax.set_ylim(bottom=0)
+    ax.set_ylim(0, 1.2 * top if top > 0 else 1.0)  # room for the legend
     ax.grid(axis="y", alpha=0.3)
-    ax.legend()
+    ax.legend(ncol=min(4, len(pols)))
     return _save(fig, out)
+
+
+def _grouped_width(df: pd.DataFrame) -> float:
+    """Figure width (inches) for one bar or box per (policy, number of targets)."""
+    n = df["policy"].nunique() * df["num_targets"].nunique()
+    return float(np.clip(2.5 + 0.3 * n, 7.5, 16.0))
 
 
 def _per_target_values(df: pd.DataFrame, kind: str) -> pd.DataFrame:
@@ -397,7 +412,7 @@ def _quartile_boxes(ax, long: pd.DataFrame, pols: list[str]) -> None:
     ax.set_xlabel("number of targets M")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=len(pols) + 2,
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=min(5, len(pols) + 2),
               frameon=False)
 
 
@@ -406,7 +421,7 @@ def fig_looking_fraction(episodes: pd.DataFrame, out) -> Path:
     quartile boxes by number of targets, one box per policy."""
     df = _prepare_episodes(episodes, "fig 5.6")
     long = _per_target_values(df, "fraction")
-    fig = _new_figure()
+    fig = _new_figure(_grouped_width(df))
     ax = fig.add_subplot()
     _quartile_boxes(ax, long, _ordered(df["policy"].unique()))
     ax.set_ylabel("fraction of the episode with the target in view")
@@ -422,7 +437,7 @@ def fig_observation_share(episodes: pd.DataFrame, out) -> Path:
     long = _per_target_values(df, "share")
     if long.empty:
         raise ValueError("fig 5.7: no episode observed any target")
-    fig = _new_figure()
+    fig = _new_figure(_grouped_width(df))
     ax = fig.add_subplot()
     _quartile_boxes(ax, long, _ordered(df["policy"].unique()))
     ax.set_ylabel("share of the episode's observations")
@@ -617,14 +632,20 @@ def _rel(p: Path, root: Path) -> str:
 
 
 def load_results(results_dir) -> tuple[pd.DataFrame | None, pd.DataFrame | None, list[dict]]:
-    """Every ``episodes.csv``, ``curves.csv`` and ``paths.npz`` below ``results_dir``:
-    (episodes or None, curves or None, list of path sets). A policy that appears in
-    several directories is labelled ``policy (dir)``."""
+    """Every ``episodes.csv``, ``curves.csv`` and ``paths.npz`` below ``results_dir``
+    (outside hidden directories): (episodes or None, curves or None, list of path
+    sets). A policy that appears in several directories is labelled ``policy (dir)``."""
     root = Path(results_dir)
     if not root.is_dir():
         raise FileNotFoundError(f"plot: results directory {str(root)!r} does not exist")
+
+    def find(name):
+        # hidden directories (".stage.tmp", ".git") hold unfinished or foreign files
+        return [f for f in sorted(root.rglob(name))
+                if not any(part.startswith(".") for part in f.relative_to(root).parts)]
+
     eps = []
-    for f in sorted(root.rglob("episodes.csv")):
+    for f in find("episodes.csv"):
         d = pd.read_csv(f)
         _require(d, ["policy", "num_targets", "budget", "return", "max_available"], str(f))
         d["source"] = _rel(f, root)
@@ -637,14 +658,14 @@ def load_results(results_dir) -> tuple[pd.DataFrame | None, pd.DataFrame | None,
             sel = episodes["policy"] == pol
             episodes.loc[sel, "policy"] = pol + " (" + episodes.loc[sel, "source"] + ")"
     cur = []
-    for f in sorted(root.rglob("curves.csv")):
+    for f in find("curves.csv"):
         d = pd.read_csv(f)
         _require(d, ["algo", "seed", "step", "eval_return"], str(f))
         d["run"] = _rel(f, root)
         cur.append(d)
     curves = pd.concat(cur, ignore_index=True) if cur else None
     path_sets = []
-    for f in sorted(root.rglob("paths.npz")):
+    for f in find("paths.npz"):
         with np.load(f) as z:
             item = {k: z[k] for k in z.files}
         src = _rel(f, root)
@@ -664,12 +685,15 @@ def load_results(results_dir) -> tuple[pd.DataFrame | None, pd.DataFrame | None,
 
 
 def _pick_path_set(path_sets: list[dict]) -> list[dict]:
-    """Path sets in order of preference: learned policies (as in the thesis), then
-    planner/oracle, then hand-crafted, then random."""
+    """Path sets in order of preference: the thesis's policy (SAC / pretrained), other
+    SAC variants, other learned policies, then planner, oracle, hand-crafted, random."""
     def rank(item):
         base = str(item["policy"]).lower().split(" ")[0]
-        order = {"random": 4, "handcrafted": 3, "oracle": 2, "planner": 1}
-        return order.get(base, 0)
+        order = {"sac": 0, "pretrained": 0, "reload": 0, "planner": 3, "oracle": 4,
+                 "handcrafted": 5, "random": 6}
+        if base in order:
+            return order[base]
+        return 1 if base.startswith("sac") and "abs" not in base else 2
 
     return sorted(path_sets, key=rank)
 
@@ -689,7 +713,7 @@ def plot_all(results_dir, out_dir=None, *, params: SimParams | None = None,
     def attempt(name, fn):
         try:
             res[name] = fn(out / FIGURES[name])
-        except ValueError as e:
+        except (ValueError, KeyError) as e:  # inputs that do not allow this figure
             res[name] = f"skipped: {e}"
 
     ex = confidence_example(p, seed=confidence_seed)

@@ -131,7 +131,7 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
     script = parse_script(scripted_keys) if scripted_keys is not None else None
     env = SimpleSimEnv(params=params)
     renderer = SimRenderer(params, mode="human", fps=fps)
-    renderer.title = "you drive: arrows move, space stays, P pause, R new, Esc quit"
+    renderer.title = "you drive: arrows, space stay, P pause, R new, Esc quit"
     if script is None:
         pygame.key.set_repeat(250, 1000 // max(1, int(fps)))
     log = PlayLog(poses=[], actions=[], summaries=[])
