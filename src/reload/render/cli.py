@@ -15,16 +15,17 @@ def _params(env: list[str] | None):
     opts = {}
     for item in env or []:
         if "=" not in item:
-            raise typer.BadParameter(f"--env {item!r}: expected KEY=VALUE", param_hint="--env")
+            raise typer.BadParameter(f"--env-option {item!r}: expected KEY=VALUE",
+                                     param_hint="--env-option")
         k, v = item.split("=", 1)
         try:
             opts[k.strip()] = coerce_option(k.strip(), v.strip())
         except ParamError as e:
-            raise typer.BadParameter(str(e), param_hint="--env") from None
+            raise typer.BadParameter(str(e), param_hint="--env-option") from None
     try:
         return SimParams().replace(**opts)
     except ParamError as e:
-        raise typer.BadParameter(str(e), param_hint="--env") from None
+        raise typer.BadParameter(str(e), param_hint="--env-option") from None
 
 
 def register(app: typer.Typer) -> None:
@@ -32,7 +33,7 @@ def register(app: typer.Typer) -> None:
     def play_cmd(
         seed: int = typer.Option(0, "--seed", "-s", help="Seed of the first episode (then +1)."),
         fps: int = typer.Option(15, "--fps", help="Frames per second of the window."),
-        env: list[str] = typer.Option(None, "--env", "-e", help=_ENV_HELP),
+        env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
         keys: str = typer.Option(None, "--keys", help="A scripted key sequence instead of the "
                                  "keyboard, comma separated, e.g. 'up,up,left+up,space,esc' "
                                  "(for demos and headless checks)."),
@@ -65,7 +66,7 @@ def register(app: typer.Typer) -> None:
                                       help="Cut each episode after this many steps."),
         scale: float = typer.Option(None, "--scale", min=0.1, max=2.0,
                                     help="Frame scale (default 1 for mp4, 0.5 for gif)."),
-        env: list[str] = typer.Option(None, "--env", "-e", help=_ENV_HELP),
+        env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
     ) -> None:
         """Record videos of any policy with the scoreboard."""
         from reload.render.video import FORMATS, record

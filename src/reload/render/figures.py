@@ -680,8 +680,22 @@ def load_results(results_dir) -> tuple[pd.DataFrame | None, pd.DataFrame | None,
                     table = rows.set_index("episode")
         item["policy"] = pol
         item["rows"] = table  # the directory's episodes.csv rows, by episode index
+        item["params"] = _summary_params(f.parent / "summary.json")
         path_sets.append(item)
     return episodes, curves, path_sets
+
+
+def _summary_params(path: Path) -> SimParams | None:
+    """The env params recorded in an evaluation's summary.json, if readable."""
+    import json
+
+    try:
+        d = dict(json.loads(path.read_text())["params"])
+        if d.get("class_names") is not None:
+            d["class_names"] = tuple(d["class_names"])
+        return SimParams(**d)
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
 
 
 def _pick_path_set(path_sets: list[dict]) -> list[dict]:
@@ -766,6 +780,7 @@ def plot_all(results_dir, out_dir=None, *, params: SimParams | None = None,
             fe = fe if len(fe) == m else None
         attempt(key, lambda o, item=item, i=i, r=r, oc=oc, fe=fe: fig_episode_path(
             item["paths"][i], item["targets"][i], int(item["num_targets"][i]),
-            int(item["budget"][i]), o, params=p, policy=str(item["policy"]), episode_return=r,
+            int(item["budget"][i]), o, params=item["params"] or p, policy=str(item["policy"]),
+            episode_return=r,
             obs_count=oc, final_entropy=fe))
     return {k: res[k] for k in FIGURES if k in res}
