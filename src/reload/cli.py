@@ -29,6 +29,7 @@ def _root(
 _COMMAND_MODULES = [
     "reload.evaluate.cli",
     "reload.reproduce",
+    "reload.render.cli",
 ]
 
 
