@@ -56,9 +56,9 @@ TRAIN_RUNS = {  # stage suffix -> (algo, observation)
 # machine with 3 seeds each; quick: the same code path in a few minutes.
 FULL = {"timesteps": {"sac": 300_000, "ppo": 4_000_000, "dqn": 1_000_000,
                       "sac-absolute": 300_000},
-        "episodes": 1000, "eval_seed": 0, "record_paths": 8}
+        "episodes": 1000, "eval_seed": 0, "record_paths": 16}
 QUICK = {"timesteps": {"sac": 3_000, "ppo": 30_000, "dqn": 10_000, "sac-absolute": 3_000},
-         "episodes": 100, "eval_seed": 0, "record_paths": 4}
+         "episodes": 100, "eval_seed": 0, "record_paths": 16}
 BASELINES = ["random", "handcrafted", "planner", "oracle"]
 
 REPORT_SECTIONS = [
@@ -240,7 +240,7 @@ def _figures_stage(deps: list[str]) -> Stage:
             if p is not None and p.is_file() and p.resolve().is_relative_to(tmp.resolve()):
                 out[k] = str(p.resolve().relative_to(tmp.resolve()))
             else:
-                out[k] = f"skipped: {v}"
+                out[k] = v if str(v).startswith("skipped") else f"skipped: {v}"
         return out
 
     return Stage("figures", {"figures": "all"}, deps, run)
