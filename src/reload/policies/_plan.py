@@ -141,13 +141,15 @@ class PlanCarry(NamedTuple):
     prev_entropy: jax.Array  # (T,) Hbar at the previous step
     best_dist: jax.Array  # () closest approach to the current goal so far
     stall: jax.Array  # () int32 steps without getting closer to the goal
+    dwelt: jax.Array  # () bool: the last action was chosen for what it observed
 
 
 def init_carry(params: SimParams) -> PlanCarry:
     t = params.max_targets
     return PlanCarry(jnp.array(False), jnp.array(-1, jnp.int32), jnp.zeros((t,), bool),
                      jnp.zeros((t,), jnp.int32), jnp.ones((t,), jnp.float32),
-                     jnp.array(jnp.inf, jnp.float32), jnp.zeros((), jnp.int32))
+                     jnp.array(jnp.inf, jnp.float32), jnp.zeros((), jnp.int32),
+                     jnp.array(False))
 
 
 def _motion(params: SimParams) -> tuple[float, float]:
@@ -282,8 +284,9 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     same = goal == carry.goal
     progress = (dist[g] < carry.best_dist - 0.5) | (dist[g] <= dclose)
     best_dist = jnp.where(same & ~progress, carry.best_dist, dist[g])
-    stall = jnp.where(same & ~progress & has_goal, carry.stall + 1, 0)
-    stalled = stall >= cfg.stall_steps
+    stall = jnp.where(same & ~progress & explore,
+                      carry.stall + jnp.where(carry.dwelt, 0, 1), 0)
+    stalled = (stall >= cfg.stall_steps) & explore
 
     # --- candidate actions ---------------------------------------------------
     if params.action == "discrete":
@@ -395,7 +398,8 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     best = jnp.argmax(score)
     if DEBUG:
         jax.debug.print("{}", jnp.stack([tau, s, v_obs, v_go, score, jg], 1)[jnp.argsort(-score)[:12]])
-    new = PlanCarry(jnp.array(True), goal, visited, count, hbar, best_dist, stall)
+    dwelt = v_obs[best] > 0.0
+    new = PlanCarry(jnp.array(True), goal, visited, count, hbar, best_dist, stall, dwelt)
     return tau[best], s[best], best.astype(jnp.int32), new
 
 
