@@ -39,6 +39,7 @@ class PlanConfig(NamedTuple):
     max_offset: float = 60.0  # degrees: the largest approach bearing before turning
     visit_dwell: float = 1.0  # steps spent at each target, in the visiting-order estimate
     endgame_weight: float = 0.5  # value of one step nearer a target worth revisiting
+    front_weight: float = 0.0  # oracle: weight of the landing's viewing angle
     stall_steps: int = 4  # steps without progress before views stop counting
     turn_grid: int = 41  # turn candidates in [-A, A]
     drive_grid: int = 9  # drive candidates in [0, L]
@@ -222,12 +223,14 @@ def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, cfg: PlanConfig
 
 
 def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfig(),
-           facing=None):
+           facing=None, pose=None):
     """One decision. Returns ``(turn_deg, drive_units, discrete_index, new_carry)``.
 
     ``facing`` (T,) is each target's facing direction relative to the robot's
     heading (degrees, counter-clockwise), known only to the oracle; ``None``
-    means unknown (the viewing angle is then averaged out).
+    means unknown (the viewing angle is then averaged out). ``pose`` (the
+    robot's world position (2,) and heading), also the oracle's only, lets the
+    look-ahead clamp moves at the world's edge as the simulator does.
     """
     tab = entropy_tables(params)
     o = view(obs, params)
@@ -307,6 +310,13 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     fx, fy = -jnp.sin(rad), jnp.cos(rad)  # new forward, in the current body frame
     rx, ry = jnp.cos(rad), jnp.sin(rad)  # new right
     px, py = s * fx, s * fy  # new position
+    if pose is not None:
+        pos, head = pose
+        hr = jnp.deg2rad(head)
+        wx = jnp.clip(pos[0] + s * jnp.cos(hr + rad), params.lo, params.hi) - pos[0]
+        wy = jnp.clip(pos[1] + s * jnp.sin(hr + rad), params.lo, params.hi) - pos[1]
+        px = wx * jnp.sin(hr) - wy * jnp.cos(hr)
+        py = wx * jnp.cos(hr) + wy * jnp.sin(hr)
     qx = o.dx[None, :] - px[:, None]  # (C, T)
     qy = o.dy[None, :] - py[:, None]
     ndx = qx * rx[:, None] + qy * ry[:, None]
@@ -389,8 +399,8 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
         a_land = jnp.abs(wrap(psi(-qx[:, g], -qy[:, g]) - facing[g]))
         h_land = lookup_da(tab.h_da, jnp.zeros_like(a_land), a_land)
         h_land = jnp.where(landed | visited[g], h_close, h_land)
-        v_go = v_go - jnp.maximum(budget - jg, 0.0) * (h_land - h_close) * jnp.where(
-            explore, 1.0, 0.0)
+        v_go = v_go - cfg.front_weight * jnp.maximum(budget - jg, 0.0) * (
+            h_land - h_close) * jnp.where(explore, 1.0, 0.0)
     v_go = jnp.where(has_goal, v_go, 0.0)
     score = v_obs + v_go
     if params.action != "discrete":
@@ -403,9 +413,9 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     return tau[best], s[best], best.astype(jnp.int32), new
 
 
-def act(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig, facing):
+def act(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig, facing=None, pose=None):
     """:func:`decide`, then the action in the env's format (always in range)."""
-    tau, s, idx, new = decide(obs, carry, params, cfg, facing)
+    tau, s, idx, new = decide(obs, carry, params, cfg, facing, pose)
     if params.action == "discrete":
         return idx, new
     lin, ang = _motion(params)

@@ -19,4 +19,5 @@ class OraclePolicy(Policy):
 
     def act(self, key, obs, carry, state, params):
         facing = state.target_heading - state.robot_heading
-        return _plan.act(obs, carry, params, self.config, facing)
+        return _plan.act(obs, carry, params, self.config, facing,
+                         (state.robot_pos, state.robot_heading))
