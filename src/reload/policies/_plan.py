@@ -40,6 +40,7 @@ class PlanConfig(NamedTuple):
     visit_dwell: float = 1.0  # steps spent at each target, in the visiting-order estimate
     endgame_weight: float = 0.5  # value of one step nearer a target worth revisiting
     front_weight: float = 0.0  # oracle: weight of the landing's viewing angle
+    landing_weight: float = 0.0  # weight of what the landing on the goal would see
     stall_steps: int = 4  # steps without progress before views stop counting
     turn_grid: int = 41  # turn candidates in [-A, A]
     drive_grid: int = 9  # drive candidates in [0, L]
@@ -336,16 +337,22 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
         hn = lookup_da(tab.h_da, nd, alpha)
 
     # value of what the step would observe, in (target-mean-entropy x steps)
-    new_mean = (n * hbar + hn) / (n + 1.0)
-    v_known = budget * (hbar - new_mean)
     tk = t_arr[None, :]
     d = cfg.dwell_guess
-    without = (n * hbar + d * h_close) / (n + d)
-    with_ = (n * hbar + hn + d * h_close) / (n + 1.0 + d)
-    v_future = tk * (hbar - new_mean) - (budget - tk) * (with_ - without)
+
+    def look_value(h_new):
+        """Value of one more look at each target whose entropy would be h_new."""
+        new_mean = (n * hbar + h_new) / (n + 1.0)
+        v_known = budget * (hbar - new_mean)
+        without = (n * hbar + d * h_close) / (n + d)
+        with_ = (n * hbar + h_new + d * h_close) / (n + 1.0 + d)
+        v_future = tk * (hbar - new_mean) - (budget - tk) * (with_ - without)
+        return jnp.where(visited[None, :], v_known, v_future)
+
+    v_obs = look_value(hn)
+    v_obs = jnp.where(nd <= dclose, (budget * (hbar - (n * hbar + hn) / (n + 1.0))), v_obs)
     close = nd <= dclose
     is_goal = (jnp.arange(params.max_targets) == g)[None, :] & has_goal
-    v_obs = jnp.where(visited[None, :] | close, v_known, v_future)
     v_obs = jnp.where(is_goal & close & ~visited[None, :], 0.0, v_obs)
     v_obs = jnp.where(stalled, jnp.maximum(v_obs, 0.0), v_obs)
     v_each = v_obs
@@ -382,9 +389,12 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
         drive = far / (lin * jnp.cos(jnp.deg2rad(jnp.maximum(u_f, off))))
         # far: the turn happens while driving, but landing needs the goal within
         # one step's turn, which the remaining drive may not leave room for
-        land_turn = jnp.maximum(jnp.ceil((u_f - ang) / ang) - far / lin, 0.0)
+        land_turn = jnp.maximum((u_f - ang) / ang - far / lin, 0.0)
         steps = jnp.where(near, jnp.ceil(turn / ang),
                           jnp.maximum(turn - ang, 0.0) / ang + land_turn)
+        # at least one step per drive length (the estimate stays consistent near
+        # the goal), plus a small tie-break towards it
+        drive = jnp.maximum(drive, jnp.ceil(far / lin - 1e-3)) + 0.05 * far / lin
         return 1.0 + drive + steps, poll
 
     x_l = jnp.mod(nb - edge, 360.0)  # turn left by this much and k enters the FOV
@@ -392,6 +402,19 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     j_r, poll_r = side(jnp.mod(-nbg, 360.0), x_r, x_l)
     j_l, poll_l = side(jnp.mod(nbg, 360.0), x_l, x_r)
     cost = jnp.where(landable, rate, jnp.minimum(j_l * rate + poll_l, j_r * rate + poll_r))
+    if cfg.landing_weight:  # measured: no gain, off by default
+        # the landing itself: on top of the goal, heading along the last step, the
+        # robot sees what lies within the FOV beyond the goal
+        gx, gy = o.dx[g] - px, o.dy[g] - py  # goal from the new position, current frame
+        lk_x = o.dx[None, :] - o.dx[g]  # other targets from the goal
+        lk_y = o.dy[None, :] - o.dy[g]
+        rel = jnp.abs(wrap(psi(lk_x, lk_y) - psi(gx, gy)[:, None]))  # (C, T)
+        lk_d = jnp.sqrt(lk_x**2 + lk_y**2)
+        seen_at_land = (rel <= edge) & (lk_d > dclose) & mask[None, :] & ~is_goal
+        land_cost = jnp.maximum(-look_value(lookup_dist(tab.h_dist, lk_d)), 0.0)
+        land_cost = jnp.sum(jnp.where(seen_at_land, land_cost, 0.0), axis=1)
+        land_cost = jnp.where(stalled | landed | visited[g], 0.0, land_cost)
+        cost = cost + cfg.landing_weight * land_cost
     jg = jnp.where(landed, 0.0, jnp.where(landable, 1.0, jnp.minimum(j_l, j_r)))
     v_go = -jnp.where(landed, 0.0, cost)
     if facing is not None:

@@ -1,0 +1,203 @@
+"""The information-aware planner and the oracle (issue 7)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reload.evaluate.harness import evaluate
+from reload.policies import _plan, get_policy
+from reload.policies.oracle import OraclePolicy
+from reload.policies.planner import PlannerPolicy
+from reload.sim import core
+from reload.sim.params import SimParams
+
+P = SimParams()
+
+
+def test_registered_names():
+    assert isinstance(get_policy("planner"), PlannerPolicy)
+    oracle = get_policy("oracle")
+    assert isinstance(oracle, OraclePolicy) and oracle.uses_state
+    assert not get_policy("planner").uses_state
+
+
+def test_expected_entropy_model_matches_the_simulator():
+    """The planner's entropy table agrees with Monte Carlo draws of the detector."""
+    tab = _plan.entropy_tables(P)
+    key = jax.random.PRNGKey(3)
+    for d, alpha in [(0.0, 0.0), (0.0, 180.0), (100.0, 90.0), (400.0, 30.0)]:
+        # a target at distance d, seen at viewing angle alpha
+        st_ = core.make_state(P, robot_pos=[250.0 - d / 2, 250.0], robot_heading=0.0,
+                              target_pos=[[250.0 + d / 2, 250.0]],
+                              target_heading=[180.0 - alpha])
+        n = 4000
+        u = jax.random.uniform(jax.random.fold_in(key, int(d)), (n, core.num_step_draws(P)),
+                               minval=1e-7, maxval=1 - 1e-7)
+        probs = jax.vmap(lambda uu: core.detect(uu, st_, P)[0][0])(u)
+        h = np.asarray(core.entropy(probs, P.num_classes))
+        want = float(_plan.lookup_da(tab.h_da, jnp.array(d), jnp.array(alpha)))
+        assert abs(h.mean() - want) < 0.01, (d, alpha, h.mean(), want)
+
+
+def _order(first, arrive):
+    arr = np.asarray(arrive)
+    idx = [i for i in np.argsort(arr) if np.isfinite(arr[i])]
+    assert idx[0] == int(first)
+    return idx
+
+
+def test_visiting_order_is_the_exact_optimum_not_nearest_first():
+    """One target 60 units behind the robot, four in a row 80..140 units ahead.
+    Nearest-first goes back first; the documented order (the permutation that
+    maximises sum_k (R - t_k)(1 - h)) takes the row ahead first, then turns back."""
+    robot = np.array([200.0, 250.0])
+    targets = [[140.0, 250.0], [280.0, 250.0], [300.0, 250.0], [320.0, 250.0], [340.0, 250.0]]
+    s = core.make_state(P, robot_pos=robot, robot_heading=0.0, target_pos=targets, budget=300)
+    obs = core.observe(s, P)
+    from reload.policies.base import view
+
+    o = view(obs, P)
+    h = float(_plan.entropy_tables(P).h_dist[0])
+    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 300.0, h, P, _plan.PlanConfig())
+    assert _order(first, arrive) == [1, 2, 3, 4, 0]
+    # the policy itself heads for the same first target
+    pol = PlannerPolicy()
+    _, carry = jax.jit(lambda o, c, s_: pol.act(None, o, c, s_, P))(obs, pol.init(P), s)
+    assert int(carry.goal) == 1
+    # with a budget too short for the row and the way back, the target behind
+    # is left out of the plan
+    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 12.0, h, P, _plan.PlanConfig())
+    assert int(first) == 1
+
+
+def _rollout(policy, state, steps, params=P, seed=0):
+    act = jax.jit(lambda o, c, s: policy.act(None, o, c, s, params))
+    stp = jax.jit(lambda k, s, a: core.step(k, s, a, params))
+    obs, carry = core.observe(state, params), policy.init(params)
+    key = jax.random.PRNGKey(seed)
+    hist = []
+    for t in range(steps):
+        a, carry = act(obs, carry, state)
+        obs, state, r, done, info = stp(jax.random.fold_in(key, t), state, a)
+        g = core.geometry(state, params)
+        hist.append((np.asarray(a), np.asarray(info["in_view"]), np.asarray(g.distance),
+                     int(getattr(carry, "goal", -1))))
+    return hist, state
+
+
+def test_far_targets_stay_out_of_view_until_close():
+    """Target 0 lies dead ahead, 300 units away; target 1 beyond it, 12 degrees
+    off the same line: both are in the FOV at the start, and driving straight
+    at target 0 (the hand-crafted policy) would see both from afar on every
+    step. The planner approaches target 0 with both out of the FOV: nothing is
+    seen before it arrives on top of target 0."""
+    s = core.make_state(P, robot_pos=[100.0, 250.0], robot_heading=0.0,
+                        target_pos=[[400.0, 250.0], [470.0, 330.0]], budget=300)
+    g = core.geometry(s, P)
+    assert bool(g.in_fov[0]) and bool(g.in_fov[1])
+    hist, final = _rollout(PlannerPolicy(), s, 40)
+    first_seen = [next((t for t, h in enumerate(hist) if h[1][k]), None) for k in range(2)]
+    assert first_seen[0] is not None, "target 0 never observed"
+    t0 = first_seen[0]
+    assert hist[t0][2][0] < 1.0, "the first look at target 0 is not from close range"
+    # no look at target 1 before the robot is on target 0
+    assert first_seen[1] is None or first_seen[1] >= t0
+    # and the trip took about the straight-line time (300 units at 20 a step)
+    assert t0 <= 20
+    assert float(core.mean_entropy(final)[0]) < 0.4
+    # the hand-crafted policy, on the same state, looks at target 0 from afar
+    from reload.policies.handcrafted import HandcraftedPolicy
+
+    hist_h, _ = _rollout(HandcraftedPolicy(), s, 5)
+    assert hist_h[0][1][0] and hist_h[0][2][0] > 250.0
+
+
+def _collect_actions(policy, params, n_eps=8, seed=5):
+    """Actions of a batched rollout over whole episodes (every step)."""
+
+    def one(key):
+        k0, k1 = jax.random.split(key)
+        k, obs, s = core.reset_stream(k0, params)
+
+        def body(c, t):
+            k, obs, s, carry = c
+            a, carry2 = policy.act(jax.random.fold_in(k1, t), obs, carry, s, params)
+            k, obs2, s2, _, _, _ = core.step_stream(k, s, a, params)
+            return (k, obs2, s2, carry2), a
+
+        _, acts = jax.lax.scan(body, (k, obs, s, policy.init(params)),
+                               jnp.arange(params.max_budget))
+        return acts
+
+    keys = jax.random.split(jax.random.PRNGKey(seed), n_eps)
+    return np.asarray(jax.jit(jax.vmap(one))(keys))
+
+
+@pytest.mark.parametrize("name", ["planner", "oracle"])
+def test_actions_inside_the_action_space_over_rollouts(name):
+    pol = get_policy(name)
+    small = P.replace(max_budget=100)
+    acts = _collect_actions(pol, small)
+    assert acts.shape[-1] == 2 and np.all(np.isfinite(acts))
+    assert np.all(acts >= -1.0) and np.all(acts <= 1.0)
+    disc = small.replace(action="discrete")
+    da = _collect_actions(pol, disc)
+    assert np.issubdtype(da.dtype, np.integer) and da.ndim == 2
+    assert np.all((da >= 0) & (da <= 4))
+
+
+_obs_strategy = st.tuples(
+    st.integers(1, 400),  # budget
+    st.integers(1, 5),  # M
+    st.lists(st.floats(-700, 700, allow_nan=False), min_size=10, max_size=10),
+    st.lists(st.floats(0, 1, allow_nan=False), min_size=5, max_size=5),
+    st.integers(-1, 4),  # goal
+    st.floats(0, 360, allow_nan=False),  # robot heading
+)
+
+
+@pytest.fixture(scope="module")
+def jitted_acts():
+    out = {}
+    for name in ("planner", "oracle"):
+        pol = get_policy(name)
+        out[name] = jax.jit(lambda o, c, s, pol=pol: pol.act(None, o, c, s, P))
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(_obs_strategy)
+def test_actions_inside_the_action_space_at_arbitrary_observations(jitted_acts, case):
+    budget, m, offs, ent, goal, heading = case
+    mask = np.arange(5) < m
+    dx = np.where(mask, offs[:5], 0.0)
+    dy = np.where(mask, offs[5:], 0.0)
+    h = np.where(mask, ent, 0.0)
+    obs = jnp.asarray(np.concatenate([[budget, m], dx, dy, h]), jnp.float32)
+    s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=heading,
+                        target_pos=np.stack([dx, dy], 1)[:m] + 250.0, budget=budget)
+    carry = _plan.init_carry(P)._replace(started=jnp.array(True),
+                                         goal=jnp.array(min(goal, m - 1), jnp.int32))
+    for name, act in jitted_acts.items():
+        a, _ = act(obs, carry, s)
+        a = np.asarray(a)
+        assert a.shape == (2,) and np.all(np.isfinite(a)), name
+        assert np.all(np.abs(a) <= 1.0), name
+
+
+def test_oracle_bounds_the_planner_on_paired_episodes():
+    """Same worlds, same detector noise stream: the oracle's mean return is at
+    least the planner's (200 episodes, seed 7)."""
+    small = P.replace(max_budget=200)
+    plan = evaluate("planner", 200, seed=7, params=small)
+    orac = evaluate("oracle", 200, seed=7, params=small)
+    assert np.array_equal(plan.num_targets, orac.num_targets)
+    assert orac.episode_return.mean() >= plan.episode_return.mean()
+    # and the planner beats the hand-crafted baseline on the same episodes
+    hand = evaluate("handcrafted", 200, seed=7, params=small)
+    assert plan.episode_return.mean() > hand.episode_return.mean()
