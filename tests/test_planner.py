@@ -38,7 +38,7 @@ def test_expected_entropy_model_matches_the_simulator():
         n = 4000
         u = jax.random.uniform(jax.random.fold_in(key, int(d)), (n, core.num_step_draws(P)),
                                minval=1e-7, maxval=1 - 1e-7)
-        probs = jax.vmap(lambda uu: core.detect(uu, st_, P)[0][0])(u)
+        probs = jax.vmap(lambda uu, s_=st_: core.detect(uu, s_, P)[0][0])(u)
         h = np.asarray(core.entropy(probs, P.num_classes))
         want = float(_plan.lookup_da(tab.h_da, jnp.array(d), jnp.array(alpha)))
         assert abs(h.mean() - want) < 0.01, (d, alpha, h.mean(), want)

@@ -28,7 +28,6 @@ from reload.sim.params import SimParams
 D_STEP = 2.0  # distance resolution of the entropy table (world units)
 A_STEP = 5.0  # viewing-angle resolution (degrees)
 FOV_MARGIN = 0.5  # degrees added to FOV/2 when predicting what will be in view
-DEBUG = False
 
 
 class PlanConfig(NamedTuple):
@@ -429,8 +428,6 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     if params.action != "discrete":
         score = score.at[-1].add(jnp.where(can_land, 1e-3, -jnp.inf))  # prefer exact landing
     best = jnp.argmax(score)
-    if DEBUG:
-        jax.debug.print("{}", jnp.stack([tau, s, v_obs, v_go, score, jg], 1)[jnp.argsort(-score)[:12]])
     dwelt = v_obs[best] > 0.0
     new = PlanCarry(jnp.array(True), goal, visited, count, hbar, best_dist, stall, dwelt)
     return tau[best], s[best], best.astype(jnp.int32), new
