@@ -28,6 +28,7 @@ from reload.sim.params import SimParams
 D_STEP = 2.0  # distance resolution of the entropy table (world units)
 A_STEP = 5.0  # viewing-angle resolution (degrees)
 FOV_MARGIN = 0.5  # degrees added to FOV/2 when predicting what will be in view
+FACING_BINS = 24  # hypotheses of a target's facing direction (15 degrees apart)
 
 
 class PlanConfig(NamedTuple):
@@ -41,6 +42,8 @@ class PlanConfig(NamedTuple):
     front_weight: float = 0.0  # oracle: weight of the landing's viewing angle
     landing_weight: float = 0.0  # weight of what the landing on the goal would see
     stall_steps: int = 4  # steps without progress before views stop counting
+    learn_facing: bool = True  # planner: infer the facing of a target it dwells on
+    entropy_noise: float = 0.12  # std of one observation's entropy about its mean
     turn_grid: int = 41  # turn candidates in [-A, A]
     drive_grid: int = 9  # drive candidates in [0, L]
 
@@ -143,6 +146,8 @@ class PlanCarry(NamedTuple):
     best_dist: jax.Array  # () closest approach to the current goal so far
     stall: jax.Array  # () int32 steps without getting closer to the goal
     dwelt: jax.Array  # () bool: the last action was chosen for what it observed
+    heading: jax.Array  # () the robot's heading relative to its first one (sum of turns)
+    facing_ll: jax.Array  # (T, K) log-likelihood of each facing hypothesis, per target
 
 
 def init_carry(params: SimParams) -> PlanCarry:
@@ -150,7 +155,8 @@ def init_carry(params: SimParams) -> PlanCarry:
     return PlanCarry(jnp.array(False), jnp.array(-1, jnp.int32), jnp.zeros((t,), bool),
                      jnp.zeros((t,), jnp.int32), jnp.ones((t,), jnp.float32),
                      jnp.array(jnp.inf, jnp.float32), jnp.zeros((), jnp.int32),
-                     jnp.array(False))
+                     jnp.array(False), jnp.zeros((), jnp.float32),
+                     jnp.zeros((t, FACING_BINS), jnp.float32))
 
 
 def _motion(params: SimParams) -> tuple[float, float]:
@@ -257,6 +263,20 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     visited = carry.visited | (seen & (dist <= dclose))
     n = count.astype(jnp.float32)
 
+    # --- the facing directions, from the entropies seen (planner only) -------
+    # the entropy of the last observation of m is (n+1) Hbar_new - n Hbar_old;
+    # its expected value depends on the viewing angle, hence on m's facing
+    hyp = jnp.arange(FACING_BINS, dtype=jnp.float32) * (360.0 / FACING_BINS)
+    facing_ll = carry.facing_ll
+    learn = facing is None and cfg.learn_facing and params.action != "discrete"
+    if learn:
+        n_old = carry.count.astype(jnp.float32)
+        h_last = (n_old + 1.0) * hbar - n_old * carry.prev_entropy
+        from_t = carry.heading + jnp.where(dist < eps, 180.0, psi(-o.dx, -o.dy))  # (T,)
+        a_h = jnp.abs(wrap(from_t[:, None] - hyp[None, :]))  # (T, K)
+        pred = lookup_da(tab.h_da, jnp.broadcast_to(dist[:, None], a_h.shape), a_h)
+        ll = -0.5 * ((h_last[:, None] - pred) / cfg.entropy_noise) ** 2
+        facing_ll = facing_ll + jnp.where(seen[:, None], ll, 0.0)
     h_close = float(tab.h_dist[0]) if facing is None else float(tab.h_da[0, 0])
     h_plan = float(tab.h_dist[0])
 
@@ -334,6 +354,17 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
         from_t = jnp.where(under, tau[:, None] + 180.0, psi(-qx, -qy))
         alpha = jnp.abs(wrap(from_t - facing[None, :]))
         hn = lookup_da(tab.h_da, nd, alpha)
+
+    if learn:
+        # on top of a target, the heading sets the viewing angle: use the
+        # posterior over its facing to predict the look at each candidate turn
+        m_on = jnp.argmin(jnp.where(mask, dist, jnp.inf))
+        on = dist[m_on] < eps
+        w = jax.nn.softmax(facing_ll[m_on])
+        a_c = jnp.abs(wrap(carry.heading + tau[:, None] + 180.0 - hyp[None, :]))  # (C, K)
+        h_c = lookup_da(tab.h_da, jnp.zeros_like(a_c), a_c) @ w  # (C,)
+        col = (jnp.arange(params.max_targets) == m_on)[None, :] & on & under
+        hn = jnp.where(col, h_c[:, None], hn)
 
     # value of what the step would observe, in (target-mean-entropy x steps)
     tk = t_arr[None, :]
@@ -429,7 +460,9 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
         score = score.at[-1].add(jnp.where(can_land, 1e-3, -jnp.inf))  # prefer exact landing
     best = jnp.argmax(score)
     dwelt = v_obs[best] > 0.0
-    new = PlanCarry(jnp.array(True), goal, visited, count, hbar, best_dist, stall, dwelt)
+    heading = jnp.mod(carry.heading + tau[best], 360.0)
+    new = PlanCarry(jnp.array(True), goal, visited, count, hbar, best_dist, stall, dwelt,
+                    heading, facing_ll)
     return tau[best], s[best], best.astype(jnp.int32), new
 
 
