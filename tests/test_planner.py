@@ -117,6 +117,23 @@ def test_far_targets_stay_out_of_view_until_close():
     assert hist_h[0][1][0] and hist_h[0][2][0] > 250.0
 
 
+def test_planner_learns_the_facing_of_the_target_it_sits_on():
+    """On top of a lone target that faces +y (90 deg), heading 90 (the worst
+    view: from behind). The best heading is 270 (face to face, confidence ~1).
+    The planner cannot read the facing; from the entropies it sees while it
+    turns in place it infers it, turns there and stays, so its mean entropy
+    ends near the best achievable."""
+    s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=90.0,
+                        target_pos=[[250.0, 250.0]], target_heading=[90.0], budget=200)
+    hist, final = _rollout(PlannerPolicy(), s, 60, seed=1)
+    heading = float(final.robot_heading)
+    assert abs(((heading - 270.0) + 180.0) % 360.0 - 180.0) <= 30.0, heading
+    assert all(h[1][0] for h in hist)  # on top of it: in view at every heading
+    h_best = float(_plan.entropy_tables(P).h_da[0, 0])
+    h_avg = float(_plan.entropy_tables(P).h_dist[0])
+    assert float(core.mean_entropy(final)[0]) < 0.5 * (h_best + h_avg)
+
+
 def _collect_actions(policy, params, n_eps=8, seed=5):
     """Actions of a batched rollout over whole episodes (every step)."""
 
