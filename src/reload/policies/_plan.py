@@ -460,10 +460,22 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
         score = score.at[-1].add(jnp.where(can_land, 1e-3, -jnp.inf))  # prefer exact landing
     best = jnp.argmax(score)
     dwelt = v_obs[best] > 0.0
-    heading = jnp.mod(carry.heading + tau[best], 360.0)
+    # hard stall (twice as long): the steps-to-goal estimate itself has a local
+    # optimum (it happens with the discrete moves); drive straight at the goal
+    hard = stalled & (stall >= 2 * cfg.stall_steps)
+    bg, dg = bear[g], dist[g]
+    d_tau = jnp.clip(bg, -ang, ang)
+    d_s = jnp.where(jnp.abs(bg) <= ang, jnp.minimum(dg, lin), 0.0)
+    if params.action == "discrete":
+        d_idx = jnp.where(jnp.abs(bg) > 0.5 * ang, jnp.where(bg > 0, 3, 1), 2)
+        tau_b, s_b = jnp.where(hard, tau[d_idx], tau[best]), jnp.where(hard, s[d_idx], s[best])
+        best = jnp.where(hard, d_idx, best)
+    else:
+        tau_b, s_b = jnp.where(hard, d_tau, tau[best]), jnp.where(hard, d_s, s[best])
+    heading = jnp.mod(carry.heading + tau_b, 360.0)
     new = PlanCarry(jnp.array(True), goal, visited, count, hbar, best_dist, stall, dwelt,
                     heading, facing_ll)
-    return tau[best], s[best], best.astype(jnp.int32), new
+    return tau_b, s_b, best.astype(jnp.int32), new
 
 
 def act(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig, facing=None, pose=None):
