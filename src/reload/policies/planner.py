@@ -56,17 +56,29 @@ Each step:
      over a target).
 
    The best-scoring candidate is the action.
-4. **Stall guard.** The look-ahead is one step deep, so it can sit still where
+4. **Facing inference.** The entropy of m's newest look is
+   (n+1) Hbar_new - n Hbar_old; its expected value E[H](d, alpha) depends on
+   the viewing angle, hence on m's unobserved facing. The planner integrates
+   its own turns into a heading relative to its first one, and keeps, per
+   target, a Gaussian log-likelihood (std 0.12) of 24 facing hypotheses. On top
+   of a target, the look at each candidate turn is predicted with the
+   posterior over that target's facing, so the dwell turns in place to face
+   the target and stays there while more looks pay.
+5. **Stall guard.** The look-ahead is one step deep, so it can sit still where
    every way forward shows some target from afar. After 4 steps without
    getting closer to the goal (not counting steps spent dwelling), looks stop
-   counting against a move until the robot makes progress again.
+   counting against a move until the robot makes progress again; after 8, it
+   drives straight at the goal (turn by its bearing, then drive).
 
 The action is the twist (v, w) = (drive / 20, turn / 20), always inside
 [-1, 1]^2. With ``action="discrete"`` the candidates are the 5 discrete moves
 themselves and the action is their index (exact landing is then impossible;
-the planner is valid there but tuned for the continuous twist). Everything is
-pure JAX: ``act`` is jittable and vmappable, and 1000 evaluation episodes take
-about 30 s on the 2-core reference machine.
+the planner is valid there but tuned for the continuous twist, and does not
+infer facings). Everything is pure JAX: ``act`` is jittable and vmappable, and
+1000 evaluation episodes take about 60 s on the shared 2-core machine.
+
+Result (1000 episodes, seed 0): 86.3% of max available, against 55.2% for the
+hand-crafted policy (``benchmarks/bench_planner.py``).
 
 Measured and not kept (see docs/planner.md): charging the landing step for
 what lies beyond the goal in the landing direction; other dwell guesses,
