@@ -54,8 +54,8 @@ TRAIN_RUNS = {  # stage suffix -> (algo, observation)
 
 # Timesteps per seed. Full: fits the 60-minute budget on the 2-core reference
 # machine with 3 seeds each; quick: the same code path in a few minutes.
-FULL = {"timesteps": {"sac": 300_000, "ppo": 4_000_000, "dqn": 1_000_000,
-                      "sac-absolute": 300_000},
+FULL = {"timesteps": {"sac": 1_000_000, "ppo": 10_000_000, "dqn": 300_000,
+                      "sac-absolute": 500_000},
         "episodes": 1000, "eval_seed": 0, "record_paths": 16}
 QUICK = {"timesteps": {"sac": 3_000, "ppo": 30_000, "dqn": 10_000, "sac-absolute": 3_000},
          "episodes": 100, "eval_seed": 0, "record_paths": 16}
@@ -308,7 +308,7 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         row(f"{label}: % of max available", f"{t['pct_max']:.2f}%", f"{s['pct_max']:.2f}%",
             _fmt_ci(s["pct_max_ci95"], 2), f"{s['pct_max'] - t['pct_max']:+.2f} pp")
 
-    policy_rows("sac", "SAC (ReLOaD), 1000 episodes")
+    policy_rows("sac", "SAC (ReLOaD)")
     policy_rows("handcrafted", "hand-crafted")
     policy_rows("random", "random")
     for algo in ("sac", "ppo", "dqn"):
@@ -401,17 +401,21 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         stage_lines.append(f"| {name} | `{r['key']}` | {r['wall_time_s']:.1f} s | "
                            f"{r['finished_at']} |")
     quick = "--quick " if quick_run else ""
+    n_episodes = next(iter(policies.values()))["episodes"] if policies else 0
     md = "\n".join([
         "# ReLOaD Chapter 5, reproduced with `reload`", "",
         "## Summary", "",
-        f"Generated {datetime.now(UTC).isoformat(timespec='seconds')} by `reload reproduce "
-        f"{quick}`(reload {__version__}). Every policy was evaluated on the same "
-        f"{next(iter(policies.values()))['episodes'] if policies else 0} seeded episodes.",
+        f"Generated {datetime.now(UTC).isoformat(timespec='seconds')} by "
+        f"`reload reproduce {quick.strip()}` (reload {__version__}). Every policy was evaluated "
+        f"on the same {n_episodes} seeded episodes"
+        + (" (a quick run: short training, fewer episodes; the thesis used 1000)."
+           if quick_run else "."),
         "",
         (f"Best learned policy: {best_learned['policy']} at {best_learned['pct_max']:.2f}% of "
          "max available." if best_learned else "No learned policy was evaluated."), "",
         "## Comparison with the thesis", "",
-        "| what | thesis | ours | our 95% CI | difference |", "| --- | --- | --- | --- | --- |",
+        "| what | thesis (1000 episodes) | ours | our 95% CI | difference |",
+        "| --- | --- | --- | --- | --- |",
         *rows, "",
         "## Policies", "", *pol_table, "",
         "## By number of targets", "", "Mean return (% of max available).", "", *by_m, "",
