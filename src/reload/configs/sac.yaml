@@ -1,0 +1,29 @@
+# SAC hyperparameters for SimpleSim (continuous twist). Versioned: bump
+# `version` whenever a default changes; checkpoints record the whole config.
+version: 1
+algo: sac
+env:
+  normalize: true
+train:
+  chunk_steps: 65536
+  eval_every: 1
+  eval_episodes: 128
+rejax:                     # passed to rejax.SAC.create
+  num_envs: 64             # transitions collected per iteration
+  num_epochs: 8            # gradient steps per iteration
+  batch_size: 256
+  buffer_size: 262144
+  fill_buffer: 8192
+  learning_rate: 0.0003
+  gamma: 0.99
+  polyak: 0.995
+  target_update_freq: 1
+  hidden_layer_sizes: [64, 64]
+  agent_kwargs:
+    activation: relu
+sb3:
+  n_envs: 1
+  policy: MlpPolicy
+  kwargs:
+    learning_starts: 1000
+    gamma: 0.99

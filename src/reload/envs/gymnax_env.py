@@ -1,0 +1,117 @@
+"""SimpleSim as a gymnax 0.0.9 :class:`~gymnax.environments.environment.Environment`
+(for rejax and any other gymnax-style training library).
+
+The environment wraps the pure core (:mod:`reload.sim.core`); ``step`` (inherited
+from gymnax) auto-resets when an episode ends. ``done`` is True at the end of the
+budget: the budget and M are in the observation, so treating it as terminal is
+correct for bootstrapping.
+
+``normalize=True`` (the default) scales the observation to roughly [-1, 1] with
+fixed constants (:func:`obs_scale`): budget / max_budget, M / max_targets,
+offsets / world diagonal (absolute positions / world size, heading / 360), and
+the entropies as they are. A fixed scale (rather than running statistics) keeps a
+trained policy a pure function of the raw observation: the same scale is applied
+by :class:`reload.train.checkpoint.TrainedPolicy` before its network.
+
+    env = SimpleSimGymnax(SimParams())
+    obs, state = env.reset(key, env.default_params)
+    obs, state, reward, done, info = env.step(key, state, action, env.default_params)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from gymnax.environments import environment, spaces
+
+from reload.sim import core
+from reload.sim.params import SimParams
+
+
+@struct.dataclass
+class EnvParams:
+    """gymnax-style params: the (static) SimParams plus the episode cap that
+    gymnax/rejax read (``max_steps_in_episode`` = ``max_budget``)."""
+
+    sim: SimParams = struct.field(pytree_node=False, default=SimParams())
+    max_steps_in_episode: int = struct.field(pytree_node=False, default=400)
+
+
+def obs_scale(params: SimParams) -> jax.Array:
+    """The fixed per-component divisor of :func:`normalize_obs` (float32, obs_size)."""
+    t = params.max_targets
+    head = [float(params.max_budget), float(params.max_targets)]
+    ones = [1.0] * t
+    if params.observation == "relative":
+        d = [params.diagonal] * t
+        scale = head + d + d + ones
+    else:
+        w = [params.world_size] * t
+        scale = head + [params.world_size, params.world_size, 360.0] + w + w + ones
+    return jnp.asarray(scale, jnp.float32)
+
+
+def normalize_obs(obs: jax.Array, params: SimParams) -> jax.Array:
+    """Raw observation(s) (..., obs_size) -> the scaled network input."""
+    return obs / obs_scale(params)
+
+
+class SimpleSimGymnax(environment.Environment):
+    """SimpleSim for gymnax-style libraries. The :class:`SimParams` are fixed at
+    construction (they are static: shapes depend on them); ``default_params``
+    carries them so that rejax's ``env_params`` is consistent."""
+
+    def __init__(self, sim: SimParams | None = None, normalize: bool = True):
+        super().__init__()
+        self.sim = sim or SimParams()
+        self.normalize = bool(normalize)
+
+    # gymnax hashes ``self`` as a static argument of its jitted step/reset
+    def __hash__(self) -> int:
+        return hash((type(self), self.sim, self.normalize))
+
+    def __eq__(self, other: object) -> bool:
+        return (type(other) is type(self) and other.sim == self.sim
+                and other.normalize == self.normalize)
+
+    @property
+    def default_params(self) -> EnvParams:
+        return EnvParams(sim=self.sim, max_steps_in_episode=self.sim.max_budget)
+
+    @property
+    def name(self) -> str:
+        return f"SimpleSim-{self.sim.action}-{self.sim.observation}"
+
+    @property
+    def num_actions(self) -> int:
+        return 5 if self.sim.action == "discrete" else 2
+
+    def _obs(self, obs: jax.Array) -> jax.Array:
+        return normalize_obs(obs, self.sim) if self.normalize else obs
+
+    def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, core.SimState]:
+        obs, state = core.reset(key, self.sim)
+        return self._obs(obs), state
+
+    def step_env(self, key: jax.Array, state: core.SimState, action: Any,
+                 params: EnvParams) -> tuple[jax.Array, core.SimState, jax.Array, jax.Array,
+                                             dict[str, Any]]:
+        obs, state, reward, done, info = core.step(key, state, action, self.sim)
+        info = {"max_available": info["max_available"], "return": state.episode_return}
+        return self._obs(obs), state, reward, done, info
+
+    def is_terminal(self, state: core.SimState, params: EnvParams) -> jax.Array:
+        return state.budget <= 0
+
+    def action_space(self, params: EnvParams | None = None):
+        if self.sim.action == "discrete":
+            return spaces.Discrete(5)
+        return spaces.Box(-1.0, 1.0, (2,), jnp.float32)
+
+    def observation_space(self, params: EnvParams | None = None):
+        if self.normalize:
+            return spaces.Box(-2.0, 2.0, (self.sim.obs_size,), jnp.float32)
+        return spaces.Box(-jnp.inf, jnp.inf, (self.sim.obs_size,), jnp.float32)

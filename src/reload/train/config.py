@@ -1,0 +1,92 @@
+"""Hyperparameter files: one versioned YAML per algorithm in ``reload/configs``.
+
+``load_config(algo, path=None, overrides=None)`` returns the packaged defaults for
+``algo``, deep-merged with a user's YAML file (any subset of the same keys) and
+then with ``overrides`` (a dict). Unknown top-level sections are an error, so a
+typo does not silently train with the defaults.
+"""
+
+from __future__ import annotations
+
+import copy
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ALGOS = ("sac", "ppo", "dqn")
+SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3")
+ACTION_OF = {"sac": "continuous", "ppo": "continuous", "dqn": "discrete"}
+
+
+class ConfigError(ValueError):
+    """A training config file or value is invalid."""
+
+
+def default_config_path(algo: str) -> Path:
+    check_algo(algo)
+    return Path(str(resources.files("reload") / "configs" / f"{algo}.yaml"))
+
+
+def check_algo(algo: str) -> None:
+    if algo not in ALGOS:
+        raise ConfigError(f"unknown algorithm {algo!r}: choose one of {list(ALGOS)}")
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"config {str(path)!r}: cannot be read ({e})") from None
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"config {str(path)!r}: invalid YAML ({e})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {str(path)!r}: expected a mapping at the top level")
+    return data
+
+
+def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for k, v in extra.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def load_config(algo: str, path: str | Path | None = None,
+                overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The config for ``algo``: packaged defaults <- file at ``path`` <- ``overrides``."""
+    cfg = _read_yaml(default_config_path(algo))
+    sources = []
+    if path is not None:
+        sources.append((str(path), _read_yaml(Path(path))))
+    if overrides:
+        sources.append(("overrides", overrides))
+    for where, extra in sources:
+        unknown = set(extra) - set(SECTIONS)
+        if unknown:
+            raise ConfigError(f"config {where!r}: unknown section(s) {sorted(unknown)}; "
+                              f"valid sections: {list(SECTIONS)}")
+        if "algo" in extra and extra["algo"] != algo:
+            raise ConfigError(f"config {where!r} is for algo {extra['algo']!r}, "
+                              f"but training {algo!r}")
+        cfg = _merge(cfg, extra)
+    for sec in ("env", "train", "rejax", "sb3"):
+        cfg.setdefault(sec, {})
+        if not isinstance(cfg[sec], dict):
+            raise ConfigError(f"config section {sec!r} must be a mapping")
+    tr = cfg["train"]
+    for key in ("chunk_steps", "eval_every", "eval_episodes"):
+        v = tr.get(key)
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ConfigError(f"config train.{key}={v!r}: must be an integer >= 1")
+    if cfg["rejax"].get("normalize_observations"):
+        raise ConfigError("config rejax.normalize_observations: not supported (a trained "
+                          "policy must be a pure function of the observation); use "
+                          "env.normalize: true, the fixed scaling, instead")
+    return cfg

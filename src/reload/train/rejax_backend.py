@@ -1,0 +1,134 @@
+"""Training with rejax 0.1.3 on :class:`reload.envs.gymnax_env.SimpleSimGymnax`.
+
+The whole loop runs under ``jit`` and K seeds run in one process with ``vmap``.
+We drive rejax's own ``train_iteration`` (the body of ``algo.train``) in chunks
+of ``train.chunk_steps`` env steps per seed, so that progress, evaluation and
+checkpoints happen between chunks while rejax's schedules still see the full
+``total_timesteps``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import rejax
+
+from reload.envs.gymnax_env import SimpleSimGymnax
+from reload.sim import core
+from reload.sim.params import SimParams
+from reload.train.checkpoint import net_action
+from reload.train.config import ConfigError
+
+HEAD_OF = {"ppo": "gaussian_mean", "sac": "tanh_mean", "dqn": "argmax"}
+DEFAULT_ACTIVATION = {"ppo": "swish", "sac": "relu", "dqn": "swish"}
+EVAL_SEED = 1_000_003  # training evaluations use their own episodes, not the harness's
+
+
+def _tuples(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _tuples(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return tuple(_tuples(v) for v in x)
+    return x
+
+
+def activation_of(algo: str, cfg: dict[str, Any]) -> str:
+    return cfg["rejax"].get("agent_kwargs", {}).get("activation", DEFAULT_ACTIVATION[algo])
+
+
+def make_algo(algo: str, cfg: dict[str, Any], sim: SimParams, total_timesteps: int):
+    """The rejax algorithm object for ``algo`` on SimpleSim."""
+    env = SimpleSimGymnax(sim, normalize=cfg["env"].get("normalize", True))
+    kw = _tuples(dict(cfg["rejax"]))
+    kw.update(env=env, env_params=env.default_params, total_timesteps=int(total_timesteps),
+              eval_freq=int(cfg["train"]["chunk_steps"]), skip_initial_evaluation=True)
+    try:
+        return rejax.get_algo(algo).create(**kw)
+    except TypeError as e:
+        raise ConfigError(f"config section 'rejax' for {algo}: {e}") from None
+
+
+def steps_per_iteration(algo: str, agent: Any) -> int:
+    if algo == "ppo":
+        return agent.num_envs * agent.num_steps
+    return agent.num_envs
+
+
+def iterations_per_chunk(algo: str, agent: Any, cfg: dict[str, Any]) -> int:
+    return max(1, math.ceil(cfg["train"]["chunk_steps"] / steps_per_iteration(algo, agent)))
+
+
+def extract_net(algo: str, ts: Any) -> dict[str, Any]:
+    """The acting network of a rejax train state as a plain layer list."""
+    if algo == "dqn":
+        p = ts.q_ts.params["params"]
+        names = sorted(p, key=lambda n: int(n.split("_")[1]))
+        layers = [p[n] for n in names]
+    else:
+        p = ts.actor_ts.params["params"]
+        feats = p["features"]
+        names = sorted(feats, key=lambda n: int(n.split("_")[1]))
+        layers = [feats[n] for n in names] + [p["action_mean"]]
+    return {"layers": {str(i): {"kernel": lay["kernel"], "bias": lay["bias"]}
+                       for i, lay in enumerate(layers)}}
+
+
+def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams):
+    """``eval(net) -> (E,) returns`` on fixed episodes (one seed, jittable)."""
+    n = int(cfg["train"]["eval_episodes"])
+    act_kw = dict(activation=activation_of(algo, cfg), head=HEAD_OF[algo],
+                  normalize=cfg["env"].get("normalize", True))
+    keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), n)
+
+    def one(net, key):
+        key, obs, state = core.reset_stream(key, sim)
+
+        def body(c, _):
+            key, obs, state = c
+            a = net_action(net, obs, sim, **act_kw)
+            nkey, nobs, nstate, _, _, _ = core.step_stream(key, state, a, sim)
+            alive = state.budget > 0
+            pick = lambda x, y: jnp.where(alive, x, y)  # noqa: E731
+            return (pick(nkey, key), pick(nobs, obs), jax.tree.map(pick, nstate, state)), None
+
+        (_, _, final), _ = jax.lax.scan(body, (key, obs, state), None, sim.max_budget)
+        return final.episode_return
+
+    def evaluate(net):
+        return jax.vmap(one, in_axes=(None, 0))(net, keys)
+
+    return evaluate
+
+
+class RejaxRunner:
+    """Jitted, seed-vmapped pieces of one rejax training run."""
+
+    def __init__(self, algo: str, cfg: dict[str, Any], sim: SimParams, total_timesteps: int):
+        self.algo_name = algo
+        self.agent = make_algo(algo, cfg, sim, total_timesteps)
+        self.iters = iterations_per_chunk(algo, self.agent, cfg)
+        self.chunk_steps = self.iters * steps_per_iteration(algo, self.agent)
+        agent, iters = self.agent, self.iters
+        evaluate = make_evaluator(algo, cfg, sim)
+
+        def chunk(ts):
+            return jax.lax.fori_loop(0, iters, lambda _, s: agent.train_iteration(s), ts)
+
+        def eval_ts(ts):
+            return evaluate(extract_net(algo, ts))
+
+        self.init = jax.jit(jax.vmap(agent.init_state))
+        self.chunk = jax.jit(jax.vmap(chunk))
+        self.evaluate = jax.jit(jax.vmap(eval_ts))
+        self.nets = jax.jit(jax.vmap(lambda ts: extract_net(algo, ts)))
+
+    def init_state(self, seeds: list[int]):
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+        return self.init(keys)
+
+    @staticmethod
+    def global_step(ts) -> int:
+        return int(jnp.asarray(ts.global_step).reshape(-1)[0])
