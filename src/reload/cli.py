@@ -16,6 +16,7 @@ app = typer.Typer(
 
 _COMMAND_MODULES = [
     "reload.evaluate.cli",
+    "reload.train.cli",
 ]
 
 

@@ -1,9 +1,10 @@
 # DQN hyperparameters for SimpleSim (the 5-action discrete variant). Versioned:
 # bump `version` whenever a default changes; checkpoints record the whole config.
-version: 1
+version: 2
 algo: dqn
 env:
-  normalize: true
+  normalize: true          # fixed observation scaling
+  features: polar          # + distance, bearing cos/sin, in-view flag per target
 train:
   chunk_steps: 65536
   eval_every: 1
@@ -16,6 +17,7 @@ rejax:                     # passed to rejax.DQN.create (network is rejax's 64x6
   fill_buffer: 8192
   learning_rate: 0.0003
   gamma: 0.99
+  normalize_rewards: true
   eps_start: 1.0
   eps_end: 0.05
   exploration_fraction: 0.2

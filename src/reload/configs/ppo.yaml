@@ -1,12 +1,13 @@
 # PPO hyperparameters for SimpleSim (continuous twist). Versioned: bump
 # `version` whenever a default changes; checkpoints record the whole config.
-version: 1
+version: 2
 algo: ppo
 env:
   normalize: true          # fixed observation scaling (reload.envs.gymnax_env.obs_scale)
+  features: polar          # + distance, bearing cos/sin, in-view flag per target (relative only)
 train:
-  chunk_steps: 262144      # env steps per seed per jitted call (one progress line each)
-  eval_every: 1            # evaluate every this many chunks
+  chunk_steps: 131072      # env steps per seed per jitted call (one progress line each)
+  eval_every: 2            # evaluate every this many chunks
   eval_episodes: 128       # fixed training-evaluation episodes (not the harness's)
 rejax:                     # passed to rejax.PPO.create
   num_envs: 64
@@ -20,9 +21,9 @@ rejax:                     # passed to rejax.PPO.create
   clip_eps: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
-  normalize_rewards: false
+  normalize_rewards: true  # returns reach ~3000; rejax clips value updates at clip_eps
   agent_kwargs:
-    hidden_layer_sizes: [64, 64]
+    hidden_layer_sizes: [128, 128]
     activation: tanh
 sb3:                       # stable-baselines3 PPO keyword arguments (--backend sb3)
   n_envs: 8

@@ -1,9 +1,10 @@
 # SAC hyperparameters for SimpleSim (continuous twist). Versioned: bump
 # `version` whenever a default changes; checkpoints record the whole config.
-version: 1
+version: 2
 algo: sac
 env:
-  normalize: true
+  normalize: true          # fixed observation scaling
+  features: polar          # + distance, bearing cos/sin, in-view flag per target
 train:
   chunk_steps: 65536
   eval_every: 1
@@ -16,9 +17,10 @@ rejax:                     # passed to rejax.SAC.create
   fill_buffer: 8192
   learning_rate: 0.0003
   gamma: 0.99
+  normalize_rewards: true
   polyak: 0.995
   target_update_freq: 1
-  hidden_layer_sizes: [64, 64]
+  hidden_layer_sizes: [128, 128]
   agent_kwargs:
     activation: relu
 sb3:

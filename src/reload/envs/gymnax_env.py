@@ -59,23 +59,66 @@ def normalize_obs(obs: jax.Array, params: SimParams) -> jax.Array:
     return obs / obs_scale(params)
 
 
+FEATURES = ("raw", "polar")
+
+
+def feature_size(params: SimParams, features: str = "raw") -> int:
+    """Width of :func:`obs_features`."""
+    if features == "polar":
+        return params.obs_size + 4 * params.max_targets
+    return params.obs_size
+
+
+def obs_features(obs: jax.Array, params: SimParams, features: str = "raw") -> jax.Array:
+    """The network input for one raw observation: the scaled observation, and for
+    ``features="polar"`` (relative observation only) also, per target slot, its
+    distance / diagonal, the cosine and sine of its bearing off the heading, and
+    whether it is inside the field of view (0 in unused slots). Every extra
+    number is a fixed function of the observation itself."""
+    x = normalize_obs(obs, params)
+    if features == "raw":
+        return x
+    if features != "polar":
+        raise ValueError(f"features={features!r}: must be one of {FEATURES}")
+    if params.observation != "relative":
+        raise ValueError("features='polar' needs the relative observation (the absolute "
+                         "ablation must not be given body-frame features)")
+    t = params.max_targets
+    mask = (jnp.arange(t) < obs[1]).astype(jnp.float32)
+    dx, dy = obs[2 : 2 + t], obs[2 + t : 2 + 2 * t]
+    dist = jnp.sqrt(dx**2 + dy**2)
+    safe = jnp.maximum(dist, 1e-6)
+    cos_b, sin_b = dy / safe, -dx / safe  # bearing measured counter-clockwise (left +)
+    in_view = (jnp.abs(jnp.arctan2(-dx, dy)) <= jnp.deg2rad(0.5 * params.fov))
+    extra = [dist / params.diagonal, cos_b, sin_b, in_view.astype(jnp.float32)]
+    return jnp.concatenate([x] + [e * mask for e in extra])
+
+
 class SimpleSimGymnax(environment.Environment):
     """SimpleSim for gymnax-style libraries. The :class:`SimParams` are fixed at
     construction (they are static: shapes depend on them); ``default_params``
     carries them so that rejax's ``env_params`` is consistent."""
 
-    def __init__(self, sim: SimParams | None = None, normalize: bool = True):
+    def __init__(self, sim: SimParams | None = None, normalize: bool = True,
+                 features: str = "raw"):
         super().__init__()
         self.sim = sim or SimParams()
         self.normalize = bool(normalize)
+        if features not in FEATURES:
+            raise ValueError(f"features={features!r}: must be one of {FEATURES}")
+        if features != "raw" and not self.normalize:
+            raise ValueError("features other than 'raw' need normalize=True")
+        if features == "polar" and self.sim.observation != "relative":
+            raise ValueError("features='polar' needs the relative observation")
+        self.features = features
 
     # gymnax hashes ``self`` as a static argument of its jitted step/reset
     def __hash__(self) -> int:
-        return hash((type(self), self.sim, self.normalize))
+        return hash((type(self), self.sim, self.normalize, self.features))
 
     def __eq__(self, other: object) -> bool:
         return (type(other) is type(self) and other.sim == self.sim
-                and other.normalize == self.normalize)
+                and other.normalize == self.normalize and other.features == self.features)
 
     @property
     def default_params(self) -> EnvParams:
@@ -90,7 +133,11 @@ class SimpleSimGymnax(environment.Environment):
         return 5 if self.sim.action == "discrete" else 2
 
     def _obs(self, obs: jax.Array) -> jax.Array:
-        return normalize_obs(obs, self.sim) if self.normalize else obs
+        if not self.normalize:
+            return obs
+        if obs.ndim == 1:
+            return obs_features(obs, self.sim, self.features)
+        return jax.vmap(lambda o: obs_features(o, self.sim, self.features))(obs)
 
     def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, core.SimState]:
         obs, state = core.reset(key, self.sim)
@@ -113,5 +160,5 @@ class SimpleSimGymnax(environment.Environment):
 
     def observation_space(self, params: EnvParams | None = None):
         if self.normalize:
-            return spaces.Box(-2.0, 2.0, (self.sim.obs_size,), jnp.float32)
+            return spaces.Box(-2.0, 2.0, (feature_size(self.sim, self.features),), jnp.float32)
         return spaces.Box(-jnp.inf, jnp.inf, (self.sim.obs_size,), jnp.float32)

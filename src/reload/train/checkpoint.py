@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-from reload.envs.gymnax_env import normalize_obs
+from reload.envs.gymnax_env import feature_size, obs_features
 from reload.policies.base import Policy
 from reload.sim.params import SimParams
 
@@ -91,9 +91,9 @@ def mlp_apply(net: dict[str, Any], x: jax.Array, activation: str) -> jax.Array:
 
 
 def net_action(net: dict[str, Any], obs: jax.Array, sim: SimParams, *, activation: str,
-               head: str, normalize: bool) -> jax.Array:
+               head: str, normalize: bool, features: str = "raw") -> jax.Array:
     """The deterministic action of a policy network for one raw observation."""
-    x = normalize_obs(obs, sim) if normalize else obs
+    x = obs_features(obs, sim, features) if normalize else obs
     out = mlp_apply(net, x.astype(jnp.float32), activation)
     if head == "argmax":
         return jnp.argmax(out, axis=-1).astype(jnp.int32)
@@ -117,6 +117,7 @@ class TrainedPolicy(Policy):
         self.activation = meta["activation"]
         self.head = meta["head"]
         self.normalize = bool(meta.get("normalize", True))
+        self.features = meta.get("features", "raw")
         self.name = name or f"{meta.get('algo', 'trained')}"
 
     def params_override(self, params: SimParams) -> SimParams:
@@ -124,7 +125,7 @@ class TrainedPolicy(Policy):
 
     def act(self, key, obs, carry, state, params):
         a = net_action(self.net, obs, self.sim, activation=self.activation, head=self.head,
-                       normalize=self.normalize)
+                       normalize=self.normalize, features=self.features)
         return a, carry
 
     @property
@@ -263,7 +264,10 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
                   for i in range(n)]
     except (KeyError, TypeError):
         raise CheckpointError(f"{where}: incompatible: layers are not kernel/bias pairs") from None
-    width = sim.obs_size
+    features = meta.get("features", "raw")
+    if features not in ("raw", "polar"):
+        raise CheckpointError(f"{where}: incompatible: unknown features {features!r}")
+    width = feature_size(sim, features) if meta.get("normalize", True) else sim.obs_size
     for i, (k, b) in enumerate(shapes):
         if len(k) != 2 or k[0] != width or b != (k[1],):
             raise CheckpointError(

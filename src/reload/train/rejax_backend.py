@@ -41,7 +41,11 @@ def activation_of(algo: str, cfg: dict[str, Any]) -> str:
 
 def make_algo(algo: str, cfg: dict[str, Any], sim: SimParams, total_timesteps: int):
     """The rejax algorithm object for ``algo`` on SimpleSim."""
-    env = SimpleSimGymnax(sim, normalize=cfg["env"].get("normalize", True))
+    try:
+        env = SimpleSimGymnax(sim, normalize=cfg["env"].get("normalize", True),
+                              features=cfg["env"].get("features", "raw"))
+    except ValueError as e:
+        raise ConfigError(f"config section 'env': {e}") from None
     kw = _tuples(dict(cfg["rejax"]))
     kw.update(env=env, env_params=env.default_params, total_timesteps=int(total_timesteps),
               eval_freq=int(cfg["train"]["chunk_steps"]), skip_initial_evaluation=True)
@@ -80,7 +84,8 @@ def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams):
     """``eval(net) -> (E,) returns`` on fixed episodes (one seed, jittable)."""
     n = int(cfg["train"]["eval_episodes"])
     act_kw = dict(activation=activation_of(algo, cfg), head=HEAD_OF[algo],
-                  normalize=cfg["env"].get("normalize", True))
+                  normalize=cfg["env"].get("normalize", True),
+                  features=cfg["env"].get("features", "raw"))
     keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), n)
 
     def one(net, key):

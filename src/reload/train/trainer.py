@@ -149,6 +149,7 @@ def _policy_meta(algo: str, backend: str, cfg: dict[str, Any], sim: SimParams, s
         "seed": seed, "step": step, "eval_return": eval_return, "best_eval_return": best_return,
         "eval_episodes": cfg["train"]["eval_episodes"], "activation": activation, "head": head,
         "normalize": bool(cfg["env"].get("normalize", True)),
+        "features": cfg["env"].get("features", "raw"),
     }
 
 
@@ -222,6 +223,10 @@ def train(
         cfg = load_config(algo, overrides=config)
     else:
         cfg = load_config(algo, config)
+    if observation == "absolute" and cfg["env"].get("features", "raw") == "polar":
+        # polar features are body-frame quantities: the absolute-observation ablation
+        # (thesis fig. 5.9) must see only its own observation, scaled
+        cfg["env"]["features"] = "raw"
     sim_kw = dict(env_options or {})
     sim_kw.update(observation=observation, action=ACTION_OF[algo])
     sim = SimParams().replace(**sim_kw)

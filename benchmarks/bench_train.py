@@ -1,0 +1,59 @@
+"""Training speed: env-steps/s of each algorithm with the packaged configs.
+
+    PYTHONPATH=src python benchmarks/bench_train.py                 # all three, rejax
+    PYTHONPATH=src python benchmarks/bench_train.py --ppo-steps 4000000 --algos ppo
+    PYTHONPATH=src python benchmarks/bench_train.py --sb3 --algos sac
+
+Prints, per algorithm and backend: steps per seed, seeds, wall time (compile
+included), env-steps/s over all seeds (compile excluded) and the training
+evaluation reached. Figures, not assertions: this is not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--algos", nargs="+", default=["ppo", "sac", "dqn"])
+    ap.add_argument("--ppo-steps", type=int, default=1_048_576)
+    ap.add_argument("--offpolicy-steps", type=int, default=262_144)
+    ap.add_argument("--sb3-steps", type=int, default=2_000)
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--sb3", action="store_true", help="also time the stable-baselines3 backend")
+    args = ap.parse_args()
+
+    from reload.train import train
+
+    rows = []
+    for algo in args.algos:
+        backends = ["rejax"] + (["sb3"] if args.sb3 else [])
+        for backend in backends:
+            if backend == "sb3":
+                import torch
+
+                torch.set_num_threads(1)
+                steps, seeds = args.sb3_steps, 1
+            else:
+                steps = args.ppo_steps if algo == "ppo" else args.offpolicy_steps
+                seeds = args.seeds
+            with tempfile.TemporaryDirectory() as d:
+                t0 = time.perf_counter()
+                res = train(algo, steps, seeds, out_dir=d, backend=backend, progress=False)
+                wall = time.perf_counter() - t0
+            rows.append((algo, backend, res.steps, seeds, wall, res.env_steps_per_s,
+                         res.best_eval_return))
+            print(f"{algo:4s} {backend:6s} steps/seed={res.steps:>10,} seeds={seeds} "
+                  f"wall={wall:7.1f}s env-steps/s={res.env_steps_per_s:>10,.0f} "
+                  f"best-train-eval={res.best_eval_return:7.1f}", flush=True)
+    for algo, backend, _steps, _seeds, _, rate, _ in rows:
+        if algo == "ppo" and backend == "rejax":
+            print(f"ppo rejax: 4,000,000 steps (one seed) would take about "
+                  f"{4_000_000 / rate:.0f} s at {rate:,.0f} env-steps/s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""``reload train``: train SAC, PPO or DQN (see :func:`reload.train.train`)."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+
+import typer
+
+
+class Algo(StrEnum):
+    sac = "sac"
+    ppo = "ppo"
+    dqn = "dqn"
+
+
+class Observation(StrEnum):
+    relative = "relative"
+    absolute = "absolute"
+
+
+class Backend(StrEnum):
+    rejax = "rejax"
+    sb3 = "sb3"
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("train")
+    def train_cmd(
+        algo: Algo = typer.Option(..., "--algo", help="sac and ppo act on the continuous "
+                                  "twist, dqn on the 5-action discrete variant"),
+        timesteps: int = typer.Option(..., "--timesteps", min=1,
+                                      help="env steps per seed"),
+        seeds: int = typer.Option(1, "--seeds", min=1,
+                                  help="K seeds, trained in parallel (vmap) with rejax"),
+        seed: int = typer.Option(0, "--seed", help="first seed (seeds are seed..seed+K-1)"),
+        config: Path | None = typer.Option(None, "--config", help="YAML file overriding the "
+                                           "packaged hyperparameters (reload/configs/ALGO.yaml)"),
+        out: Path | None = typer.Option(None, "--out", help="run directory "
+                                        "[default: runs/ALGO-BACKEND-OBSERVATION]"),
+        observation: Observation = typer.Option(Observation.relative, "--observation"),
+        backend: Backend = typer.Option(Backend.rejax, "--backend"),
+        resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
+                                    "its last checkpoint"),
+        quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
+    ) -> None:
+        """Train a policy; writes checkpoints (best.ckpt), curves.csv and TensorBoard events."""
+        from reload.train import CheckpointError, ConfigError, train
+
+        try:
+            res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
+                        observation=observation.value, backend=backend.value, resume=resume,
+                        progress=not quiet, seed=seed)
+        except (ConfigError, CheckpointError) as e:
+            typer.echo(f"error: {e}", err=True)
+            raise typer.Exit(2) from None
+        typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "
+                   f"evaluation {res.best_eval_return:.1f})")
+        typer.echo(f"curves: {res.curves_csv}  tensorboard: {res.tensorboard_dir}")
+        typer.echo(f"{res.steps:,} steps per seed x {len(res.seeds)} seeds in "
+                   f"{res.wall_time_s:.0f} s ({res.env_steps_per_s:,.0f} env-steps/s)")

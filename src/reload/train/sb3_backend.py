@@ -1,0 +1,184 @@
+"""The stable-baselines3 backend (``--backend sb3``): SB3's SAC, PPO or DQN on the
+Gymnasium env (``reload/SimpleSim-v0``, ``reload/SimpleSimDiscrete-v0`` for DQN),
+as the thesis trained. Seeds run one after another.
+
+The observation is scaled by the same fixed constants as the rejax backend
+(a ``TransformObservation`` wrapper), and after each evaluation the SB3 policy's
+acting network is copied into the checkpoint's plain layer list, so its
+checkpoints load as the same jittable :class:`~reload.train.checkpoint.TrainedPolicy`.
+``--resume`` reloads each seed's SB3 model zip (``seed<S>/sb3_model.zip``) and
+continues its step count; the replay buffer of SAC/DQN is not saved, so an
+off-policy run resumes with an empty buffer.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reload.sim.params import SimParams
+from reload.train import checkpoint as ckpt
+from reload.train.config import ConfigError
+
+HEAD_OF = {"ppo": "gaussian_mean", "sac": "tanh_mean", "dqn": "argmax"}
+
+
+def _env_id(algo: str, observation: str) -> str:
+    if algo == "dqn":
+        return "reload/SimpleSimDiscrete-v0"
+    return "reload/SimpleSimAbsolute-v0" if observation == "absolute" else "reload/SimpleSim-v0"
+
+
+def make_env(algo: str, sim: SimParams, normalize: bool):
+    import gymnasium as gym
+
+    import reload.envs  # noqa: F401  (registers the ids)
+    from reload.envs.gymnax_env import obs_scale
+
+    env = gym.make(_env_id(algo, sim.observation), params=sim)
+    if normalize:
+        scale = np.asarray(obs_scale(sim))
+        space = gym.spaces.Box(-2.0, 2.0, (sim.obs_size,), np.float32)
+        env = gym.wrappers.TransformObservation(
+            env, lambda o: (np.asarray(o, np.float32) / scale).astype(np.float32), space)
+    return env
+
+
+def _linear_layers(modules) -> list[Any]:
+    import torch
+
+    return [m for m in modules if isinstance(m, torch.nn.Linear)]
+
+
+def _activation_name(policy) -> str:
+    import torch
+
+    fn = getattr(policy, "activation_fn", torch.nn.ReLU)
+    names = {torch.nn.Tanh: "tanh", torch.nn.ReLU: "relu", torch.nn.SiLU: "swish",
+             torch.nn.GELU: "gelu", torch.nn.ELU: "elu", torch.nn.LeakyReLU: "leaky_relu"}
+    if fn not in names:
+        raise ConfigError(f"sb3 activation_fn {fn.__name__} is not supported for checkpoints")
+    return names[fn]
+
+
+def extract_net(algo: str, model) -> tuple[dict[str, Any], str]:
+    """The acting network of an SB3 model as ``(layer list, activation)``."""
+    pol = model.policy
+    if algo == "ppo":
+        layers = _linear_layers(pol.mlp_extractor.policy_net.modules()) + [pol.action_net]
+    elif algo == "sac":
+        layers = _linear_layers(pol.actor.latent_pi.modules()) + [pol.actor.mu]
+    else:
+        layers = _linear_layers(pol.q_net.q_net.modules())
+    net = {"layers": {str(i): {"kernel": lay.weight.detach().cpu().numpy().T.copy(),
+                               "bias": lay.bias.detach().cpu().numpy().copy()}
+                      for i, lay in enumerate(layers)}}
+    return net, _activation_name(pol)
+
+
+def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, resume,
+              progress, run_args):
+    import jax
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from reload.train.rejax_backend import make_evaluator
+    from reload.train.trainer import Progress, RunFiles, _finish, _policy_meta, _save_policies
+
+    sbcfg = cfg["sb3"]
+    if cfg["env"].get("features", "raw") != "raw":
+        raise ConfigError("config env.features: the sb3 backend supports only 'raw'")
+    normalize = bool(cfg["env"].get("normalize", True))
+    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "dqn": sb3.DQN}[algo]
+    eval_every = int(cfg["train"]["chunk_steps"]) * int(cfg["train"]["eval_every"])
+    eval_every = int(sbcfg.get("eval_freq", eval_every))
+    files = RunFiles(run_dir, algo, "sb3", observation, seed_list,
+                     keep_rows_upto=None if not resume else 10**18)
+    prog = Progress(progress, algo, timesteps, 1)
+    evaluators: dict[str, Any] = {}
+    t_start = time.perf_counter()
+    total_steps, train_time = 0, 0.0
+    last_returns: dict[int, float] = {}
+
+    def evaluate(model, seed, step):
+        net, act = extract_net(algo, model)
+        if act not in evaluators:
+            fake = dict(cfg, rejax={"agent_kwargs": {"activation": act}})
+            evaluators[act] = jax.jit(make_evaluator(algo, fake, sim))
+        r = float(np.mean(jax.device_get(evaluators[act](net))))
+        files.log_eval(step, {seed: r})
+        meta_of = lambda **kw: _policy_meta(algo, "sb3", cfg, sim, activation=act,  # noqa
+                                            head=HEAD_OF[algo], **kw)
+        _save_policies(files, {seed: net}, {seed: r}, step, meta_of)
+        last_returns[seed] = r
+        return r
+
+    class EvalProgress(BaseCallback):
+        def __init__(self, seed, zip_path):
+            super().__init__()
+            self.seed, self.zip_path = seed, zip_path
+            self.next_eval = 0
+            self.last_print = time.perf_counter()
+            self.t0 = time.perf_counter()
+            self.s0 = 0
+            self.latest = None
+            self.last_eval_step = -1
+
+        def _on_training_start(self):
+            self.s0 = self.num_timesteps
+            self.next_eval = (self.num_timesteps // eval_every + 1) * eval_every
+
+        def _on_step(self):
+            n = self.num_timesteps
+            now = time.perf_counter()
+            if n >= self.next_eval and n < timesteps:  # the final one is done after learn()
+                self.latest = evaluate(self.model, self.seed, n)
+                self.last_eval_step = n
+                self.next_eval += eval_every
+                tmp = self.zip_path.with_name(".tmp_" + self.zip_path.name)
+                self.model.save(tmp)
+                os.replace(tmp, self.zip_path)
+            if now - self.last_print >= 10.0:
+                self.last_print = now
+                rate = (n - self.s0) / max(now - self.t0, 1e-9)
+                prog(n, rate, self.latest)
+            return True
+
+    for s in seed_list:
+        zip_path = run_dir / f"seed{s}" / "sb3_model.zip"
+        zip_path.parent.mkdir(parents=True, exist_ok=True)
+        env = make_vec_env(lambda: make_env(algo, sim, normalize), n_envs=int(sbcfg.get(
+            "n_envs", 1)), seed=s)
+        kwargs = dict(sbcfg.get("kwargs", {}))
+        if resume and zip_path.is_file():
+            try:
+                model = cls.load(zip_path, env=env, seed=s)
+            except Exception as e:
+                raise ckpt.CheckpointError(f"checkpoint {str(zip_path)!r}: cannot be loaded "
+                                           f"by stable-baselines3 ({e})") from None
+        else:
+            model = cls(sbcfg.get("policy", "MlpPolicy"), env, seed=s, verbose=0, **kwargs)
+            evaluate(model, s, 0)
+        done = model.num_timesteps
+        prog(done, 0.0, last_returns.get(s))
+        cb = EvalProgress(s, zip_path)
+        t0 = time.perf_counter()
+        if done < timesteps:
+            model.learn(total_timesteps=timesteps - done, callback=cb,
+                        reset_num_timesteps=False)
+        train_time += time.perf_counter() - t0
+        total_steps += model.num_timesteps - done
+        evaluate(model, s, model.num_timesteps)  # after the last update of learn()
+        tmp = zip_path.with_name(".tmp_" + zip_path.name)
+        model.save(tmp)
+        os.replace(tmp, zip_path)
+        prog(model.num_timesteps, total_steps / max(train_time, 1e-9), last_returns.get(s))
+        env.close()
+    wall = time.perf_counter() - t_start
+    return _finish(files, algo, "sb3", observation, seed_list, timesteps, last_returns, wall,
+                   total_steps / max(train_time, 1e-9))

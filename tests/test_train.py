@@ -1,0 +1,298 @@
+"""Training: short runs of each algorithm and backend, checkpoints, resume, errors.
+
+Every run here is a few hundred to a few thousand env steps with tiny networks:
+these tests check behaviour (files written, policies that load and act,
+determinism, resume), not learning quality (see benchmarks/bench_train.py and
+docs/training.md for that).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+# the runs below compile the same programs more than once (a run, its resume, a
+# second run with the same seed): a persistent compilation cache shares them
+jax.config.update("jax_compilation_cache_dir", os.path.join(
+    os.environ.get("TMPDIR", "/tmp"), "reload-test-jax-cache"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+from reload.envs.gymnax_env import SimpleSimGymnax, feature_size, obs_features  # noqa: E402
+from reload.evaluate.harness import evaluate  # noqa: E402
+from reload.policies import get_policy  # noqa: E402
+from reload.sim import core  # noqa: E402
+from reload.sim.params import SimParams  # noqa: E402
+from reload.train import CheckpointError, ConfigError, load_config, load_policy, train  # noqa
+from reload.train import checkpoint as ckpt  # noqa: E402
+
+TINY = {
+    "ppo": {"train": {"chunk_steps": 512, "eval_episodes": 4},
+            "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
+                      "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}},
+    "sac": {"train": {"chunk_steps": 256, "eval_episodes": 4},
+            "rejax": {"num_envs": 8, "num_epochs": 1, "batch_size": 32, "buffer_size": 2048,
+                      "fill_buffer": 128, "hidden_layer_sizes": [16, 16]}},
+    "dqn": {"train": {"chunk_steps": 256, "eval_episodes": 4},
+            "rejax": {"num_envs": 8, "num_epochs": 1, "batch_size": 32, "buffer_size": 2048,
+                      "fill_buffer": 128, "target_update_freq": 128}},
+}
+TINY_SB3 = {
+    "ppo": {"train": {"chunk_steps": 128, "eval_episodes": 4},
+            "sb3": {"n_envs": 1, "kwargs": {"n_steps": 64, "batch_size": 32, "n_epochs": 1,
+                                            "policy_kwargs": {"net_arch": [16, 16]}}}},
+    "sac": {"train": {"chunk_steps": 100, "eval_episodes": 4},
+            "sb3": {"n_envs": 1, "kwargs": {"learning_starts": 50, "batch_size": 16,
+                                            "buffer_size": 1000,
+                                            "policy_kwargs": {"net_arch": [16, 16]}}}},
+    "dqn": {"train": {"chunk_steps": 100, "eval_episodes": 4},
+            "sb3": {"n_envs": 1, "kwargs": {"learning_starts": 50, "batch_size": 16,
+                                            "buffer_size": 1000,
+                                            "policy_kwargs": {"net_arch": [16, 16]}}}},
+}
+
+
+def read_curves(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# ---------------------------------------------------------------------------
+# the gymnax environment
+# ---------------------------------------------------------------------------
+def test_gymnax_env_matches_core_and_autoresets():
+    sim = SimParams(max_budget=3)
+    env = SimpleSimGymnax(sim)
+    params = env.default_params
+    assert params.max_steps_in_episode == 3
+    assert env.observation_space(params).shape == (sim.obs_size,)
+    assert env.action_space(params).shape == (2,)
+    key = jax.random.PRNGKey(3)
+    obs, state = env.reset(key, params)
+    raw, ref = core.reset(key, sim)
+    np.testing.assert_allclose(obs, raw / np.asarray(ckpt_scale(sim)), rtol=1e-5, atol=1e-6)
+    assert jnp.array_equal(state.robot_pos, ref.robot_pos)
+    dones = []
+    for i in range(int(state.budget) + 1):
+        obs, state, reward, done, _ = env.step(jax.random.PRNGKey(i), state, jnp.zeros(2),
+                                               params)
+        assert 0.0 <= float(reward) <= 10.0
+        dones.append(bool(done))
+    assert True in dones  # the episode ended ...
+    assert int(state.budget) >= 1 and int(state.time) <= 1  # ... and a new one began
+
+
+def ckpt_scale(sim):
+    from reload.envs.gymnax_env import obs_scale
+
+    return obs_scale(sim)
+
+
+def test_discrete_env_space_and_polar_features():
+    env = SimpleSimGymnax(SimParams(action="discrete"))
+    assert env.action_space(env.default_params).n == 5
+    sim = SimParams()
+    state = core.make_state(sim, robot_pos=(100.0, 100.0), robot_heading=0.0,
+                            target_pos=[(200.0, 100.0), (100.0, 300.0)])
+    obs = core.observe(state, sim)
+    f = obs_features(obs, sim, "polar")
+    assert f.shape == (feature_size(sim, "polar"),)
+    t = sim.max_targets
+    extra = np.asarray(f[sim.obs_size:]).reshape(4, t)
+    # target 0 dead ahead at distance 100: in view, bearing 0; target 1 to the left
+    np.testing.assert_allclose(extra[0, :2], [100 / sim.diagonal, 200 / sim.diagonal], rtol=1e-5)
+    np.testing.assert_allclose(extra[1:3, 0], [1.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(extra[1:3, 1], [0.0, 1.0], atol=1e-6)
+    assert list(extra[3, :3]) == [1.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="relative"):
+        SimpleSimGymnax(SimParams(observation="absolute"), features="polar")
+
+
+# ---------------------------------------------------------------------------
+# rejax backend
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("algo", ["sac", "dqn"])
+def test_rejax_short_run_leaves_loadable_checkpoints(algo, tmp_path):
+    res = train(algo, 512, seeds=2, config=TINY[algo], out_dir=tmp_path / algo, progress=False)
+    assert res.steps >= 512 and res.seeds == [0, 1]
+    rows = read_curves(res.curves_csv)
+    assert {r["seed"] for r in rows} == {"0", "1"}
+    assert {r["algo"] for r in rows} == {algo}
+    assert {r["backend"] for r in rows} == {"rejax"}
+    assert {r["observation"] for r in rows} == {"relative"}
+    assert any(name.startswith("events") for name in os.listdir(res.tensorboard_dir))
+    pol = load_policy(res.best_checkpoint)
+    assert pol.sim.action == ("discrete" if algo == "dqn" else "continuous")
+    assert pol.meta["step"] in (0, res.steps) and pol.meta["algo"] == algo
+    assert "rejax" in pol.meta["versions"] and pol.meta["config"]["rejax"]["num_envs"] == 8
+    out = evaluate(pol, 4, seed=0)  # the harness vmaps and jits it
+    assert np.all(np.isfinite(out.episode_return))
+    # the same file through the policy registry
+    assert get_policy(str(res.best_checkpoint)).meta["seed"] == pol.meta["seed"]
+
+
+def test_cli_ppo_same_seed_same_evaluation_and_resume(tmp_path):
+    import typer
+    from typer.testing import CliRunner
+
+    from reload.train.cli import register
+
+    app = typer.Typer()
+
+    @app.callback()
+    def main() -> None:  # a group, as in `reload`, even with one command
+        pass
+
+    register(app)
+    cfg = tmp_path / "tiny.yaml"
+    import yaml
+
+    cfg.write_text(yaml.safe_dump(TINY["ppo"]))
+    runner = CliRunner()
+    a = tmp_path / "a"
+    r = runner.invoke(app, ["train", "--algo", "ppo", "--timesteps", "1024", "--seeds", "2",
+                            "--config", str(cfg), "--out", str(a)])
+    assert r.exit_code == 0, r.output
+    assert (a / "best.ckpt").is_file() and (a / "state.ckpt").is_file()
+    assert "step 1,024/1,024" in r.output  # the progress line
+    # running again into the same directory without --resume is refused
+    r2 = runner.invoke(app, ["train", "--algo", "ppo", "--timesteps", "1024", "--config",
+                             str(cfg), "--seeds", "2", "--out", str(a)])
+    assert r2.exit_code == 2 and "--resume" in r2.output
+    # resume continues from the saved step (1024) to 2048
+    res_a = train("ppo", 2048, seeds=2, config=cfg, out_dir=a, resume=True, progress=False)
+    steps_a = sorted({int(x["step"]) for x in read_curves(res_a.curves_csv)})
+    assert steps_a == [0, 512, 1024, 1536, 2048]
+    assert ckpt.read_file(a / "state.ckpt")[0]["step"] == 2048
+    # a straight run with the same seeds gives the same evaluations, before and after the
+    # point where run a was interrupted and resumed
+    res_b = train("ppo", 2048, seeds=2, config=cfg, out_dir=tmp_path / "b", progress=False)
+    key = lambda x: (int(x["step"]), x["seed"])  # noqa: E731
+    ra = {key(x): x["eval_return"] for x in read_curves(res_a.curves_csv)}
+    rb = {key(x): x["eval_return"] for x in read_curves(res_b.curves_csv)}
+    assert ra == rb
+    assert len(set(ra.values())) > 1  # the evaluations do change during training
+    # a resume with different arguments is refused with a clear error
+    with pytest.raises(CheckpointError, match="differ"):
+        train("ppo", 4096, seeds=1, config=cfg, out_dir=a, resume=True, progress=False)
+
+
+# ---------------------------------------------------------------------------
+# stable-baselines3 backend
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("algo", ["ppo", "sac", "dqn"])
+def test_sb3_short_run_leaves_loadable_checkpoint(algo, tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    torch.set_num_threads(1)
+    steps = 128 if algo == "ppo" else 150
+    res = train(algo, steps, seeds=1, config=TINY_SB3[algo], out_dir=tmp_path / algo,
+                backend="sb3", progress=False)
+    rows = read_curves(res.curves_csv)
+    assert {r["backend"] for r in rows} == {"sb3"}
+    assert int(rows[-1]["step"]) >= steps
+    assert (tmp_path / algo / "seed0" / "sb3_model.zip").is_file()
+    pol = load_policy(res.best_checkpoint)
+    assert pol.meta["backend"] == "sb3"
+    out = evaluate(pol, 3, seed=0)
+    assert np.all(np.isfinite(out.episode_return))
+    # the layer list copied out of torch acts as the SB3 model does (deterministic)
+    from stable_baselines3 import DQN, PPO, SAC
+
+    from reload.train.sb3_backend import make_env
+
+    model = {"ppo": PPO, "sac": SAC, "dqn": DQN}[algo].load(
+        tmp_path / algo / "seed0" / "sb3_model.zip")
+    last = load_policy(res.checkpoints[0])
+    raw, _ = core.reset(jax.random.PRNGKey(0), pol.sim)
+    env = make_env(algo, pol.sim, True)
+    sb3_action, _ = model.predict(np.asarray(raw) / np.asarray(ckpt_scale(pol.sim)),
+                                  deterministic=True)
+    ours, _ = last.act(None, raw, (), None, pol.sim)
+    np.testing.assert_allclose(np.asarray(ours), sb3_action, rtol=1e-4, atol=1e-5)
+    env.close()
+
+
+# ---------------------------------------------------------------------------
+# checkpoint errors and the shipped planner
+# ---------------------------------------------------------------------------
+@pytest.fixture
+def good_ckpt(tmp_path):
+    sim = SimParams()
+    rng = np.random.default_rng(0)
+    net = {"layers": {"0": {"kernel": rng.normal(size=(sim.obs_size, 8)).astype(np.float32),
+                            "bias": np.zeros(8, np.float32)},
+                      "1": {"kernel": rng.normal(size=(8, 2)).astype(np.float32),
+                            "bias": np.zeros(2, np.float32)}}}
+    meta = {"algo": "ppo", "backend": "rejax", "sim": ckpt.sim_to_dict(sim), "seed": 0,
+            "step": 10, "activation": "tanh", "head": "gaussian_mean", "config": {}}
+    path = tmp_path / "good.ckpt"
+    ckpt.save_policy(path, net, meta)
+    return path, net, meta
+
+
+def test_checkpoint_roundtrip(good_ckpt):
+    path, net, meta = good_ckpt
+    pol = load_policy(path)
+    np.testing.assert_array_equal(pol.net["layers"]["1"]["kernel"], net["layers"]["1"]["kernel"])
+    assert pol.step == 10 and pol.meta["versions"]["reload"]
+    assert not any(p.name.endswith(".tmp") for p in path.parent.iterdir())
+
+
+def test_corrupted_checkpoints_raise_checkpoint_error(good_ckpt, tmp_path):
+    path, net, meta = good_ckpt
+    data = path.read_bytes()
+    cases = {
+        "truncated.ckpt": (data[: len(data) // 2], "truncated or corrupted"),
+        "flipped.ckpt": (data[:-20] + bytes([data[-20] ^ 0xFF]) + data[-19:], "checksum"),
+        "notckpt.ckpt": (b"hello world\n", "not a reload checkpoint"),
+        "empty.ckpt": (b"", "not a reload checkpoint"),
+        "future.ckpt": (data.replace(b"RELOAD-CKPT 1", b"RELOAD-CKPT 9", 1), "format version"),
+    }
+    for name, (content, why) in cases.items():
+        p = tmp_path / name
+        p.write_bytes(content)
+        with pytest.raises(CheckpointError, match=why) as e:
+            load_policy(p)
+        assert str(p) in str(e.value)
+    with pytest.raises(CheckpointError, match="no such file"):
+        load_policy(tmp_path / "missing.ckpt")
+    # incompatible: shapes that do not fit the observation, and a wrong kind
+    bad = {"layers": {"0": {"kernel": np.zeros((3, 2), np.float32),
+                            "bias": np.zeros(2, np.float32)}}}
+    ckpt.save_policy(tmp_path / "shape.ckpt", bad, meta)
+    with pytest.raises(CheckpointError, match="incompatible: layer 0"):
+        load_policy(tmp_path / "shape.ckpt")
+    ckpt.write_file(tmp_path / "state.ckpt", {"kind": "train_state"}, {"x": np.zeros(1)})
+    with pytest.raises(CheckpointError, match="not a policy"):
+        load_policy(tmp_path / "state.ckpt")
+
+
+def test_config_errors(tmp_path):
+    with pytest.raises(ConfigError, match="unknown algorithm"):
+        load_config("a2c")
+    with pytest.raises(ConfigError, match="unknown section"):
+        load_config("ppo", overrides={"rejx": {}})
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("train: [1, 2")
+    with pytest.raises(ConfigError, match="invalid YAML"):
+        load_config("ppo", bad)
+    with pytest.raises(ConfigError, match="chunk_steps"):
+        load_config("ppo", overrides={"train": {"chunk_steps": 0}})
+    for algo in ("sac", "ppo", "dqn"):
+        assert load_config(algo)["version"] >= 1
+
+
+def test_pretrained_planner_loads_and_beats_random():
+    pol = get_policy("pretrained")
+    assert pol.name == "pretrained" and pol.jittable
+    assert ckpt.pretrained_path().stat().st_size < 5 * 1024 * 1024
+    ours = evaluate(pol, 30, seed=0).episode_return.mean()
+    rand = evaluate("random", 30, seed=0).episode_return.mean()
+    assert ours > rand
