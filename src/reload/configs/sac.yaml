@@ -6,21 +6,21 @@ env:
   normalize: true          # fixed observation scaling
   features: polar          # + distance, bearing cos/sin, in-view flag per target
 train:
-  chunk_steps: 65536
+  chunk_steps: 131072
   eval_every: 1
   eval_episodes: 128
 rejax:                     # passed to rejax.SAC.create
-  num_envs: 64             # transitions collected per iteration
-  num_epochs: 8            # gradient steps per iteration
+  num_envs: 256            # transitions collected per iteration
+  num_epochs: 8            # gradient steps per iteration (1 update per 32 env steps: CPU-bound)
   batch_size: 256
-  buffer_size: 262144
+  buffer_size: 131072
   fill_buffer: 8192
   learning_rate: 0.0003
   gamma: 0.99
   normalize_rewards: true
-  polyak: 0.995
+  polyak: 0.98             # applied once per iteration (= 8 updates)
   target_update_freq: 1
-  hidden_layer_sizes: [128, 128]
+  hidden_layer_sizes: [64, 64]
   agent_kwargs:
     activation: relu
 sb3:

@@ -100,6 +100,9 @@ class RunFiles:
                 rows = [r for r in csv.DictReader(f) if int(r["step"]) <= keep_rows_upto]
         self._write_rows(rows, "w")
         self.best = {s: -math.inf for s in seeds}
+        last = max((int(r["step"]) for r in rows), default=None)
+        self.last_returns = {int(r["seed"]): float(r["eval_return"]) for r in rows
+                             if int(r["step"]) == last}
         for r in rows:
             s = int(r["seed"])
             if s in self.best:
@@ -311,7 +314,7 @@ def _train_rejax(algo, timesteps, seed_list, cfg, sim, run_dir, observation, res
 
     prog = Progress(progress, algo, timesteps, len(seed_list))
     step = start_step
-    returns: dict[int, float] = {}
+    returns: dict[int, float] = dict(files.last_returns)
     if step == 0:
         returns = evaluate_and_save(ts, 0)
     prog(step, 0.0, float(np.mean(list(returns.values()))) if returns else None)
@@ -323,7 +326,7 @@ def _train_rejax(algo, timesteps, seed_list, cfg, sim, run_dir, observation, res
         dt = time.perf_counter() - t0
         step = runner.global_step(ts)
         n_chunks += 1
-        if n_chunks > 1 or start_step > 0:  # the first call includes compilation
+        if n_chunks > 1:  # the first call includes compilation
             train_time += dt
             train_steps += runner.chunk_steps * len(seed_list)
         rate = (train_steps / train_time if train_time > 0
