@@ -32,7 +32,7 @@ from reload.train import CheckpointError, ConfigError, load_config, load_policy,
 from reload.train import checkpoint as ckpt  # noqa: E402
 
 TINY = {
-    "ppo": {"train": {"chunk_steps": 512, "eval_episodes": 4},
+    "ppo": {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
             "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
                       "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}},
     "sac": {"train": {"chunk_steps": 256, "eval_episodes": 4},
@@ -211,8 +211,8 @@ def test_sb3_short_run_leaves_loadable_checkpoint(algo, tmp_path):
         tmp_path / algo / "seed0" / "sb3_model.zip")
     last = load_policy(res.checkpoints[0])
     raw, _ = core.reset(jax.random.PRNGKey(0), pol.sim)
-    env = make_env(algo, pol.sim, True)
-    sb3_action, _ = model.predict(np.asarray(raw) / np.asarray(ckpt_scale(pol.sim)),
+    env = make_env(algo, pol.sim, True, pol.features)
+    sb3_action, _ = model.predict(np.asarray(obs_features(raw, pol.sim, pol.features)),
                                   deterministic=True)
     ours, _ = last.act(None, raw, (), None, pol.sim)
     np.testing.assert_allclose(np.asarray(ours), sb3_action, rtol=1e-4, atol=1e-5)

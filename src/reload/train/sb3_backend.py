@@ -33,18 +33,21 @@ def _env_id(algo: str, observation: str) -> str:
     return "reload/SimpleSimAbsolute-v0" if observation == "absolute" else "reload/SimpleSim-v0"
 
 
-def make_env(algo: str, sim: SimParams, normalize: bool):
+def make_env(algo: str, sim: SimParams, normalize: bool, features: str = "raw"):
+    """The Gymnasium env, its observation mapped to the network input exactly as
+    :func:`reload.envs.gymnax_env.obs_features` does for the rejax backend."""
     import gymnasium as gym
+    import jax
 
     import reload.envs  # noqa: F401  (registers the ids)
-    from reload.envs.gymnax_env import obs_scale
+    from reload.envs.gymnax_env import feature_size, obs_features
 
     env = gym.make(_env_id(algo, sim.observation), params=sim)
     if normalize:
-        scale = np.asarray(obs_scale(sim))
-        space = gym.spaces.Box(-2.0, 2.0, (sim.obs_size,), np.float32)
+        fn = jax.jit(lambda o: obs_features(o, sim, features))
+        space = gym.spaces.Box(-2.0, 2.0, (feature_size(sim, features),), np.float32)
         env = gym.wrappers.TransformObservation(
-            env, lambda o: (np.asarray(o, np.float32) / scale).astype(np.float32), space)
+            env, lambda o: np.asarray(fn(np.asarray(o, np.float32)), np.float32), space)
     return env
 
 
@@ -91,9 +94,8 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
     from reload.train.trainer import Progress, RunFiles, _finish, _policy_meta, _save_policies
 
     sbcfg = cfg["sb3"]
-    if cfg["env"].get("features", "raw") != "raw":
-        raise ConfigError("config env.features: the sb3 backend supports only 'raw'")
     normalize = bool(cfg["env"].get("normalize", True))
+    features = cfg["env"].get("features", "raw")
     cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "dqn": sb3.DQN}[algo]
     eval_every = int(cfg["train"]["chunk_steps"]) * int(cfg["train"]["eval_every"])
     eval_every = int(sbcfg.get("eval_freq", eval_every))
@@ -152,7 +154,7 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
     for s in seed_list:
         zip_path = run_dir / f"seed{s}" / "sb3_model.zip"
         zip_path.parent.mkdir(parents=True, exist_ok=True)
-        env = make_vec_env(lambda: make_env(algo, sim, normalize), n_envs=int(sbcfg.get(
+        env = make_vec_env(lambda: make_env(algo, sim, normalize, features), n_envs=int(sbcfg.get(
             "n_envs", 1)), seed=s)
         kwargs = dict(sbcfg.get("kwargs", {}))
         if resume and zip_path.is_file():
