@@ -35,10 +35,10 @@ TINY = {
     "ppo": {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
             "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
                       "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}},
-    "sac": {"train": {"chunk_steps": 256, "eval_episodes": 4},
+    "sac": {"train": {"chunk_steps": 256, "eval_every": 1, "eval_episodes": 4},
             "rejax": {"num_envs": 8, "num_epochs": 1, "batch_size": 32, "buffer_size": 2048,
                       "fill_buffer": 128, "hidden_layer_sizes": [16, 16]}},
-    "dqn": {"train": {"chunk_steps": 256, "eval_episodes": 4},
+    "dqn": {"train": {"chunk_steps": 256, "eval_every": 1, "eval_episodes": 4},
             "rejax": {"num_envs": 8, "num_epochs": 1, "batch_size": 32, "buffer_size": 2048,
                       "fill_buffer": 128, "target_update_freq": 128}},
 }

@@ -6,8 +6,8 @@ env:
   normalize: true          # fixed observation scaling
   features: polar          # + distance, bearing cos/sin, in-view flag per target
 train:
-  chunk_steps: 65536
-  eval_every: 1
+  chunk_steps: 16384       # one progress line per chunk (~10-20 s here)
+  eval_every: 4
   eval_episodes: 128
 rejax:                     # passed to rejax.DQN.create (network is rejax's 64x64)
   num_envs: 32

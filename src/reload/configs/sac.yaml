@@ -6,8 +6,8 @@ env:
   normalize: true          # fixed observation scaling
   features: polar          # + distance, bearing cos/sin, in-view flag per target
 train:
-  chunk_steps: 131072
-  eval_every: 1
+  chunk_steps: 32768       # one progress line per chunk (~10 s here with 2 seeds)
+  eval_every: 4
   eval_episodes: 128
 rejax:                     # passed to rejax.SAC.create
   num_envs: 256            # transitions collected per iteration

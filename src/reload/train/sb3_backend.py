@@ -181,6 +181,7 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
         os.replace(tmp, zip_path)
         prog(model.num_timesteps, total_steps / max(train_time, 1e-9), last_returns.get(s))
         env.close()
+    prog.close()
     wall = time.perf_counter() - t_start
     return _finish(files, algo, "sb3", observation, seed_list, timesteps, last_returns, wall,
                    total_steps / max(train_time, 1e-9))

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -63,25 +64,47 @@ class TrainResult:
 
 
 class Progress:
-    """Prints one line per chunk (and so at least every ~chunk time)."""
+    """Prints one line per chunk, and, should a chunk take longer than
+    ``every`` seconds, an estimated line from a watchdog thread in between."""
 
-    def __init__(self, enabled: bool | Callable[[str], None], algo: str, total: int, k: int):
+    def __init__(self, enabled: bool | Callable[[str], None], algo: str, total: int, k: int,
+                 every: float = 25.0):
         if callable(enabled):
             self.out = enabled
         elif enabled:
             self.out = lambda s: print(s, file=sys.stderr, flush=True)
         else:
             self.out = None
-        self.algo, self.total, self.k = algo, total, k
+        self.algo, self.total, self.k, self.every = algo, total, k, every
+        self._last = (time.perf_counter(), 0, 0.0, None)
+        self._stop = threading.Event()
+        if self.out is not None:
+            threading.Thread(target=self._watch, daemon=True).start()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(1.0):
+            t, step, rate, ev = self._last
+            now = time.perf_counter()
+            if now - t >= self.every and rate > 0:
+                est = min(self.total, int(step + rate / self.k * (now - t)))
+                self._line(est, rate, ev, "~")
+                self._last = (now, est, rate, ev)
+
+    def close(self) -> None:
+        self._stop.set()
 
     def __call__(self, step: int, rate: float, eval_mean: float | None) -> None:
+        self._last = (time.perf_counter(), step, rate, eval_mean)
         if self.out is None:
             return
+        self._line(step, rate, eval_mean, "")
+
+    def _line(self, step: int, rate: float, eval_mean: float | None, approx: str) -> None:
         left = max(self.total - step, 0)
         eta = left * self.k / rate if rate > 0 else float("nan")
         ev = "-" if eval_mean is None else f"{eval_mean:.1f}"
         eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
-        self.out(f"[{self.algo}] step {step:,}/{self.total:,} per seed "
+        self.out(f"[{self.algo}] step {approx}{step:,}/{self.total:,} per seed "
                  f"({100 * step / max(self.total, 1):.1f}%) | {rate:,.0f} env-steps/s "
                  f"({self.k} seeds) | ETA {eta_s} | eval return {ev} (mean over seeds)")
 
@@ -336,6 +359,7 @@ def _train_rejax(algo, timesteps, seed_list, cfg, sim, run_dir, observation, res
             returns = evaluate_and_save(ts, step)
             save_state(ts, step)
         prog(step, rate, float(np.mean(list(returns.values()))) if returns else None)
+    prog.close()
     if not returns:
         returns = evaluate_and_save(ts, step)
     wall = time.perf_counter() - t_start
