@@ -118,16 +118,21 @@ def test_discrete_env_space_and_polar_features():
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize("algo", ["sac", "dqn"])
 def test_rejax_short_run_leaves_loadable_checkpoints(algo, tmp_path):
-    res = train(algo, 512, seeds=2, config=TINY[algo], out_dir=tmp_path / algo, progress=False)
+    # SAC trains the absolute-observation ablation here (no body-frame features)
+    observation = "absolute" if algo == "sac" else "relative"
+    res = train(algo, 512, seeds=2, config=TINY[algo], out_dir=tmp_path / algo, progress=False,
+                observation=observation)
     assert res.steps >= 512 and res.seeds == [0, 1]
     rows = read_curves(res.curves_csv)
     assert {r["seed"] for r in rows} == {"0", "1"}
     assert {r["algo"] for r in rows} == {algo}
     assert {r["backend"] for r in rows} == {"rejax"}
-    assert {r["observation"] for r in rows} == {"relative"}
+    assert {r["observation"] for r in rows} == {observation}
     assert any(name.startswith("events") for name in os.listdir(res.tensorboard_dir))
     pol = load_policy(res.best_checkpoint)
     assert pol.sim.action == ("discrete" if algo == "dqn" else "continuous")
+    assert pol.sim.observation == observation
+    assert pol.features == ("raw" if observation == "absolute" else "polar")
     assert pol.meta["step"] in (0, res.steps) and pol.meta["algo"] == algo
     assert "rejax" in pol.meta["versions"] and pol.meta["config"]["rejax"]["num_envs"] == 8
     out = evaluate(pol, 4, seed=0)  # the harness vmaps and jits it
