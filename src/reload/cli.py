@@ -30,6 +30,7 @@ _COMMAND_MODULES = [
     "reload.evaluate.cli",
     "reload.reproduce",
     "reload.render.cli",
+    "reload.train.cli",
 ]
 
 
