@@ -54,7 +54,7 @@ TRAIN_RUNS = {  # stage suffix -> (algo, observation)
 
 # Timesteps per seed. Full: fits the 60-minute budget on the 2-core reference
 # machine with 3 seeds each; quick: the same code path in a few minutes.
-FULL = {"timesteps": {"sac": 1_000_000, "ppo": 10_000_000, "dqn": 300_000,
+FULL = {"timesteps": {"sac": 2_000_000, "ppo": 10_000_000, "dqn": 300_000,
                       "sac-absolute": 500_000},
         "episodes": 1000, "eval_seed": 0, "record_paths": 16}
 QUICK = {"timesteps": {"sac": 3_000, "ppo": 30_000, "dqn": 10_000, "sac-absolute": 3_000},
