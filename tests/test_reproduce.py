@@ -36,7 +36,7 @@ def test_report_has_every_section_and_figure(quick_run):
         assert names, f"{fig} missing from {sorted(figures)}"
         assert not str(figures[names[0]]).startswith("skipped"), figures[names[0]]
         assert f"![{names[0]}]" in md
-    for what in ("SAC (ReLOaD), 1000 episodes", "hand-crafted", "random",
+    for what in ("SAC (ReLOaD): mean return", "hand-crafted", "random",
                  "best training average reward, PPO", "relative vs absolute positions"):
         assert what in md
     html = (quick_run / "report.html").read_text()
