@@ -59,7 +59,7 @@ FULL = {"timesteps": {"sac": 2_000_000, "ppo": 10_000_000, "dqn": 300_000,
         "episodes": 1000, "eval_seed": 0, "record_paths": 16}
 QUICK = {"timesteps": {"sac": 3_000, "ppo": 30_000, "dqn": 10_000, "sac-absolute": 3_000},
          "episodes": 100, "eval_seed": 0, "record_paths": 16}
-BASELINES = ["random", "handcrafted", "planner", "oracle"]
+BASELINES = ["random", "handcrafted", "planner", "oracle", "pretrained"]
 
 REPORT_SECTIONS = [
     "Summary", "Comparison with the thesis", "Policies", "By number of targets", "Training",
@@ -204,14 +204,22 @@ def _available_baselines() -> list[str]:
     return names
 
 
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else "missing"
+
+
 def _eval_baselines_stage(cfg: dict[str, Any]) -> Stage:
     names = _available_baselines()
+    from reload.train.checkpoint import pretrained_path
+
+    # the shipped policy is part of the stage's inputs: a new file reruns the stage
+    shipped = _file_digest(pretrained_path())
 
     def run(tmp, deps, work):
         return _eval(names, names, tmp, cfg["episodes"], cfg["eval_seed"], cfg["record_paths"])
 
     return Stage("eval-baselines", {"policies": names, "episodes": cfg["episodes"],
-                                    "seed": cfg["eval_seed"],
+                                    "seed": cfg["eval_seed"], "pretrained": shipped,
                                     "record_paths": cfg["record_paths"]}, [], run)
 
 
@@ -341,7 +349,8 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         f"{stage_recs['train-sac']['wall_time_s'] / 60:.1f} min; all training "
         f"{train_wall / 60:.1f} min on {os.cpu_count()} CPU cores", "", "")
 
-    best_learned = max((policies[s] for s in ("sac", "ppo", "dqn") if s in policies),
+    learned = ("sac", "ppo", "dqn", "pretrained")  # pretrained: the shipped checkpoint
+    best_learned = max((policies[s] for s in learned if s in policies),
                        key=lambda s: s["mean"], default=None)
     pol_table = ["| policy | episodes | mean ± std | 95% CI | IQM | % of max | % of max 95% CI |",
                  "| --- | --- | --- | --- | --- | --- | --- |"]
