@@ -235,7 +235,7 @@ def good_ckpt(tmp_path):
                             "bias": np.zeros(8, np.float32)},
                       "1": {"kernel": rng.normal(size=(8, 2)).astype(np.float32),
                             "bias": np.zeros(2, np.float32)}}}
-    meta = {"algo": "ppo", "backend": "rejax", "sim": ckpt.sim_to_dict(sim), "seed": 0,
+    meta = {"algo": "ppo", "backend": "rejax", "sim": sim.to_dict(), "seed": 0,
             "step": 10, "activation": "tanh", "head": "gaussian_mean", "config": {}}
     path = tmp_path / "good.ckpt"
     ckpt.save_policy(path, net, meta)

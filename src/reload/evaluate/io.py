@@ -13,11 +13,8 @@ so a crash never leaves a half-written file.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,55 +22,8 @@ import numpy as np
 import pandas as pd
 
 from reload.evaluate.harness import EpisodeResults
+from reload.fileio import atomic_write, atomic_write_json, atomic_write_text  # noqa: F401
 from reload.sim.params import SimParams
-
-
-def atomic_write(path: str | os.PathLike, write: Callable[[str], Any]) -> Path:
-    """Call ``write(tmp_path)`` then rename the temporary file onto ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    return atomic_write(path, lambda tmp: Path(tmp).write_text(text))
-
-
-def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
-    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_jsonable)
-                             + "\n")
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, tuple):
-        return list(x)
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
-
-
-def params_to_dict(p: SimParams) -> dict[str, Any]:
-    d = dataclasses.asdict(p)
-    d["class_names"] = list(p.class_names)
-    return d
-
-
-def params_from_dict(d: dict[str, Any]) -> SimParams:
-    d = dict(d)
-    if d.get("class_names") is not None:
-        d["class_names"] = tuple(d["class_names"])
-    return SimParams(**d)
 
 
 def to_frame(r: EpisodeResults) -> pd.DataFrame:
@@ -123,7 +73,7 @@ def save_results(r: EpisodeResults, out_dir: str | os.PathLike,
                                     budget=r.budget[: len(r.paths)])
         atomic_write(out / "paths.npz", write_npz)
     summary = summary if summary is not None else summarize(r)
-    meta = {"params": params_to_dict(r.params), "versions": versions(),
+    meta = {"params": r.params.to_dict(), "versions": versions(),
             "num_episodes": r.num_episodes}
     atomic_write_json(out / "summary.json", {**summary, **meta})
     return out
@@ -137,7 +87,7 @@ def load_results(in_dir: str | os.PathLike) -> EpisodeResults:
         if not f.is_file():
             raise FileNotFoundError(f"load_results: {f} is missing (not an evaluation directory)")
     meta = json.loads(js.read_text())
-    params = params_from_dict(meta["params"])
+    params = SimParams.from_dict(meta["params"])
     df = pd.read_csv(csv)
     t = params.max_targets
     paths = targets = None

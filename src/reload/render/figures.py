@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import functools
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyArrow, Polygon, Rectangle
 from matplotlib.ticker import EngFormatter
 
+from reload.fileio import atomic_write
 from reload.sim.params import SimParams
 
 FIGURES = {
@@ -120,17 +120,8 @@ def _save(fig: Figure, out: str | os.PathLike) -> Path:
         out = out.with_suffix("")
     out.parent.mkdir(parents=True, exist_ok=True)
     for ext in (".png", ".pdf"):
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=ext, dir=out.parent)
-        os.close(fd)
-        try:
-            fig.savefig(tmp, format=ext[1:])
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-            os.replace(tmp, out.with_suffix(ext))
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        atomic_write(out.with_suffix(ext), lambda tmp, ext=ext: fig.savefig(tmp, format=ext[1:]),
+                     suffix=ext)
     return out.with_suffix(".png")
 
 

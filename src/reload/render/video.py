@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import functools
 import os
-import tempfile
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -26,6 +25,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from reload.fileio import atomic_write
 from reload.sim import core
 from reload.sim.params import SimParams
 
@@ -124,11 +124,10 @@ def write_video(frames, out: str | os.PathLike, fps: int = 15) -> int:
         raise ValueError(f"record: output {str(out)!r} must end in one of {FORMATS}")
     if not (isinstance(fps, (int, float)) and fps > 0):
         raise ValueError(f"record: fps={fps!r} must be a positive number")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=ext, dir=out.parent)
-    os.close(fd)
     n = 0
-    try:
+
+    def write(tmp: str) -> None:
+        nonlocal n
         if ext == ".mp4":
             with warnings.catch_warnings():
                 # imageio-ffmpeg starts ffmpeg with fork+exec; JAX warns about any fork,
@@ -147,13 +146,8 @@ def write_video(frames, out: str | os.PathLike, fps: int = 15) -> int:
                 n += 1
         if n == 0:
             raise ValueError("record: no frames to write")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+
+    atomic_write(out, write, suffix=ext)
     return n
 
 

@@ -191,6 +191,19 @@ class SimParams:
             return 2 + 3 * self.max_targets
         return 5 + 3 * self.max_targets
 
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict of every field (``from_dict`` reads it back)."""
+        d = dataclasses.asdict(self)
+        d["class_names"] = list(self.class_names)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SimParams:
+        d = dict(d)
+        if d.get("class_names") is not None:
+            d["class_names"] = tuple(d["class_names"])
+        return cls(**d)
+
     def replace(self, **changes: Any) -> SimParams:
         """A copy with some fields changed (validated again)."""
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}

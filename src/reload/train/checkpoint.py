@@ -24,7 +24,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import time
 from importlib import resources
 from pathlib import Path
@@ -36,6 +35,7 @@ import numpy as np
 from flax import serialization
 
 from reload.envs.gymnax_env import feature_size, obs_features
+from reload.fileio import atomic_write_bytes
 from reload.policies.base import Policy
 from reload.sim.params import SimParams
 
@@ -113,7 +113,7 @@ class TrainedPolicy(Policy):
     def __init__(self, net: dict[str, Any], meta: dict[str, Any], name: str | None = None):
         self.net = jax.tree.map(jnp.asarray, net)
         self.meta = meta
-        self.sim = sim_from_dict(meta["sim"])
+        self.sim = SimParams.from_dict(meta["sim"])
         self.activation = meta["activation"]
         self.head = meta["head"]
         self.normalize = bool(meta.get("normalize", True))
@@ -133,46 +133,11 @@ class TrainedPolicy(Policy):
         return int(self.meta.get("step", 0))
 
 
-def sim_to_dict(sim: SimParams) -> dict[str, Any]:
-    import dataclasses
-
-    d = dataclasses.asdict(sim)
-    d["class_names"] = list(sim.class_names)
-    return d
-
-
-def sim_from_dict(d: dict[str, Any]) -> SimParams:
-    d = dict(d)
-    if d.get("class_names") is not None:
-        d["class_names"] = tuple(d["class_names"])
-    return SimParams(**d)
-
-
 # ---------------------------------------------------------------------------
 # files
 # ---------------------------------------------------------------------------
 def _to_numpy(tree: Any) -> Any:
     return jax.tree.map(lambda a: np.asarray(a), tree)
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temp file in the same folder + os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give a normal file's mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def encode(meta: dict[str, Any], arrays: Any) -> bytes:
@@ -255,7 +220,7 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
     if meta["head"] not in HEADS:
         raise CheckpointError(f"{where}: incompatible: unknown head {meta['head']!r}")
     try:
-        sim = sim_from_dict(meta["sim"])
+        sim = SimParams.from_dict(meta["sim"])
     except Exception as e:
         raise CheckpointError(f"{where}: incompatible simulator parameters ({e})") from None
     layers = net.get("layers") if isinstance(net, dict) else None

@@ -13,13 +13,13 @@ off-policy run resumes with an empty buffer.
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from reload.fileio import atomic_write
 from reload.sim.params import SimParams
 from reload.train import checkpoint as ckpt
 from reload.train.config import ConfigError
@@ -142,9 +142,7 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
                 self.latest = evaluate(self.model, self.seed, n)
                 self.last_eval_step = n
                 self.next_eval += eval_every
-                tmp = self.zip_path.with_name(".tmp_" + self.zip_path.name)
-                self.model.save(tmp)
-                os.replace(tmp, self.zip_path)
+                atomic_write(self.zip_path, self.model.save, suffix=".zip")
             if now - self.last_print >= 10.0:
                 self.last_print = now
                 rate = (n - self.s0) / max(now - self.t0, 1e-9)
@@ -176,9 +174,7 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
         train_time += time.perf_counter() - t0
         total_steps += model.num_timesteps - done
         evaluate(model, s, model.num_timesteps)  # after the last update of learn()
-        tmp = zip_path.with_name(".tmp_" + zip_path.name)
-        model.save(tmp)
-        os.replace(tmp, zip_path)
+        atomic_write(zip_path, model.save, suffix=".zip")
         prog(model.num_timesteps, total_steps / max(train_time, 1e-9), last_returns.get(s))
         env.close()
     prog.close()

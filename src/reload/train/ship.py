@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from reload.fileio import atomic_write_bytes
+
 
 def summarize(res) -> dict[str, Any]:
     """Mean, 95% CI of the mean, % of max available, overall and per M."""
@@ -72,8 +74,8 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         "machine": "2-core CPU (shared), no GPU",
         "evaluation": summarize(res),
     }
-    ckpt.atomic_write_bytes(dest, data)
-    ckpt.atomic_write_bytes(dest.with_suffix(".json"), json.dumps(prov, indent=2).encode())
+    atomic_write_bytes(dest, data)
+    atomic_write_bytes(dest.with_suffix(".json"), json.dumps(prov, indent=2).encode())
     print(format_summary("pretrained", prov["evaluation"]))
     return dest
 

@@ -17,7 +17,6 @@ import csv
 import dataclasses
 import json
 import math
-import os
 import sys
 import threading
 import time
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from reload.fileio import atomic_write, atomic_write_bytes
 from reload.sim.params import SimParams
 from reload.train import checkpoint as ckpt
 from reload.train.config import ACTION_OF, ConfigError, check_algo, load_config
@@ -144,12 +144,14 @@ class RunFiles:
         if mode == "a" and self.curves.is_file():
             with open(self.curves, newline="") as f:
                 old = list(csv.DictReader(f))
-        tmp = self.curves.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
-            w.writeheader()
-            w.writerows(old + rows)
-        os.replace(tmp, self.curves)
+
+        def write(tmp: str) -> None:
+            with open(tmp, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
+                w.writeheader()
+                w.writerows(old + rows)
+
+        atomic_write(self.curves, write)
 
     def log_eval(self, step: int, returns: dict[int, float]) -> None:
         rows = [dict(algo=self.algo, seed=s, step=step, eval_return=f"{r:.4f}",
@@ -171,7 +173,7 @@ def _policy_meta(algo: str, backend: str, cfg: dict[str, Any], sim: SimParams, s
                  step: int, eval_return: float, best_return: float, activation: str,
                  head: str) -> dict[str, Any]:
     return {
-        "algo": algo, "backend": backend, "config": cfg, "sim": ckpt.sim_to_dict(sim),
+        "algo": algo, "backend": backend, "config": cfg, "sim": sim.to_dict(),
         "seed": seed, "step": step, "eval_return": eval_return, "best_eval_return": best_return,
         "eval_episodes": cfg["train"]["eval_episodes"], "activation": activation, "head": head,
         "normalize": bool(cfg["env"].get("normalize", True)),
@@ -197,7 +199,7 @@ def _finish(files: RunFiles, algo: str, backend: str, observation: str, seeds: l
     # the run's best policy: the best evaluation over seeds (each seed's best.ckpt)
     best_seed = max(seeds, key=lambda s: files.best[s])
     src = files.dir / f"seed{best_seed}" / "best.ckpt"
-    ckpt.atomic_write_bytes(files.dir / "best.ckpt", src.read_bytes())
+    atomic_write_bytes(files.dir / "best.ckpt", src.read_bytes())
     files.close()
     res = TrainResult(
         algo=algo, backend=backend, observation=observation, run_dir=files.dir,
@@ -207,7 +209,7 @@ def _finish(files: RunFiles, algo: str, backend: str, observation: str, seeds: l
         curves_csv=files.curves, tensorboard_dir=files.tb_dir, steps=steps, seeds=seeds,
         best_eval_return=float(files.best[best_seed]), best_seed=best_seed,
         final_eval_returns=last_returns, wall_time_s=wall, env_steps_per_s=rate)
-    ckpt.atomic_write_bytes(files.dir / "result.json",
+    atomic_write_bytes(files.dir / "result.json",
                             json.dumps(res.to_json(), indent=2).encode())
     return res
 
@@ -269,7 +271,7 @@ def train(
                           "pass resume=True (--resume) to continue it or choose another out_dir")
     if not resume or not (run_dir / "config.yaml").exists():
         text = yaml.safe_dump({"run": run_args, "config": cfg}, sort_keys=False)
-        ckpt.atomic_write_bytes(run_dir / "config.yaml", text.encode())
+        atomic_write_bytes(run_dir / "config.yaml", text.encode())
 
     if backend == "sb3":
         from reload.train.sb3_backend import train_sb3
