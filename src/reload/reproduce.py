@@ -338,10 +338,12 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         row("mean fraction of the episode looking at each target, hand-crafted, M = 1..5",
             "about 1/M (1, 0.5, 0.33, 0.25, 0.2)", ours, "", "")
     if rel:
-        ours = ", ".join(f"{v['observation_share'].get('mean', float('nan')):.2f}"
+        # the mean share over a episode's M targets is 1/M by construction (shares sum to 1),
+        # so the thesis's figures (below 1/M) are read as medians
+        ours = ", ".join(f"{v['observation_share'].get('median', float('nan')):.2f}"
                          for m, v in sorted(rel["by_num_targets"].items()))
-        row("mean share of observations per target, SAC, M = 1..5",
-            ", ".join(str(x) for x in THESIS["sac_share"]), ours, "", "")
+        row("share of observations per target, SAC, M = 1..5 (median; the mean is 1/M "
+            "by construction)", ", ".join(str(x) for x in THESIS["sac_share"]), ours, "", "")
     train_wall = sum(stage_recs[f"train-{s}"]["wall_time_s"] for s in TRAIN_RUNS)
     sac_m = train_meta["sac"]
     row("training cost", "4M steps, about 8 h on one RTX 3080",
@@ -415,8 +417,8 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         "# ReLOaD Chapter 5, reproduced with `reload`", "",
         "## Summary", "",
         f"Generated {datetime.now(UTC).isoformat(timespec='seconds')} by "
-        f"`reload reproduce {quick.strip()}` (reload {__version__}). Every policy was evaluated "
-        f"on the same {n_episodes} seeded episodes"
+        f"`{' '.join(['reload', 'reproduce'] + quick.split())}` (reload {__version__}). "
+        f"Every policy was evaluated on the same {n_episodes} seeded episodes"
         + (" (a quick run: short training, fewer episodes; the thesis used 1000)."
            if quick_run else "."),
         "",
