@@ -34,7 +34,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from reload.evaluate.io import atomic_write_json, atomic_write_text
+from reload.fileio import atomic_write_json, atomic_write_text
 
 # The thesis's numbers (SPEC.md section 8).
 THESIS = {

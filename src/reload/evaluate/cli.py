@@ -73,7 +73,7 @@ def register(app: typer.Typer) -> None:
                 f"{other} better in {100 * c['a_wins']:.0f}% of episodes, "
                 f"Wilcoxon p = {c['wilcoxon_p']:.2g}")
         if out is not None:
-            from reload.evaluate.io import atomic_write_json
+            from reload.fileio import atomic_write_json
 
             atomic_write_json(Path(out) / "comparison.json", {
                 "seed": seed, "episodes": episodes, "policies": names,

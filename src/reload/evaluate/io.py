@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from reload.evaluate.harness import EpisodeResults
-from reload.fileio import atomic_write, atomic_write_json, atomic_write_text  # noqa: F401
+from reload.fileio import atomic_write, atomic_write_json
 from reload.sim.params import SimParams
 
 
