@@ -113,6 +113,70 @@ def test_discrete_env_space_and_polar_features():
         SimpleSimGymnax(SimParams(observation="absolute"), features="polar")
 
 
+def test_near_features_resolve_targets_close_to_the_robot():
+    sim = SimParams()
+    state = core.make_state(sim, robot_pos=(100.0, 100.0), robot_heading=0.0,
+                            target_pos=[(105.0, 100.0), (100.0, 300.0)])
+    obs = core.observe(state, sim)
+    f = np.asarray(obs_features(obs, sim, "near"))
+    assert f.shape == (feature_size(sim, "near"),) == (sim.obs_size + 7 * sim.max_targets,)
+    # the polar part is unchanged
+    np.testing.assert_allclose(f[: feature_size(sim, "polar")], obs_features(obs, sim, "polar"))
+    t = sim.max_targets
+    near = f[feature_size(sim, "polar"):].reshape(3, t)
+    # 5 units dead ahead: exp(-5/25), no sideways offset, tanh(5/25) forward
+    np.testing.assert_allclose(near[:, 0], [np.exp(-0.2), 0.0, np.tanh(0.2)], atol=1e-6)
+    # 200 units to the left: almost nothing near, offset saturated
+    np.testing.assert_allclose(near[:, 1], [np.exp(-8.0), -np.tanh(8.0), 0.0], atol=1e-5)
+    assert np.all(near[:, 2:] == 0.0)  # unused slots
+    with pytest.raises(ValueError, match="relative"):
+        SimpleSimGymnax(SimParams(observation="absolute"), features="near")
+
+
+def test_redistributed_reward_keeps_each_episodes_return():
+    sim = SimParams()
+    env = SimpleSimGymnax(sim, features="polar", reward="redistributed")
+    thesis = SimpleSimGymnax(sim, features="polar")
+    params = env.default_params
+    step = jax.jit(env.step_env)
+    thesis_step = jax.jit(thesis.step_env)
+    obs, state = env.reset_env(jax.random.PRNGKey(5), params)
+    total, differs = 0.0, False
+    for i in range(int(state.initial_budget)):
+        key = jax.random.PRNGKey(100 + i)
+        action = jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
+        _, _, r_thesis, _, _ = thesis_step(key, state, action, params)
+        obs, state, r, done, _ = step(key, state, action, params)
+        differs |= abs(float(r) - float(r_thesis)) > 1e-3
+        total += float(r)
+    assert bool(done)
+    assert differs  # paid at other times ...
+    np.testing.assert_allclose(total, float(state.episode_return), rtol=1e-4)  # ... same sum
+    with pytest.raises(ValueError, match="reward"):
+        SimpleSimGymnax(sim, reward="shaped")
+    with pytest.raises(ConfigError, match="env.reward"):
+        load_config("ppo", overrides={"env": {"reward": "shaped"}})
+
+
+def test_redistributed_reward_wrapper_for_gymnasium():
+    import gymnasium as gym
+
+    import reload.envs  # noqa: F401
+    from reload.envs.reward import RedistributedReward
+
+    env = RedistributedReward(gym.make("reload/SimpleSim-v0"))
+    for episode in range(2):  # the second episode starts from a fresh level
+        env.reset(seed=episode)
+        env.action_space.seed(episode)
+        shaped, thesis, done = 0.0, 0.0, False
+        while not done:
+            _, r, term, trunc, info = env.step(env.action_space.sample())
+            shaped += r
+            thesis += info["thesis_reward"]
+            done = term or trunc
+        np.testing.assert_allclose(shaped, thesis, rtol=1e-4)
+
+
 # ---------------------------------------------------------------------------
 # rejax backend
 # ---------------------------------------------------------------------------
@@ -133,7 +197,8 @@ def test_rejax_short_run_leaves_loadable_checkpoints(algo, tmp_path):
     assert pol.sim.action == ("discrete" if algo == "dqn" else "continuous")
     assert pol.sim.observation == observation
     assert pol.features == ("raw" if observation == "absolute" else "polar")
-    assert pol.meta["step"] in (0, res.steps) and pol.meta["algo"] == algo
+    # the best checkpoint is one of the evaluated ones
+    assert pol.meta["step"] in {int(r["step"]) for r in rows} and pol.meta["algo"] == algo
     assert "rejax" in pol.meta["versions"] and pol.meta["config"]["rejax"]["num_envs"] == 8
     out = evaluate(pol, 4, seed=0)  # the harness vmaps and jits it
     assert np.all(np.isfinite(out.episode_return))

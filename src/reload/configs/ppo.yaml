@@ -1,10 +1,12 @@
 # PPO hyperparameters for SimpleSim (continuous twist). Versioned: bump
 # `version` whenever a default changes; checkpoints record the whole config.
-version: 2
+version: 3
 algo: ppo
 env:
   normalize: true          # fixed observation scaling (reload.envs.gymnax_env.obs_scale)
-  features: polar          # + distance, bearing cos/sin, in-view flag per target (relative only)
+  features: near           # polar (distance, bearing cos/sin, in-view flag per target)
+                           # + exp(-d/25) and tanh(offset/25): resolution near a target
+  reward: redistributed    # the thesis reward paid when earned, same returns (reload.envs.reward)
 train:
   chunk_steps: 131072      # env steps per seed per jitted call (one progress line each)
   eval_every: 2            # evaluate every this many chunks

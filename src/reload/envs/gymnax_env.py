@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from flax import struct
 from gymnax.environments import environment, spaces
 
+from reload.envs.reward import REWARDS, redistribute
 from reload.sim import core
 from reload.sim.params import SimParams
 
@@ -59,13 +60,16 @@ def normalize_obs(obs: jax.Array, params: SimParams) -> jax.Array:
     return obs / obs_scale(params)
 
 
-FEATURES = ("raw", "polar")
+FEATURES = ("raw", "polar", "near")
+NEAR_SCALE = 25.0  # units: a target radius
 
 
 def feature_size(params: SimParams, features: str = "raw") -> int:
     """Width of :func:`obs_features`."""
     if features == "polar":
         return params.obs_size + 4 * params.max_targets
+    if features == "near":
+        return params.obs_size + 7 * params.max_targets
     return params.obs_size
 
 
@@ -78,10 +82,10 @@ def obs_features(obs: jax.Array, params: SimParams, features: str = "raw") -> ja
     x = normalize_obs(obs, params)
     if features == "raw":
         return x
-    if features != "polar":
+    if features not in ("polar", "near"):
         raise ValueError(f"features={features!r}: must be one of {FEATURES}")
     if params.observation != "relative":
-        raise ValueError("features='polar' needs the relative observation (the absolute "
+        raise ValueError(f"features={features!r} needs the relative observation (the absolute "
                          "ablation must not be given body-frame features)")
     t = params.max_targets
     mask = (jnp.arange(t) < obs[1]).astype(jnp.float32)
@@ -91,6 +95,10 @@ def obs_features(obs: jax.Array, params: SimParams, features: str = "raw") -> ja
     cos_b, sin_b = dy / safe, -dx / safe  # bearing measured counter-clockwise (left +)
     in_view = (jnp.abs(jnp.arctan2(-dx, dy)) <= jnp.deg2rad(0.5 * params.fov))
     extra = [dist / params.diagonal, cos_b, sin_b, in_view.astype(jnp.float32)]
+    if features == "near":
+        # fine resolution close to a target, where the detector pays most and
+        # offsets / diagonal are all ~0
+        extra += [jnp.exp(-dist / NEAR_SCALE), jnp.tanh(dx / NEAR_SCALE), jnp.tanh(dy / NEAR_SCALE)]
     return jnp.concatenate([x] + [e * mask for e in extra])
 
 
@@ -100,25 +108,29 @@ class SimpleSimGymnax(environment.Environment):
     carries them so that rejax's ``env_params`` is consistent."""
 
     def __init__(self, sim: SimParams | None = None, normalize: bool = True,
-                 features: str = "raw"):
+                 features: str = "raw", reward: str = "thesis"):
         super().__init__()
+        if reward not in REWARDS:
+            raise ValueError(f"reward={reward!r}: must be one of {REWARDS}")
+        self.reward = reward
         self.sim = sim or SimParams()
         self.normalize = bool(normalize)
         if features not in FEATURES:
             raise ValueError(f"features={features!r}: must be one of {FEATURES}")
         if features != "raw" and not self.normalize:
             raise ValueError("features other than 'raw' need normalize=True")
-        if features == "polar" and self.sim.observation != "relative":
-            raise ValueError("features='polar' needs the relative observation")
+        if features in ("polar", "near") and self.sim.observation != "relative":
+            raise ValueError(f"features={features!r} needs the relative observation")
         self.features = features
 
     # gymnax hashes ``self`` as a static argument of its jitted step/reset
     def __hash__(self) -> int:
-        return hash((type(self), self.sim, self.normalize, self.features))
+        return hash((type(self), self.sim, self.normalize, self.features, self.reward))
 
     def __eq__(self, other: object) -> bool:
         return (type(other) is type(self) and other.sim == self.sim
-                and other.normalize == self.normalize and other.features == self.features)
+                and other.normalize == self.normalize and other.features == self.features
+                and other.reward == self.reward)
 
     @property
     def default_params(self) -> EnvParams:
@@ -146,8 +158,11 @@ class SimpleSimGymnax(environment.Environment):
     def step_env(self, key: jax.Array, state: core.SimState, action: Any,
                  params: EnvParams) -> tuple[jax.Array, core.SimState, jax.Array, jax.Array,
                                              dict[str, Any]]:
+        before = core.reward_level(state, self.sim)
         obs, state, reward, done, info = core.step(key, state, action, self.sim)
         info = {"max_available": info["max_available"], "return": state.episode_return}
+        if self.reward == "redistributed":
+            reward = redistribute(reward, before, state.budget)
         return self._obs(obs), state, reward, done, info
 
     def is_terminal(self, state: core.SimState, params: EnvParams) -> jax.Array:

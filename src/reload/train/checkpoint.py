@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
-from reload.envs.gymnax_env import feature_size, obs_features
+from reload.envs.gymnax_env import FEATURES, feature_size, obs_features
 from reload.fileio import atomic_write_bytes
 from reload.policies.base import Policy
 from reload.sim.params import SimParams
@@ -233,7 +233,7 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
     except (KeyError, TypeError):
         raise CheckpointError(f"{where}: incompatible: layers are not kernel/bias pairs") from None
     features = meta.get("features", "raw")
-    if features not in ("raw", "polar"):
+    if features not in FEATURES:
         raise CheckpointError(f"{where}: incompatible: unknown features {features!r}")
     width = feature_size(sim, features) if meta.get("normalize", True) else sim.obs_size
     for i, (k, b) in enumerate(shapes):

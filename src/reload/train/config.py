@@ -85,6 +85,13 @@ def load_config(algo: str, path: str | Path | None = None,
         v = tr.get(key)
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ConfigError(f"config train.{key}={v!r}: must be an integer >= 1")
+    from reload.envs.gymnax_env import FEATURES
+    from reload.envs.reward import REWARDS
+
+    for key, allowed in (("features", FEATURES), ("reward", REWARDS)):
+        v = cfg["env"].get(key)
+        if v is not None and v not in allowed:
+            raise ConfigError(f"config env.{key}={v!r}: must be one of {list(allowed)}")
     if cfg["rejax"].get("normalize_observations"):
         raise ConfigError("config rejax.normalize_observations: not supported (a trained "
                           "policy must be a pure function of the observation); use "

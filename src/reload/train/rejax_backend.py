@@ -15,6 +15,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import rejax
+from rejax.buffers import ReplayBuffer
 
 from reload.envs.gymnax_env import SimpleSimGymnax
 from reload.sim import core
@@ -43,7 +44,8 @@ def make_algo(algo: str, cfg: dict[str, Any], sim: SimParams, total_timesteps: i
     """The rejax algorithm object for ``algo`` on SimpleSim."""
     try:
         env = SimpleSimGymnax(sim, normalize=cfg["env"].get("normalize", True),
-                              features=cfg["env"].get("features", "raw"))
+                              features=cfg["env"].get("features", "raw"),
+                              reward=cfg["env"].get("reward", "thesis"))
     except ValueError as e:
         raise ConfigError(f"config section 'env': {e}") from None
     kw = _tuples(dict(cfg["rejax"]))
@@ -108,6 +110,30 @@ def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams):
     return evaluate
 
 
+class UniformReplayBuffer(ReplayBuffer):
+    """rejax's replay buffer, sampling minibatches uniformly *with* replacement.
+
+    rejax 0.1.3 samples without replacement through ``jax.random.choice(...,
+    replace=False, p=...)`` over the whole buffer, which sorts all ``buffer_size``
+    entries for every gradient update: with a 131,072-entry buffer that was most
+    of SAC's and DQN's time on this CPU. Uniform sampling with replacement (what
+    stable-baselines3 does) costs O(batch) and, for batches far smaller than the
+    buffer, draws almost the same minibatches in distribution.
+    """
+
+    def sample(self, num: int, rng: jax.Array):
+        idx = jax.random.randint(rng, (num,), 0, jnp.maximum(self.num_entries, 1))
+        return jax.tree.map(lambda arr: arr[idx], self.data)
+
+
+def _uniform_sampling(ts: Any) -> Any:
+    buf = getattr(ts, "replay_buffer", None)
+    if buf is None:
+        return ts
+    return ts.replace(replay_buffer=UniformReplayBuffer(
+        size=buf.size, data=buf.data, index=buf.index, full=buf.full))
+
+
 class RejaxRunner:
     """Jitted, seed-vmapped pieces of one rejax training run."""
 
@@ -125,7 +151,7 @@ class RejaxRunner:
         def eval_ts(ts):
             return evaluate(extract_net(algo, ts))
 
-        self.init = jax.jit(jax.vmap(agent.init_state))
+        self.init = jax.jit(jax.vmap(lambda k: _uniform_sampling(agent.init_state(k))))
         self.chunk = jax.jit(jax.vmap(chunk))
         self.evaluate = jax.jit(jax.vmap(eval_ts))
         self.nets = jax.jit(jax.vmap(lambda ts: extract_net(algo, ts)))

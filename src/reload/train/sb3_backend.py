@@ -33,16 +33,23 @@ def _env_id(algo: str, observation: str) -> str:
     return "reload/SimpleSimAbsolute-v0" if observation == "absolute" else "reload/SimpleSim-v0"
 
 
-def make_env(algo: str, sim: SimParams, normalize: bool, features: str = "raw"):
+def make_env(algo: str, sim: SimParams, normalize: bool, features: str = "raw",
+             reward: str = "thesis"):
     """The Gymnasium env, its observation mapped to the network input exactly as
-    :func:`reload.envs.gymnax_env.obs_features` does for the rejax backend."""
+    :func:`reload.envs.gymnax_env.obs_features` does for the rejax backend, and
+    its reward redistributed if ``reward="redistributed"`` (:mod:`reload.envs.reward`)."""
     import gymnasium as gym
     import jax
 
     import reload.envs  # noqa: F401  (registers the ids)
     from reload.envs.gymnax_env import feature_size, obs_features
+    from reload.envs.reward import REWARDS, RedistributedReward
 
+    if reward not in REWARDS:
+        raise ConfigError(f"config env.reward={reward!r}: must be one of {list(REWARDS)}")
     env = gym.make(_env_id(algo, sim.observation), params=sim)
+    if reward == "redistributed":
+        env = RedistributedReward(env)
     if normalize:
         fn = jax.jit(lambda o: obs_features(o, sim, features))
         space = gym.spaces.Box(-2.0, 2.0, (feature_size(sim, features),), np.float32)
@@ -96,6 +103,7 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
     sbcfg = cfg["sb3"]
     normalize = bool(cfg["env"].get("normalize", True))
     features = cfg["env"].get("features", "raw")
+    reward = cfg["env"].get("reward", "thesis")
     cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "dqn": sb3.DQN}[algo]
     eval_every = int(cfg["train"]["chunk_steps"]) * int(cfg["train"]["eval_every"])
     eval_every = int(sbcfg.get("eval_freq", eval_every))
@@ -152,7 +160,7 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
     for s in seed_list:
         zip_path = run_dir / f"seed{s}" / "sb3_model.zip"
         zip_path.parent.mkdir(parents=True, exist_ok=True)
-        env = make_vec_env(lambda: make_env(algo, sim, normalize, features), n_envs=int(sbcfg.get(
+        env = make_vec_env(lambda: make_env(algo, sim, normalize, features, reward), n_envs=int(sbcfg.get(
             "n_envs", 1)), seed=s)
         kwargs = dict(sbcfg.get("kwargs", {}))
         if resume and zip_path.is_file():

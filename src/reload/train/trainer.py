@@ -251,7 +251,7 @@ def train(
         cfg = load_config(algo, overrides=config)
     else:
         cfg = load_config(algo, config)
-    if observation == "absolute" and cfg["env"].get("features", "raw") == "polar":
+    if observation == "absolute" and cfg["env"].get("features", "raw") != "raw":
         # polar features are body-frame quantities: the absolute-observation ablation
         # (thesis fig. 5.9) must see only its own observation, scaled
         cfg["env"]["features"] = "raw"
