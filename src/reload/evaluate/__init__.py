@@ -12,7 +12,7 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-from reload.evaluate.harness import EpisodeResults, PolicyError, evaluate
+from reload.evaluate.harness import BATCH_SIZE, EpisodeResults, PolicyError, evaluate
 from reload.evaluate.io import load_results, save_results
 from reload.evaluate.metrics import paired_comparison, summarize
 from reload.sim.params import SimParams, coerce_option
@@ -48,7 +48,7 @@ def run_evaluation(
     out_dir: str | os.PathLike | None = None,
     progress: bool = False,
     record_paths: int = 0,
-    batch_size: int = 250,
+    batch_size: int = BATCH_SIZE,
 ) -> dict[str, Evaluation]:
     """Evaluate each policy on the same ``episodes`` seeded episodes; write
     ``out_dir/<policy>/`` for each if ``out_dir`` is given."""

@@ -176,17 +176,26 @@ def _run_callable(policy: CallablePolicy, params: SimParams, env_k: jax.Array,
     return out
 
 
+BATCH_SIZE = 250  # episodes per vmapped batch, everywhere by default
+
+
 def evaluate(
     policy: str | Policy | Callable[..., Any],
     num_episodes: int = 1000,
     seed: int = 0,
     params: SimParams | None = None,
     *,
-    batch_size: int = 1000,
+    batch_size: int = BATCH_SIZE,
     record_paths: int = 0,
     progress: Callable[[int, int], None] | None = None,
 ) -> EpisodeResults:
     """Evaluate ``policy`` on ``num_episodes`` seeded episodes.
+
+    Episodes run ``batch_size`` at a time under ``vmap``. Keep the default
+    (also the CLI's and ``reload reproduce``'s) to compare figures exactly: XLA
+    vectorises a batch of another width differently, and the last bits of
+    floating point that differ can steer a long episode of a learned policy
+    elsewhere (a few tenths of a return point in the mean of 1000 episodes).
 
     ``record_paths=K`` keeps the robot's poses and the targets of the first K
     episodes (for path figures). ``progress(done, total)`` is called after each
