@@ -196,7 +196,7 @@ def test_rejax_short_run_leaves_loadable_checkpoints(algo, tmp_path):
     pol = load_policy(res.best_checkpoint)
     assert pol.sim.action == ("discrete" if algo == "dqn" else "continuous")
     assert pol.sim.observation == observation
-    assert pol.features == ("raw" if observation == "absolute" else "polar")
+    assert pol.features == ("raw" if observation == "absolute" else "near")
     # the best checkpoint is one of the evaluated ones
     assert pol.meta["step"] in {int(r["step"]) for r in rows} and pol.meta["algo"] == algo
     assert "rejax" in pol.meta["versions"] and pol.meta["config"]["rejax"]["num_envs"] == 8

@@ -1,10 +1,11 @@
 # DQN hyperparameters for SimpleSim (the 5-action discrete variant). Versioned:
 # bump `version` whenever a default changes; checkpoints record the whole config.
-version: 2
+version: 3
 algo: dqn
 env:
   normalize: true          # fixed observation scaling
-  features: polar          # + distance, bearing cos/sin, in-view flag per target
+  features: near           # polar + resolution near a target (see ppo.yaml)
+  reward: redistributed    # the thesis reward paid when earned, same returns (reload.envs.reward)
 train:
   chunk_steps: 16384       # one progress line per chunk (~10-20 s here)
   eval_every: 4
