@@ -206,6 +206,17 @@ def test_rejax_short_run_leaves_loadable_checkpoints(algo, tmp_path):
     assert get_policy(str(res.best_checkpoint)).meta["seed"] == pol.meta["seed"]
 
 
+def test_sac_resume_restores_the_replay_buffer_exactly(tmp_path):
+    # the replay buffer (rejax's, sampled uniformly by ours) is part of state.ckpt
+    whole = train("sac", 512, 1, config=TINY["sac"], out_dir=tmp_path / "a", progress=False)
+    train("sac", 256, 1, config=TINY["sac"], out_dir=tmp_path / "b", progress=False)
+    resumed = train("sac", 512, 1, config=TINY["sac"], out_dir=tmp_path / "b", progress=False,
+                    resume=True)
+    a, b = read_curves(whole.curves_csv), read_curves(resumed.curves_csv)
+    assert [r["step"] for r in b] == ["0", "256", "512"]
+    assert a == b
+
+
 def test_cli_ppo_same_seed_same_evaluation_and_resume(tmp_path):
     import typer
     from typer.testing import CliRunner

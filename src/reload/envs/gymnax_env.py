@@ -12,6 +12,10 @@ offsets / world diagonal (absolute positions / world size, heading / 360), and
 the entropies as they are. A fixed scale (rather than running statistics) keeps a
 trained policy a pure function of the raw observation: the same scale is applied
 by :class:`reload.train.checkpoint.TrainedPolicy` before its network.
+``features`` adds fixed functions of the observation (:func:`obs_features`:
+"polar", and "near" for resolution within a target's radius), and
+``reward="redistributed"`` pays the thesis reward when it is earned, with the
+same return per episode (:mod:`reload.envs.reward`); both are for training.
 
     env = SimpleSimGymnax(SimParams())
     obs, state = env.reset(key, env.default_params)
