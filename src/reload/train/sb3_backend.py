@@ -160,8 +160,8 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
     for s in seed_list:
         zip_path = run_dir / f"seed{s}" / "sb3_model.zip"
         zip_path.parent.mkdir(parents=True, exist_ok=True)
-        env = make_vec_env(lambda: make_env(algo, sim, normalize, features, reward), n_envs=int(sbcfg.get(
-            "n_envs", 1)), seed=s)
+        env = make_vec_env(lambda: make_env(algo, sim, normalize, features, reward),
+                           n_envs=int(sbcfg.get("n_envs", 1)), seed=s)
         kwargs = dict(sbcfg.get("kwargs", {}))
         if resume and zip_path.is_file():
             try:
