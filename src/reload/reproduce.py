@@ -396,6 +396,11 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         "- **Training budget.** We train for far fewer steps than the thesis's 4M SAC steps, on "
         "2 CPU cores, with hyperparameters tuned for this environment (see the README); the "
         "learning algorithms are rejax's JAX implementations, not stable-baselines3's.",
+        "- **Training reward and inputs.** The packaged configs train on the thesis's reward "
+        "paid when it is earned (each change of the per-step reward times the steps it will be "
+        "paid for: the same return in every episode) and add fixed functions of the "
+        "observation to the network's input (bearings, and resolution near a target); every "
+        "evaluation and figure uses the thesis's reward (docs/training.md).",
     ]
     if best_learned is not None and hc is not None:
         if best_learned["mean"] > hc["mean"]:
