@@ -206,6 +206,26 @@ def test_rejax_short_run_leaves_loadable_checkpoints(algo, tmp_path):
     assert get_policy(str(res.best_checkpoint)).meta["seed"] == pol.meta["seed"]
 
 
+def test_uniform_replay_buffer_samples_only_stored_transitions():
+    from gymnax.environments import spaces
+
+    from reload.train.rejax_backend import UniformReplayBuffer
+
+    empty = UniformReplayBuffer.empty(64, spaces.Box(-1.0, 1.0, (3,)), spaces.Box(-1.0, 1.0, (2,)))
+    buf = UniformReplayBuffer(size=empty.size, data=empty.data, index=0, full=False)
+    n = 10
+    batch = empty.data._replace(
+        obs=jnp.arange(n, dtype=jnp.float32)[:, None] * jnp.ones(3), action=jnp.zeros((n, 2)),
+        reward=jnp.arange(n, dtype=jnp.float32), done=jnp.zeros(n, bool),
+        next_obs=jnp.zeros((n, 3)))
+    buf = buf.extend(batch)
+    assert isinstance(buf, UniformReplayBuffer)
+    mb = buf.sample(2000, jax.random.PRNGKey(0))
+    got = np.asarray(mb.reward)
+    assert set(got.tolist()) == set(range(n))  # every stored one, nothing unfilled
+    np.testing.assert_array_equal(np.asarray(mb.obs)[:, 0], got)  # fields stay aligned
+
+
 def test_sac_resume_restores_the_replay_buffer_exactly(tmp_path):
     # the replay buffer (rejax's, sampled uniformly by ours) is part of state.ckpt
     whole = train("sac", 512, 1, config=TINY["sac"], out_dir=tmp_path / "a", progress=False)
