@@ -65,6 +65,7 @@ def normalize_obs(obs: jax.Array, params: SimParams) -> jax.Array:
 
 
 FEATURES = ("raw", "polar", "near")
+BODY_FRAME_FEATURES = ("polar", "near")  # need the relative observation
 NEAR_SCALE = 25.0  # units: a target radius
 
 
@@ -86,7 +87,7 @@ def obs_features(obs: jax.Array, params: SimParams, features: str = "raw") -> ja
     x = normalize_obs(obs, params)
     if features == "raw":
         return x
-    if features not in ("polar", "near"):
+    if features not in BODY_FRAME_FEATURES:
         raise ValueError(f"features={features!r}: must be one of {FEATURES}")
     if params.observation != "relative":
         raise ValueError(f"features={features!r} needs the relative observation (the absolute "
@@ -123,7 +124,7 @@ class SimpleSimGymnax(environment.Environment):
             raise ValueError(f"features={features!r}: must be one of {FEATURES}")
         if features != "raw" and not self.normalize:
             raise ValueError("features other than 'raw' need normalize=True")
-        if features in ("polar", "near") and self.sim.observation != "relative":
+        if features in BODY_FRAME_FEATURES and self.sim.observation != "relative":
             raise ValueError(f"features={features!r} needs the relative observation")
         self.features = features
 
@@ -162,11 +163,11 @@ class SimpleSimGymnax(environment.Environment):
     def step_env(self, key: jax.Array, state: core.SimState, action: Any,
                  params: EnvParams) -> tuple[jax.Array, core.SimState, jax.Array, jax.Array,
                                              dict[str, Any]]:
-        before = core.reward_level(state, self.sim)
+        before = state
         obs, state, reward, done, info = core.step(key, state, action, self.sim)
         info = {"max_available": info["max_available"], "return": state.episode_return}
         if self.reward == "redistributed":
-            reward = redistribute(reward, before, state.budget)
+            reward = redistribute(reward, core.reward_level(before, self.sim), state.budget)
         return self._obs(obs), state, reward, done, info
 
     def is_terminal(self, state: core.SimState, params: EnvParams) -> jax.Array:

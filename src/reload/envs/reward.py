@@ -24,17 +24,16 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import jax
-import jax.numpy as jnp
 
 REWARDS = ("thesis", "redistributed")
 
 
-def redistribute(level: jax.Array, previous: jax.Array, budget_left: jax.Array) -> jax.Array:
+def redistribute(level: Any, previous: Any, budget_left: Any) -> Any:
     """The redistributed reward of one step: ``(level - previous) * (budget_left + 1)``,
     ``level`` and ``previous`` the thesis rewards after and before the step (0
-    before the first step), ``budget_left`` counted after it."""
-    return (level - previous) * (jnp.asarray(budget_left, jnp.float32) + 1.0)
+    before the first step), ``budget_left`` counted after it. JAX arrays (an
+    int32 budget gives float32) or Python numbers alike."""
+    return (level - previous) * (budget_left + 1.0)
 
 
 class RedistributedReward(gym.Wrapper):
@@ -52,7 +51,7 @@ class RedistributedReward(gym.Wrapper):
 
     def step(self, action: Any):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        shaped = (float(reward) - self._level) * (float(obs[0]) + 1.0)
+        shaped = redistribute(float(reward), self._level, float(obs[0]))
         self._level = float(reward)
         info = dict(info, thesis_reward=float(reward))
         return obs, shaped, terminated, truncated, info

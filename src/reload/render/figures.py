@@ -407,34 +407,36 @@ def _quartile_boxes(ax, long: pd.DataFrame, pols: list[str]) -> None:
               frameon=False)
 
 
+def _per_target_boxes(episodes: pd.DataFrame, out, fig: str, column: str, ylabel: str,
+                      title: str) -> Path:
+    """Figs. 5.6/5.7: one per-target quantity as quartile boxes by number of
+    targets, one box per policy."""
+    df = _prepare_episodes(episodes, fig)
+    long = _per_target_values(df, column)
+    if long.empty:
+        raise ValueError(f"{fig}: no episode observed any target")
+    f = _new_figure(_grouped_width(df))
+    ax = f.add_subplot()
+    _quartile_boxes(ax, long, _ordered(df["policy"].unique()))
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"{title}\n(boxes: quartiles; whiskers: 5th-95th percentiles)")
+    return _save(f, out)
+
+
 def fig_looking_fraction(episodes: pd.DataFrame, out) -> Path:
     """Fig. 5.6: fraction of the episode each target was in view (obs_count / B),
     quartile boxes by number of targets, one box per policy."""
-    df = _prepare_episodes(episodes, "fig 5.6")
-    long = _per_target_values(df, "fraction")
-    fig = _new_figure(_grouped_width(df))
-    ax = fig.add_subplot()
-    _quartile_boxes(ax, long, _ordered(df["policy"].unique()))
-    ax.set_ylabel("fraction of the episode with the target in view")
-    ax.set_title("Fraction of the episode spent looking at each target\n"
-                 "(boxes: quartiles; whiskers: 5th-95th percentiles)")
-    return _save(fig, out)
+    return _per_target_boxes(episodes, out, "fig 5.6", "fraction",
+                             "fraction of the episode with the target in view",
+                             "Fraction of the episode spent looking at each target")
 
 
 def fig_observation_share(episodes: pd.DataFrame, out) -> Path:
     """Fig. 5.7: each target's share of the episode's observations, quartile boxes
     by number of targets, one box per policy."""
-    df = _prepare_episodes(episodes, "fig 5.7")
-    long = _per_target_values(df, "share")
-    if long.empty:
-        raise ValueError("fig 5.7: no episode observed any target")
-    fig = _new_figure(_grouped_width(df))
-    ax = fig.add_subplot()
-    _quartile_boxes(ax, long, _ordered(df["policy"].unique()))
-    ax.set_ylabel("share of the episode's observations")
-    ax.set_title("Share of all observations that each target received\n"
-                 "(boxes: quartiles; whiskers: 5th-95th percentiles)")
-    return _save(fig, out)
+    return _per_target_boxes(episodes, out, "fig 5.7", "share",
+                             "share of the episode's observations",
+                             "Share of all observations that each target received")
 
 
 # ---------------------------------------------------------------------------

@@ -184,6 +184,21 @@ def draw_icon(surface: pygame.Surface, class_id: int, class_name: str, center: t
         fn(surface, cx, cy, radius)
 
 
+def wedge(center: tuple[float, float], heading_deg: float, r: float, tip: float, base: float,
+          half_width: float) -> list[tuple[float, float]]:
+    """Screen points of a triangle pointing along ``heading_deg`` (world degrees,
+    counter-clockwise; screen y points down): its tip ``tip * r`` from ``center``,
+    its base ``base * r`` from it and ``half_width * r`` to each side."""
+    a = math.radians(heading_deg)
+    ux, uy = math.cos(a), -math.sin(a)
+    px, py = -uy, ux
+    cx, cy = center
+    bx, by = cx + ux * base * r, cy + uy * base * r
+    w = half_width * r
+    return [(cx + ux * tip * r, cy + uy * tip * r), (bx + px * w, by + py * w),
+            (bx - px * w, by - py * w)]
+
+
 def draw_target(surface: pygame.Surface, *, center: tuple[float, float], radius: float,
                 facing_deg: float, class_id: int, class_name: str, index: int, in_view: bool,
                 font: pygame.font.Font, badge: bool = True) -> None:
@@ -204,15 +219,9 @@ def draw_target(surface: pygame.Surface, *, center: tuple[float, float], radius:
     # facing direction: an arrow from the rim outwards
     a = math.radians(facing_deg)
     ux, uy = math.cos(a), -math.sin(a)
-    px, py = -uy, ux
-    tip = (cx + ux * 1.55 * r, cy + uy * 1.55 * r)
-    root = (cx + ux * 1.0 * r, cy + uy * 1.0 * r)
-    w = 0.28 * r
-    pygame.draw.line(surface, INK, (round(root[0]), round(root[1])),
+    pygame.draw.line(surface, INK, (round(cx + ux * r), round(cy + uy * r)),
                      (round(cx + ux * 1.25 * r), round(cy + uy * 1.25 * r)), 3)
-    head_base = (cx + ux * 1.2 * r, cy + uy * 1.2 * r)
-    pygame.draw.polygon(surface, INK, [tip, (head_base[0] + px * w, head_base[1] + py * w),
-                                       (head_base[0] - px * w, head_base[1] - py * w)])
+    pygame.draw.polygon(surface, INK, wedge((cx, cy), facing_deg, r, 1.55, 1.2, 0.28))
     if badge:
         draw_badge(surface, center=(cx, cy), radius=r, index=index, font=font)
 

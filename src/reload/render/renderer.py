@@ -190,12 +190,7 @@ class SimRenderer:
         pygame.draw.circle(s, COLORS["robot"], c, max(3, round(0.3 * rr)))
         h = math.radians(heading)
         ux, uy = math.cos(h), -math.sin(h)
-        px, py = -uy, ux
-        tip = (rx + ux * 1.15 * rr, ry + uy * 1.15 * rr)
-        back = (rx + ux * 0.2 * rr, ry + uy * 0.2 * rr)
-        wid = 0.3 * rr
-        pygame.draw.polygon(s, COLORS["robot"], [tip, (back[0] + px * wid, back[1] + py * wid),
-                                                 (back[0] - px * wid, back[1] - py * wid)])
+        pygame.draw.polygon(s, COLORS["robot"], icons.wedge((rx, ry), heading, rr, 1.15, 0.2, 0.3))
         pygame.draw.circle(s, COLORS["robot_nose"], (round(rx + ux * 0.62 * rr),
                                                      round(ry + uy * 0.62 * rr)),
                            max(2, round(0.09 * rr)))

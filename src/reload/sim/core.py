@@ -81,10 +81,11 @@ def mean_entropy(state: SimState) -> Array:
     return jnp.where(state.obs_count > 0, state.entropy_sum / jnp.maximum(count, 1.0), 1.0)
 
 
-def reward_level(state: SimState, params: SimParams) -> Array:
+def reward_level(state: SimState, params: SimParams, hbar: Array | None = None) -> Array:
     """The reward paid for being in ``state`` (SPEC 4): 10 * (1/M) sum_m (1 - Hbar_m);
-    0 before any target has been seen."""
-    hbar = mean_entropy(state)
+    0 before any target has been seen. ``hbar``: :func:`mean_entropy` of ``state``
+    if the caller has it already."""
+    hbar = mean_entropy(state) if hbar is None else hbar
     m = state.num_targets.astype(jnp.float32)
     mask = target_mask(state, params)
     return params.reward_scale * jnp.sum(jnp.where(mask, 1.0 - hbar, 0.0)) / m
@@ -464,11 +465,12 @@ def step_from_uniforms(
         obs_count=state.obs_count + seen.astype(jnp.int32),
         prob_sum=state.prob_sum + probs * seen_f[:, None],
     )
-    reward = reward_level(state, params)
+    hbar = mean_entropy(state)
+    reward = reward_level(state, params, hbar)
     state = state._replace(episode_return=state.episode_return + reward)
     done = state.budget <= 0
     info = {
-        "mean_entropy": jnp.where(mask, mean_entropy(state), 0.0),
+        "mean_entropy": jnp.where(mask, hbar, 0.0),
         "in_view": seen,
         "confidence": jnp.where(seen, conf, 0.0),
         "max_available": max_available(state.initial_budget, params),

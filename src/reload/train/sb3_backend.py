@@ -43,10 +43,8 @@ def make_env(algo: str, sim: SimParams, normalize: bool, features: str = "raw",
 
     import reload.envs  # noqa: F401  (registers the ids)
     from reload.envs.gymnax_env import feature_size, obs_features
-    from reload.envs.reward import REWARDS, RedistributedReward
+    from reload.envs.reward import RedistributedReward
 
-    if reward not in REWARDS:
-        raise ConfigError(f"config env.reward={reward!r}: must be one of {list(REWARDS)}")
     env = gym.make(_env_id(algo, sim.observation), params=sim)
     if reward == "redistributed":
         env = RedistributedReward(env)
