@@ -36,7 +36,6 @@ def stay_and_look(state, params=P):
     "offset, facing, alpha",
     [
         # the robot at (250, 250) looks along +x (heading 0)
-        (0.0, 180.0, 0.0),  # target under the robot: seen as if straight ahead, from the front
         (100.0, 180.0, 0.0),  # front view at distance 100 (target faces the robot)
         (100.0, 90.0, 90.0),  # side view
         (100.0, 270.0, 90.0),  # the other side
@@ -96,16 +95,31 @@ def test_out_of_fov_yields_no_observation():
     assert info["confidence"][0] == 0.0
 
 
-def test_target_under_robot_is_never_nan():
-    s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=33.0,
-                        target_pos=[[250.0, 250.0]], target_heading=[0.0])
+@pytest.mark.parametrize("heading", [0.0, 33.0, 90.0, 180.0, 271.0])
+def test_target_under_robot_is_not_in_view_at_any_heading(heading):
+    """SPEC 3: a target closer than under_robot_eps is never in view, so a robot
+    sitting on it cannot choose its viewing angle by turning in place."""
+    s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=heading,
+                        target_pos=[[250.0, 250.0], [250.0 + 0.5 * P.under_robot_eps, 250.0]],
+                        target_heading=[0.0, 0.0])
     obs, s2, r, _, info = core.step(jax.random.PRNGKey(0), s, jnp.zeros(2), P)
     assert np.all(np.isfinite(np.asarray(obs)))
-    assert np.isfinite(float(r))
-    assert bool(info["in_view"][0])  # documented rule: under the robot counts as straight ahead
-    # seen from direction heading + 180 = 213 deg; target faces 0 -> alpha = 147
-    c_mean = conf_by_hand(0.0, 147.0)
-    assert abs(float(info["confidence"][0]) - c_mean) < 0.5
+    assert info["in_view"].tolist()[:2] == [False, False]
+    assert int(s2.obs_count[0]) == 0 and float(r) == 0.0
+    # turning in place on top of it changes nothing either
+    _, s3, r3, _, info3 = core.step(jax.random.PRNGKey(1), s2, jnp.array([0.0, 1.0]), P)
+    assert not info3["in_view"][0] and float(r3) == 0.0
+
+
+def test_target_just_beyond_under_robot_eps_is_seen_by_its_bearing():
+    """Outside the eps ball the ordinary rule holds: bearing within FOV/2."""
+    d = 2.0 * P.under_robot_eps
+    s = core.make_state(P.replace(noise_std=0.0), robot_pos=[250.0, 250.0], robot_heading=0.0,
+                        target_pos=[[250.0 + d, 250.0], [250.0 - d, 250.0]],
+                        target_heading=[180.0, 0.0])
+    _, info = stay_and_look(s, P.replace(noise_std=0.0))
+    assert info["in_view"].tolist()[:2] == [True, False]
+    assert info["confidence"][0] == pytest.approx(conf_by_hand(d, 0.0), abs=1e-5)
 
 
 # ------------------------------------------------------------------ entropy ---
@@ -139,13 +153,27 @@ def test_reward_is_eq_4_4_with_running_means():
 
 
 # ------------------------------------------------------------------- motion ---
-def test_twist_turns_then_drives_and_clamps():
+def test_twist_drives_along_the_current_heading_then_turns():
+    """SPEC 2: twist (1, 1) from heading 0 drives 20 units along +x, then turns
+    to 20 deg; the position does not depend on the turn of the same step."""
     s = core.make_state(P, robot_pos=[100.0, 100.0], robot_heading=0.0, target_pos=[[0.0, 0.0]])
-    s = core.move(s, jnp.array([1.0, 1.0]), P)  # turn 20 deg left, then 20 forward
-    np.testing.assert_allclose(float(s.robot_heading), 20.0, atol=1e-5)
-    np.testing.assert_allclose(np.asarray(s.robot_pos),
-                               [100 + 20 * math.cos(math.radians(20)),
-                                100 + 20 * math.sin(math.radians(20))], atol=1e-4)
+    s1 = core.move(s, jnp.array([1.0, 1.0]), P)
+    np.testing.assert_allclose(float(s1.robot_heading), 20.0, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(s1.robot_pos), [120.0, 100.0], atol=1e-5)
+    # the second step drives along the 20 deg heading the first one left
+    s2 = core.move(s1, jnp.array([0.5, -1.0]), P)
+    np.testing.assert_allclose(float(s2.robot_heading), 0.0, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(s2.robot_pos),
+                               [120 + 10 * math.cos(math.radians(20)),
+                                100 + 10 * math.sin(math.radians(20))], atol=1e-4)
+    # backwards along heading 90, then turn right to 70
+    s = core.make_state(P, robot_pos=[200.0, 200.0], robot_heading=90.0, target_pos=[[0.0, 0.0]])
+    s = core.move(s, jnp.array([-1.0, -1.0]), P)
+    np.testing.assert_allclose(np.asarray(s.robot_pos), [200.0, 180.0], atol=1e-4)
+    np.testing.assert_allclose(float(s.robot_heading), 70.0, atol=1e-4)
+
+
+def test_twist_clamps_at_the_edge_and_clips_the_action():
     s = core.make_state(P, robot_pos=[30.0, 470.0], robot_heading=135.0, target_pos=[[0.0, 0.0]])
     s = core.move(s, jnp.array([1.0, 0.0]), P)
     np.testing.assert_allclose(np.asarray(s.robot_pos), [25.0, 475.0])

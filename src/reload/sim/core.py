@@ -13,13 +13,13 @@ probabilities.
 
 Semantics decided here where SPEC.md leaves a choice:
 
-* **Target under the robot.** When the distance between the robot's centre and a
-  target's centre is below ``params.under_robot_eps``, the target is treated as
-  lying an infinitesimal distance straight ahead of the robot: it is in view
-  (unless a wall blocks it), its distance is that small distance, and it is seen
-  from the direction ``heading + 180`` (so ``alpha`` is measured against that
-  direction). This is the limit of approaching the target head-on, and it never
-  produces NaN.
+* **Motion order** (SPEC 2, the original's): drive along the current heading,
+  then turn, then clamp.
+* **Target under the robot** (SPEC 3). When the distance between the robot's
+  centre and a target's centre is below ``params.under_robot_eps``, the target
+  is *not* in view, at any heading: a camera does not see what it stands on,
+  and turning in place on top of a target cannot choose the viewing angle (the
+  original's bearing there is set by floating-point rounding). No NaN arises.
 * **Non-finite actions** inside the pure core are replaced by 0 (stay). The
   Gymnasium front ends raise an error instead, before calling the core.
 * **Out-of-range actions** are clipped to ``[-1, 1]`` (continuous) or
@@ -40,6 +40,13 @@ from reload.sim.params import SimParams
 
 Array = jax.Array
 _SPAWN_TRIES = 16
+
+#: Version of the simulator's semantics (what a return means). 1: reload 0.1
+#: (turn, then drive; a target under the robot in view at any heading).
+#: 2: reload 0.2, the original's (drive, then turn; a target under the robot
+#: never in view). Checkpoints record it; a policy trained on other semantics
+#: is refused (see CHANGELOG.md).
+SEMANTICS_VERSION = 2
 
 
 class SimState(NamedTuple):
@@ -320,11 +327,16 @@ def action_to_twist(action: Array, params: SimParams) -> tuple[Array, Array]:
 
 
 def move(state: SimState, action: Array, params: SimParams) -> SimState:
-    """Turn, then drive along the new heading, then clamp and leave walls (SPEC 2)."""
+    """Drive along the *current* heading, then turn, then clamp and leave walls
+    (SPEC 2: the original's ``set_velocity`` before ``set_rot_velocity``).
+
+    A twist (v, w) thus moves the robot 20 v units straight ahead of where it
+    was facing, and only then rotates it by 20 w degrees; each discrete action
+    either turns or drives, so the order does not matter for them."""
     dist, turn = action_to_twist(action, params)
-    heading = jnp.mod(state.robot_heading + turn, 360.0)
-    rad = jnp.deg2rad(heading)
+    rad = jnp.deg2rad(state.robot_heading)
     pos = state.robot_pos + dist * jnp.stack([jnp.cos(rad), jnp.sin(rad)])
+    heading = jnp.mod(state.robot_heading + turn, 360.0)
     pos = jnp.clip(pos, params.lo, params.hi)
     if params.num_walls:
         pos = push_out_of_walls(pos, state.walls, params.robot_radius)
@@ -348,14 +360,16 @@ def geometry(state: SimState, params: SimParams) -> Geometry:
     fwd = jnp.stack([jnp.cos(rad), jnp.sin(rad)])
     delta = state.target_pos - state.robot_pos  # robot -> target
     dist = jnp.sqrt(jnp.sum(delta**2, axis=-1))
+    # SPEC 3: a target under the robot (closer than under_robot_eps) is not in
+    # view, whatever the heading; its bearing is taken as straight ahead only to
+    # keep the arithmetic finite (arctan2(0, 0) has no direction)
     under = dist < params.under_robot_eps
-    # the documented rule: a target under the robot sits just ahead of it
     safe = jnp.where(under[:, None], fwd[None, :], delta)
     bearing = jnp.rad2deg(jnp.arctan2(safe[:, 1], safe[:, 0]))
     err = wrap_angle(bearing - state.robot_heading)
     to_robot = bearing + 180.0  # direction from the target to the robot
     alpha = jnp.abs(wrap_angle(to_robot - state.target_heading))
-    in_fov = jnp.abs(err) <= 0.5 * params.fov
+    in_fov = (jnp.abs(err) <= 0.5 * params.fov) & ~under
     if params.num_walls:
         in_fov = in_fov & ~sight_blocked(state.robot_pos, state.target_pos, state.walls)
     return Geometry(dist, err, alpha, in_fov)

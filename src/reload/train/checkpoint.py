@@ -37,6 +37,7 @@ from flax import serialization
 from reload.envs.gymnax_env import FEATURES, feature_size, obs_features
 from reload.fileio import atomic_write_bytes
 from reload.policies.base import Policy
+from reload.sim.core import SEMANTICS_VERSION
 from reload.sim.params import SimParams
 
 MAGIC = b"RELOAD-CKPT"
@@ -150,6 +151,7 @@ def encode(meta: dict[str, Any], arrays: Any) -> bytes:
 def write_file(path: str | os.PathLike, meta: dict[str, Any], arrays: Any) -> Path:
     """Write a checkpoint (policy or training state) atomically."""
     meta = dict(meta)
+    meta.setdefault("sim_semantics", SEMANTICS_VERSION)
     meta.setdefault("versions", library_versions())
     meta.setdefault("created", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     atomic_write_bytes(path, encode(meta, arrays))
@@ -194,6 +196,14 @@ def read_file(path: str | os.PathLike) -> tuple[dict[str, Any], Any]:
         raise CheckpointError(f"{where}: corrupted payload ({type(e).__name__}: {e})") from None
     if not isinstance(meta, dict) or "kind" not in meta:
         raise CheckpointError(f"{where}: incompatible: metadata lacks 'kind'")
+    semantics = meta.get("sim_semantics", 1)  # reload 0.1 wrote none
+    if semantics != SEMANTICS_VERSION:
+        made_by = meta.get("versions", {}).get("reload", "an unknown version")
+        raise CheckpointError(
+            f"{where}: written by reload {made_by} for simulator semantics {semantics}; this "
+            f"reload simulates semantics {SEMANTICS_VERSION} (the thesis's motion order and "
+            "under-the-robot rule, see CHANGELOG.md), on which that policy was never trained. "
+            "Retrain it with `reload train` (a resumed run cannot carry over either)")
     return meta, arrays
 
 
