@@ -36,7 +36,7 @@ from typing import Any
 
 from reload.fileio import atomic_write_json, atomic_write_text
 
-# The thesis's numbers (SPEC.md section 8).
+# The thesis's numbers (docs/semantics.md section 8).
 THESIS = {
     "sac": {"mean": 849.21, "std": 643.68, "pct_max": 51.26},
     "handcrafted": {"mean": 906.98, "std": 637.06, "pct_max": 54.75},
@@ -389,8 +389,8 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
     differ = [
         "- **Random policy.** The thesis reports 35.02% of max available for its random policy; "
         "uniform random twists (the policy as its code defines it) score far lower here "
-        f"({policies['random']['pct_max']:.2f}%). SPEC.md section 8 records that the thesis's "
-        "figure cannot be reproduced from its code." if "random" in policies else "",
+        f"({policies['random']['pct_max']:.2f}%). docs/semantics.md section 8 records that "
+        "the thesis's figure cannot be reproduced from its code." if "random" in policies else "",
         "- **Observations sum to 1.** The original split 1 - c instead of 1 - c_noisy among the "
         "false classes; ours are probability vectors, which changes entropies slightly.",
         "- **Training budget.** We train for far fewer steps than the thesis's 4M SAC steps, on "

@@ -99,7 +99,7 @@ def obs_features(obs: jax.Array, params: SimParams, features: str = "raw") -> ja
     safe = jnp.maximum(dist, 1e-6)
     cos_b, sin_b = dy / safe, -dx / safe  # bearing measured counter-clockwise (left +)
     in_view = ((jnp.abs(jnp.arctan2(-dx, dy)) <= jnp.deg2rad(0.5 * params.fov))
-               & (dist >= params.under_robot_eps))  # SPEC 3: not what it stands on
+               & (dist >= params.under_robot_eps))  # docs/semantics.md §3: not what it stands on
     extra = [dist / params.diagonal, cos_b, sin_b, in_view.astype(jnp.float32)]
     if features == "near":
         # fine resolution close to a target, where the detector pays most and

@@ -1,7 +1,8 @@
 """Training rewards: the thesis's, or the same returns paid when they are earned.
 
-The thesis pays every step the *level* R_t = 10/M sum_m (1 - Hbar_m) (SPEC 4), so
-a good look taken at step s is paid again at every later step of the episode.
+The thesis pays every step the *level* R_t = 10/M sum_m (1 - Hbar_m)
+(docs/semantics.md section 4), so a good look taken at step s is paid again at
+every later step of the episode.
 Writing R_t = sum_{s<=t} (R_s - R_{s-1}), with R_0 = 0 (nothing seen yet), gives
 
     sum_{t=1..B} R_t = sum_{s=1..B} (R_s - R_{s-1}) * (B - s + 1),

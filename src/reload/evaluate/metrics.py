@@ -1,4 +1,4 @@
-"""The thesis's metrics (SPEC.md sections 4 and 7) and the statistics beyond it.
+"""The thesis's metrics (docs/semantics.md sections 4 and 7) and the statistics beyond it.
 
 * return: mean and standard deviation;
 * % of max available: mean return / mean of 10 * (1 - 0.1717) * B (a ratio of

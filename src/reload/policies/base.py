@@ -32,7 +32,7 @@ from reload.sim.params import SimParams
 
 
 class ObsView(NamedTuple):
-    """The observation decoded, whatever its format (SPEC 5), for one env."""
+    """The observation decoded, whatever its format (docs/semantics.md section 5), for one env."""
 
     budget: jax.Array  # () remaining steps
     num_targets: jax.Array  # () M
@@ -107,7 +107,7 @@ def twist_or_discrete(v: jax.Array, w: jax.Array, params: SimParams) -> jax.Arra
 
 
 class RandomPolicy(Policy):
-    """Uniform samples from the action space every step (SPEC 6)."""
+    """Uniform samples from the action space every step (docs/semantics.md section 6)."""
 
     name = "random"
 

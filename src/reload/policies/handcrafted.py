@@ -1,4 +1,4 @@
-"""The thesis's hand-crafted policy (SPEC.md section 6), exactly.
+"""The thesis's hand-crafted policy (docs/semantics.md section 6), exactly.
 
 At the episode's first step it sets ``time_per_target = floor(B / M)``. It keeps
 a current target and counts the steps spent on it, travel included. When it has
@@ -68,7 +68,8 @@ def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
 
 
 class HandcraftedPolicy(Policy):
-    """Visit the nearest unvisited target for floor(B / M) steps each (SPEC 6)."""
+    """Visit the nearest unvisited target for floor(B / M) steps each
+    (docs/semantics.md section 6)."""
 
     name = "handcrafted"
 

@@ -1,6 +1,6 @@
 """Every constant of SimpleSim, in one frozen, validated, hashable object.
 
-The defaults are the thesis's final design (SPEC.md sections 1-5). A
+The defaults are the thesis's final design (docs/semantics.md sections 1-5). A
 :class:`SimParams` is a pytree with no leaves: every field is static, so it can
 be passed straight to ``jax.jit``-compiled functions (a new value compiles a new
 version, which is what we want for shapes such as ``max_targets``).
@@ -39,17 +39,17 @@ class ParamError(ValueError):
 class SimParams:
     """SimpleSim's constants. Units are world units and degrees.
 
-    World (SPEC 1): ``world_size``, ``robot_radius``, ``target_radius``.
-    Spawning (SPEC 1): ``max_targets``, ``max_budget``, ``num_walls``,
+    World (semantics §1): ``world_size``, ``robot_radius``, ``target_radius``.
+    Spawning (semantics §1): ``max_targets``, ``max_budget``, ``num_walls``,
     ``wall_min_size``, ``wall_max_size``.
-    Motion (SPEC 2): ``linear_step`` (units per unit of v), ``angular_step``
+    Motion (semantics §2): ``linear_step`` (units per unit of v), ``angular_step``
     (degrees per unit of w), ``discrete_move``, ``discrete_turn``.
-    Detector (SPEC 3): ``fov``, ``num_classes``, ``class_names``,
+    Detector (semantics §3): ``fov``, ``num_classes``, ``class_names``,
     ``distance_weight``, ``orientation_weight`` (4:1), ``distance_falloff``,
     ``noise_std``, ``under_robot_eps``.
-    Information and reward (SPEC 4): ``reward_scale``,
+    Information and reward (semantics §4): ``reward_scale``,
     ``reference_min_entropy`` (the thesis's 0.1717, used for "max available").
-    Interface (SPEC 5): ``observation`` ("relative" or "absolute") and
+    Interface (semantics §5): ``observation`` ("relative" or "absolute") and
     ``action`` ("continuous" or "discrete").
     """
 
@@ -173,7 +173,7 @@ class SimParams:
     # Derived constants -------------------------------------------------------
     @property
     def diagonal(self) -> float:
-        """D of SPEC 3: the world's diagonal."""
+        """D of semantics §3: the world's diagonal."""
         return self.world_size * math.sqrt(2.0)
 
     @property
