@@ -126,10 +126,12 @@ def test_renderer_rejects_bad_modes():
 # play
 # ---------------------------------------------------------------------------
 def _expected_pose(pose, v, w, p=P):
+    """The pose after twist (v, w): drive along the current heading, then turn
+    (docs/semantics.md section 2)."""
     x, y, h = pose
-    h = (h + p.angular_step * w) % 360.0
     x = float(np.clip(x + p.linear_step * v * math.cos(math.radians(h)), p.lo, p.hi))
     y = float(np.clip(y + p.linear_step * v * math.sin(math.radians(h)), p.lo, p.hi))
+    h = (h + p.angular_step * w) % 360.0
     return x, y, h
 
 
