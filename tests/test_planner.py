@@ -1,4 +1,4 @@
-"""The information-aware planner and the oracle (issue 7)."""
+"""The information-aware planner and the oracle."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def test_expected_entropy_model_matches_the_simulator():
     """The planner's entropy table agrees with Monte Carlo draws of the detector."""
     tab = _plan.entropy_tables(P)
     key = jax.random.PRNGKey(3)
-    for d, alpha in [(0.0, 0.0), (0.0, 180.0), (100.0, 90.0), (400.0, 30.0)]:
+    for d, alpha in [(2.0, 0.0), (2.0, 180.0), (100.0, 90.0), (400.0, 30.0)]:
         # a target at distance d, seen at viewing angle alpha
         st_ = core.make_state(P, robot_pos=[250.0 - d / 2, 250.0], robot_heading=0.0,
                               target_pos=[[250.0 + d / 2, 250.0]],
@@ -63,7 +63,7 @@ def test_visiting_order_is_the_exact_optimum_not_nearest_first():
 
     o = view(obs, P)
     h = float(_plan.entropy_tables(P).h_dist[0])
-    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 300.0, h, P, _plan.PlanConfig())
+    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 300.0, h, P)
     assert _order(first, arrive) == [1, 2, 3, 4, 0]
     # the policy itself heads for the same first target
     pol = PlannerPolicy()
@@ -71,7 +71,7 @@ def test_visiting_order_is_the_exact_optimum_not_nearest_first():
     assert int(carry.goal) == 1
     # with a budget too short for the row and the way back, the target behind
     # is left out of the plan
-    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 12.0, h, P, _plan.PlanConfig())
+    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 12.0, h, P)
     assert int(first) == 1
 
 
@@ -94,8 +94,8 @@ def test_far_targets_stay_out_of_view_until_close():
     """Target 0 lies dead ahead, 300 units away; target 1 beyond it, 12 degrees
     off the same line: both are in the FOV at the start, and driving straight
     at target 0 (the hand-crafted policy) would see both from afar on every
-    step. The planner approaches target 0 with both out of the FOV: nothing is
-    seen before it arrives on top of target 0."""
+    step. The planner approaches target 0 with both out of the FOV: its first
+    look at target 0 is from close range, and target 1 is not seen before."""
     s = core.make_state(P, robot_pos=[100.0, 250.0], robot_heading=0.0,
                         target_pos=[[400.0, 250.0], [470.0, 330.0]], budget=300)
     g = core.geometry(s, P)
@@ -104,12 +104,11 @@ def test_far_targets_stay_out_of_view_until_close():
     first_seen = [next((t for t, h in enumerate(hist) if h[1][k]), None) for k in range(2)]
     assert first_seen[0] is not None, "target 0 never observed"
     t0 = first_seen[0]
-    assert hist[t0][2][0] < 1.0, "the first look at target 0 is not from close range"
-    # no look at target 1 before the robot is on target 0
+    assert hist[t0][2][0] < 12.0, "the first look at target 0 is not from close range"
     assert first_seen[1] is None or first_seen[1] >= t0
     # and the trip took about the straight-line time (300 units at 20 a step)
     assert t0 <= 20
-    assert float(core.mean_entropy(final)[0]) < 0.4
+    assert float(core.mean_entropy(final)[0]) < 0.45
     # the hand-crafted policy, on the same state, looks at target 0 from afar
     from reload.policies.handcrafted import HandcraftedPolicy
 
@@ -117,21 +116,55 @@ def test_far_targets_stay_out_of_view_until_close():
     assert hist_h[0][1][0] and hist_h[0][2][0] > 250.0
 
 
-def test_planner_learns_the_facing_of_the_target_it_sits_on():
-    """On top of a lone target that faces +y (90 deg), heading 90 (the worst
-    view: from behind). The best heading is 270 (face to face, confidence ~1).
-    The planner cannot read the facing; from the entropies it sees while it
-    turns in place it infers it, turns there and stays, so its mean entropy
-    ends near the best achievable."""
+def test_no_look_from_on_top_of_a_target():
+    """The planner never parks on a target (a target under the robot is not in
+    view): every look at the lone target is from at least under_robot_eps, and
+    it gets looks."""
     s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=90.0,
-                        target_pos=[[250.0, 250.0]], target_heading=[90.0], budget=200)
-    hist, final = _rollout(PlannerPolicy(), s, 60, seed=1)
-    heading = float(final.robot_heading)
-    assert abs(((heading - 270.0) + 180.0) % 360.0 - 180.0) <= 30.0, heading
-    assert all(h[1][0] for h in hist)  # on top of it: in view at every heading
-    h_best = float(_plan.entropy_tables(P).h_da[0, 0])
-    h_avg = float(_plan.entropy_tables(P).h_dist[0])
-    assert float(core.mean_entropy(final)[0]) < 0.5 * (h_best + h_avg)
+                        target_pos=[[250.0, 250.0]], target_heading=[0.0], budget=80)
+    hist, final = _rollout(PlannerPolicy(), s, 40)
+    looks = [h for h in hist if h[1][0]]
+    assert len(looks) >= 10
+    assert all(h[2][0] >= P.under_robot_eps for h in looks)
+
+
+@pytest.mark.parametrize("facing", [0.0, 130.0, 250.0])
+def test_planner_goes_round_to_the_front_of_a_lone_target(facing):
+    """A lone target 150 units ahead whose facing the planner cannot read. It
+    infers the facing from the entropies of its looks and ends up looking from
+    in front of the target: the mean entropy ends well below what looks from
+    random sides give, and the last look is from within 60 deg of the front."""
+    s = core.make_state(P, robot_pos=[100.0, 250.0], robot_heading=0.0,
+                        target_pos=[[250.0, 250.0]], target_heading=[facing], budget=200)
+    hist, final = _rollout(PlannerPolicy(), s, 80, seed=1)
+    g = core.geometry(final, P)
+    assert float(g.alpha[0]) <= 60.0, float(g.alpha[0])
+    tab = _plan.entropy_tables(P)
+    h_avg = float(tab.h_dist[1])
+    assert float(core.mean_entropy(final)[0]) < h_avg
+
+
+def test_approach_table_prices_looks_and_steps():
+    """In front of the target, facing it, 3 units away: the look is right now
+    (cost = look_weight * E[H](3, 0)); behind it, the table prefers going round
+    (cost below the price of the look from behind), and every cost is at least
+    the price of the best look."""
+    cfg = _plan.PlanConfig()
+    table = _plan.approach_table(P, cfg.look_weight)
+    tab = _plan.entropy_tables(P)
+    best = cfg.look_weight * float(tab.h_da[0, 0])
+    assert float(table.min()) >= best - 1e-3
+    # robot at r=3 behind (phi=180), the target straight ahead (psi=0)
+    behind = float(_plan.approach_cost(table, jnp.array(3.0), jnp.array(180.0),
+                                       jnp.array(-90.0), P))
+    look_behind = cfg.look_weight * float(_plan.lookup_da(tab.h_da, jnp.array(3.0),
+                                                          jnp.array(180.0)))
+    assert behind < look_behind
+    far = float(_plan.approach_cost(table, jnp.array(150.0), jnp.array(0.0),
+                                    jnp.array(-30.0), P))
+    near = float(_plan.approach_cost(table, jnp.array(40.0), jnp.array(0.0),
+                                     jnp.array(-30.0), P))
+    assert far > near + 4.0  # about one step per 20 units
 
 
 def _collect_actions(policy, params, n_eps=8, seed=5):

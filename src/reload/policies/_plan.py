@@ -1,14 +1,24 @@
-"""Planning helpers shared by the planner and the oracle (pure JAX at act time).
+"""The information-aware planner's machinery (pure JAX at act time).
 
-* :func:`entropy_tables`: the detector's expected entropy E[H] as a function of
-  the distance (and of the viewing angle), from SPEC section 3, computed once
-  per :class:`SimParams` with NumPy (quadrature over the Gaussian noise, the
-  false classes' split entropy by a fixed-seed Monte Carlo average).
-* :func:`permutations`: every visiting order of ``max_targets`` slots, a
-  constant table (120 rows for 5 targets).
-* :func:`decide`: one step of the information-aware planner. It is documented
-  in :mod:`reload.policies.planner`; the oracle calls it with the targets' true
-  facing directions.
+Shared by :mod:`reload.policies.planner` (observation only) and
+:mod:`reload.policies.oracle` (told the targets' true facings). Its parts:
+
+* :func:`entropy_tables`: the detector's expected entropy E[H](d, alpha) of one
+  look at distance d and viewing angle alpha (docs/semantics.md section 3),
+  from the detector's definition: quadrature over the Gaussian noise, the false
+  classes' split entropy by a fixed-seed Monte Carlo average.
+* :func:`approach_table`: the cost, in steps, of getting a first good look at
+  a target from any pose near it, by value iteration over the robot's exact
+  kinematics (drive along the heading, then turn). It is computed once per
+  :class:`SimParams` in the target's frame with its facing along +x; a facing
+  hypothesis is a rotation of that frame.
+* :func:`plan_order`: the visiting order of the targets not yet looked at from
+  close range (exact search over all permutations).
+* :func:`decide`: one step, in named stages: :func:`update_memory` (what the
+  last step observed, the facing posterior), :func:`choose_goal`,
+  :func:`predict` (what each candidate move leads to), :func:`look_values`
+  (what its looks are worth), :func:`goal_cost` (how far it leaves the goal),
+  then the best candidate.
 """
 
 from __future__ import annotations
@@ -27,25 +37,34 @@ from reload.sim.params import SimParams
 
 D_STEP = 2.0  # distance resolution of the entropy table (world units)
 A_STEP = 5.0  # viewing-angle resolution (degrees)
-FOV_MARGIN = 0.5  # degrees added to FOV/2 when predicting what will be in view
+FOV_MARGIN = 0.5  # degrees: margin on the FOV edge for looks a move may make by accident
+FOV_SURE = 0.01  # degrees: inside the edge by this much, a predicted look is certain
 FACING_BINS = 24  # hypotheses of a target's facing direction (15 degrees apart)
+# value-iteration grid of the approach table: distance to the target (denser
+# near it), the robot's position angle around it (relative to the facing), and
+# the target's bearing from the robot's heading
+R_GRID = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 18.0,
+                   22.0, 26.0, 30.0, 35.0, 40.0, 50.0, 60.0, 70.0, 85.0, 100.0, 120.0, 150.0,
+                   200.0], np.float32)
+PHI_STEP = 10.0
+PSI_STEP = 5.0
 
 
 class PlanConfig(NamedTuple):
     """Tunable constants of the planner (all static)."""
 
-    dwell_guess: float = 3.0  # close observations a visit is expected to make
-    pursuit_offset: float = 16.0  # degrees: goal bearing held while approaching
-    max_offset: float = 60.0  # degrees: the largest approach bearing before turning
-    visit_dwell: float = 1.0  # steps spent at each target, in the visiting-order estimate
-    endgame_weight: float = 0.5  # value of one step nearer a target worth revisiting
-    front_weight: float = 0.0  # oracle: weight of the landing's viewing angle
-    landing_weight: float = 0.0  # weight of what the landing on the goal would see
-    stall_steps: int = 4  # steps without progress before views stop counting
-    learn_facing: bool = True  # planner: infer the facing of a target it dwells on
-    entropy_noise: float = 0.12  # std of one observation's entropy about its mean
-    turn_grid: int = 41  # turn candidates in [-A, A]
+    look_weight: float = 60.0  # steps one unit of a first look's entropy is worth
+    later_margin: float = 2.0  # steps added to the table's cost of putting a look off
+    dwell_guess: float = 3.0  # close looks a visit is expected to make
+    close_dist: float = 25.0  # a look from within this distance is a visit
+    endgame_weight: float = 1.0  # value of one step nearer a target worth revisiting
+    stall_steps: int = 2  # steps without progress before looks stop counting against moves
+    give_up_steps: int = 12  # steps without progress before the goal is given up
+    learn_facing: bool = True  # planner: infer facings from the entropies seen
+    entropy_noise: float = 0.12  # std of one look's entropy about its mean
+    turn_grid: int = 21  # turn candidates in [-A, A]
     drive_grid: int = 9  # drive candidates in [0, L]
+    back_drive: bool = True  # also consider a short drive backwards
 
 
 class Tables(NamedTuple):
@@ -54,6 +73,7 @@ class Tables(NamedTuple):
     perms: np.ndarray  # (P, T) int32 visiting orders
 
 
+# ------------------------------------------------------------------ models ---
 def _split_entropy(num_classes: int) -> float:
     """E[-sum s_i ln s_i] for the false classes' shares s (N - 1 iid uniforms,
     normalised). A fixed-seed Monte Carlo average: no closed form we know of."""
@@ -137,60 +157,150 @@ def psi(x: jax.Array, y: jax.Array) -> jax.Array:
     return jnp.rad2deg(jnp.arctan2(-x, y))
 
 
-class PlanCarry(NamedTuple):
-    started: jax.Array  # () bool: an observation has been sensed since reset
-    goal: jax.Array  # () int32, -1 = none
-    visited: jax.Array  # (T,) bool: seen from close range
-    count: jax.Array  # (T,) int32: observations so far
-    prev_entropy: jax.Array  # (T,) Hbar at the previous step
-    best_dist: jax.Array  # () closest approach to the current goal so far
-    stall: jax.Array  # () int32 steps without getting closer to the goal
-    dwelt: jax.Array  # () bool: the last action was chosen for what it observed
-    heading: jax.Array  # () the robot's heading relative to its first one (sum of turns)
-    facing_ll: jax.Array  # (T, K) log-likelihood of each facing hypothesis, per target
-
-
-def init_carry(params: SimParams) -> PlanCarry:
-    t = params.max_targets
-    return PlanCarry(jnp.array(False), jnp.array(-1, jnp.int32), jnp.zeros((t,), bool),
-                     jnp.zeros((t,), jnp.int32), jnp.ones((t,), jnp.float32),
-                     jnp.array(jnp.inf, jnp.float32), jnp.zeros((), jnp.int32),
-                     jnp.array(False), jnp.zeros((), jnp.float32),
-                     jnp.zeros((t, FACING_BINS), jnp.float32))
-
-
 def _motion(params: SimParams) -> tuple[float, float]:
     if params.action == "discrete":
         return params.discrete_move, params.discrete_turn
     return params.linear_step, params.angular_step
 
 
-def close_range(params: SimParams) -> float:
-    """Distance under which an observation counts as the close visit."""
-    return 0.5 * params.discrete_move if params.action == "discrete" else 1.0
+def drive_then_turn(dx, dy, s, tau):
+    """Body-frame offsets of points ``(dx, dy)`` after driving ``s`` along the
+    heading and then turning ``tau`` degrees left (the simulator's order,
+    docs/semantics.md section 2). Broadcasts."""
+    rad = jnp.deg2rad(tau)
+    c, sn = jnp.cos(rad), jnp.sin(rad)
+    qy = dy - s
+    return dx * c + qy * sn, -dx * sn + qy * c
 
 
-def steps_to_reach(d, beta, params: SimParams, cfg: PlanConfig):
-    """Estimated steps to land on a target at distance ``d`` and bearing
-    ``beta`` while keeping it out of view (turn and drive in one step)."""
+# ---------------------------------------------------------- approach table ---
+def _interp3(table, r, phi, psi_):
+    """Trilinear interpolation of an approach table at (r, phi, psi) (any
+    shape); phi and psi are periodic; beyond the last distance the cost grows
+    by one step per drive length (added by the caller)."""
+    nr = table.shape[0]
+    rg = jnp.asarray(R_GRID)
+    rc = jnp.clip(r, 0.0, rg[-1])
+    i = jnp.clip(jnp.searchsorted(rg, rc, side="right") - 1, 0, nr - 2)
+    fr = (rc - rg[i]) / (rg[i + 1] - rg[i])
+    x = (phi + 180.0) / PHI_STEP
+    y = (psi_ + 180.0) / PSI_STEP
+    j0 = jnp.floor(x).astype(jnp.int32)
+    k0 = jnp.floor(y).astype(jnp.int32)
+    fj, fk = x - j0, y - k0
+    nj, nk = table.shape[1], table.shape[2]
+    j0, j1 = jnp.mod(j0, nj), jnp.mod(j0 + 1, nj)
+    k0, k1 = jnp.mod(k0, nk), jnp.mod(k0 + 1, nk)
+
+    def at(ii, f):
+        a = table[ii, j0, k0] * (1 - fk) + table[ii, j0, k1] * fk
+        b = table[ii, j1, k0] * (1 - fk) + table[ii, j1, k1] * fk
+        return (a * (1 - fj) + b * fj) * f
+
+    return at(i, 1 - fr) + at(i + 1, fr)
+
+
+def _dp_actions(params: SimParams) -> tuple[np.ndarray, np.ndarray]:
     lin, ang = _motion(params)
-    far = jnp.maximum(d - lin, 0.0)
-    off = cfg.pursuit_offset * jnp.minimum(far / lin, 1.0)
-    turn = jnp.maximum(jnp.abs(beta) - ang - off, 0.0) / ang
-    drive = far / (lin * math.cos(math.radians(cfg.pursuit_offset)))
-    return 1.0 + drive + turn
+    if params.action == "discrete":
+        return (np.array([0.0, 0.0, lin, 0.0, -lin], np.float32),
+                np.array([0.0, -ang, 0.0, ang, 0.0], np.float32))
+    drives = np.array([-0.25, 0.0, 0.125, 0.25, 0.5, 0.75, 1.0], np.float32) * lin
+    turns = np.linspace(-ang, ang, 9).astype(np.float32)
+    s, t = np.meshgrid(drives, turns, indexing="ij")
+    return s.ravel(), t.ravel()
 
 
-def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, cfg: PlanConfig,
-               first=None):
+def _np_wrap(deg: np.ndarray) -> np.ndarray:
+    return 180.0 - np.mod(180.0 - deg, 360.0)
+
+
+def _corners(r, phi, psi_, shape):
+    """Flat indices (8, ...) and weights (8, ...) of the trilinear interpolation
+    of a table of ``shape`` at (r, phi, psi) (NumPy; see :func:`_interp3`)."""
+    nr, nj, nk = shape
+    rc = np.clip(r, 0.0, R_GRID[-1])
+    i = np.clip(np.searchsorted(R_GRID, rc, side="right") - 1, 0, nr - 2)
+    fr = (rc - R_GRID[i]) / (R_GRID[i + 1] - R_GRID[i])
+    x, y = (phi + 180.0) / PHI_STEP, (psi_ + 180.0) / PSI_STEP
+    j0, k0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    fj, fk = x - j0, y - k0
+    idx, wts = [], []
+    for di, wi in ((0, 1 - fr), (1, fr)):
+        for dj, wj in ((0, 1 - fj), (1, fj)):
+            for dk, wk in ((0, 1 - fk), (1, fk)):
+                idx.append(((i + di) * nj + np.mod(j0 + dj, nj)) * nk + np.mod(k0 + dk, nk))
+                wts.append(wi * wj * wk)
+    return np.stack(idx).astype(np.int32), np.stack(wts).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=16)
+def approach_table(params: SimParams, look_weight: float, known_facing: bool = True
+                   ) -> np.ndarray:
+    """(Nr, Nphi, Npsi) cost, in steps, of the best way to a first look at a
+    target, from the robot at distance r from it, at position angle phi around
+    it (0 = straight in front of it) and with the target at bearing psi from the
+    robot's heading. A step costs 1; the step that brings the target into view
+    ends the approach at a cost of ``look_weight`` times the look's expected
+    entropy E[H](d, alpha) (alpha = |phi| then; with ``known_facing=False`` the
+    facing is unknown and the look's cost is E[H](d) averaged over alpha, so the
+    table does not depend on phi). Value iteration to a fixed
+    point over the exact kinematics (without the world's edge or walls); the
+    geometry of every transition is computed once, so each sweep is a gather."""
+    lin, _ = _motion(params)
+    tab = entropy_tables(params)
+    phis = np.arange(-180.0, 180.0, PHI_STEP)
+    psis = np.arange(-180.0, 180.0, PSI_STEP)
+    r, ph, ps = np.meshgrid(R_GRID.astype(np.float64), phis, psis, indexing="ij")
+    shape = r.shape
+    x, y = r * np.cos(np.deg2rad(ph)), r * np.sin(np.deg2rad(ph))
+    h = ph + 180.0 - ps  # heading: the target is at bearing psi
+    s, t = _dp_actions(params)
+    hr = np.deg2rad(h)[..., None]
+    x2 = x[..., None] + s * np.cos(hr)
+    y2 = y[..., None] + s * np.sin(hr)
+    r2 = np.sqrt(x2**2 + y2**2)
+    ph2 = np.rad2deg(np.arctan2(y2, x2))
+    ps2 = _np_wrap(ph2 + 180.0 - (h[..., None] + t))
+    seen = (np.abs(ps2) <= 0.5 * params.fov - FOV_SURE) & (r2 >= params.under_robot_eps)
+    with jax.ensure_compile_time_eval():
+        r2j = jnp.asarray(r2, jnp.float32)
+        h_look = np.asarray(lookup_da(tab.h_da, r2j, jnp.asarray(np.abs(ph2), jnp.float32))
+                            if known_facing else lookup_dist(tab.h_dist, r2j))
+    fixed = np.where(seen, look_weight * h_look, 1.0 + np.maximum(r2 - R_GRID[-1], 0.0) / lin)
+    idx, wts = _corners(r2, ph2, ps2, shape)
+    wts = np.where(seen[None], 0.0, wts).astype(np.float32)
+    v = (r / lin + look_weight).astype(np.float32).ravel()
+    fixed = fixed.astype(np.float32)
+    # NumPy sweeps (no jit: this runs once per SimParams, possibly while a
+    # policy is being traced, where a jitted loop would be staged instead)
+    for _ in range(200):
+        q = fixed + np.einsum("c...,c...->...", wts, v[idx])
+        nv = q.min(axis=-1).ravel()
+        delta = float(np.max(np.abs(nv - v)))
+        v = nv
+        if delta < 1e-3:
+            break
+    return v.reshape(shape)
+
+
+def approach_cost(table, r, phi, psi_, params: SimParams):
+    """:func:`approach_table` interpolated at any (r, phi, psi)."""
+    lin, _ = _motion(params)
+    return _interp3(jnp.asarray(table), r, phi, psi_) + jnp.maximum(r - R_GRID[-1], 0.0) / lin
+
+
+# ------------------------------------------------------------ visiting order ---
+def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, first=None):
     """Best visiting order of the targets in ``todo`` (exact search over all
     permutations). Value of an order: sum over its targets of
-    ``max(R - t_k, 0) * (1 - h_visit)``, t_k its arrival step. Returns
-    (first target or -1, arrival steps (T,), value rate per step)."""
+    ``max(R - t_k, 0) * (1 - h_visit)``, t_k its arrival step (one step per
+    drive length, plus turning beyond the first step's turn, plus one step per
+    visit). Returns (first target or -1, arrival steps (T,), value lost per
+    step of delay: the sum of 1 - h_visit over the targets reached in time)."""
     tab = entropy_tables(params)
     perms = jnp.asarray(tab.perms)  # (P, T)
     lin, ang = _motion(params)
-    cos_off = math.cos(math.radians(cfg.pursuit_offset))
     p = perms.shape[0]
     px = jnp.zeros((p,))
     py = jnp.zeros((p,))
@@ -207,275 +317,309 @@ def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, cfg: PlanConfig
         vx, vy = dx[k] - px, dy[k] - py
         dist = jnp.sqrt(vx**2 + vy**2)
         ux, uy = vx / jnp.maximum(dist, 1e-6), vy / jnp.maximum(dist, 1e-6)
-        cosang = jnp.clip(ux * hx + uy * hy, -1.0, 1.0)
-        turn_deg = jnp.rad2deg(jnp.arccos(cosang))
-        legs = (1.0 + jnp.maximum(dist - lin, 0.0) / (lin * cos_off)
-                + jnp.maximum(turn_deg - ang - cfg.pursuit_offset, 0.0) / ang)
+        turn_deg = jnp.rad2deg(jnp.arccos(jnp.clip(ux * hx + uy * hy, -1.0, 1.0)))
+        legs = 1.0 + jnp.maximum(dist - lin, 0.0) / lin + jnp.maximum(turn_deg - ang, 0.0) / ang
         t_new = t + legs
         val = val + jnp.where(act, jnp.maximum(budget - t_new, 0.0) * gain, 0.0)
         arrive = arrive.at[:, i].set(jnp.where(act, t_new, jnp.inf))
         first_k = jnp.where((first_k < 0) & act, k, first_k)
-        t = jnp.where(act, t_new + cfg.visit_dwell, t)
+        t = jnp.where(act, t_new + 1.0, t)
         px, py = jnp.where(act, dx[k], px), jnp.where(act, dy[k], py)
         hx, hy = jnp.where(act, ux, hx), jnp.where(act, uy, hy)
     if first is not None:
         val = val + jnp.where((first >= 0) & (first_k == first), 1e6, 0.0)
     best = jnp.argmax(val)
-    # arrival step of each slot in the best order
     arr = jnp.full((dx.shape[0],), jnp.inf).at[perms[best]].set(arrive[best])
     reach = todo & (arr < budget)
     rate = jnp.sum(jnp.where(reach, gain, 0.0))
     return first_k[best], jnp.where(todo, arr, jnp.inf), rate
 
 
+# ---------------------------------------------------------------- memory ---
+class PlanCarry(NamedTuple):
+    started: jax.Array  # () bool: an observation has been sensed since reset
+    goal: jax.Array  # () int32, -1 = none
+    visited: jax.Array  # (T,) bool: looked at from close range (or given up)
+    count: jax.Array  # (T,) int32: looks so far
+    prev_entropy: jax.Array  # (T,) Hbar at the previous step
+    heading: jax.Array  # () the robot's heading relative to its first one (sum of turns)
+    facing_ll: jax.Array  # (T, K) log-likelihood of each facing hypothesis, per target
+    best_cost: jax.Array  # () lowest goal cost reached since the goal was chosen
+    stall: jax.Array  # () int32 steps without lowering it
+
+
+def init_carry(params: SimParams) -> PlanCarry:
+    t = params.max_targets
+    return PlanCarry(jnp.array(False), jnp.array(-1, jnp.int32), jnp.zeros((t,), bool),
+                     jnp.zeros((t,), jnp.int32), jnp.ones((t,), jnp.float32),
+                     jnp.zeros((), jnp.float32), jnp.zeros((t, FACING_BINS), jnp.float32),
+                     jnp.array(jnp.inf, jnp.float32), jnp.zeros((), jnp.int32))
+
+
+def hypotheses() -> jax.Array:
+    """The facing directions considered, degrees in the planner's heading frame."""
+    return jnp.arange(FACING_BINS, dtype=jnp.float32) * (360.0 / FACING_BINS)
+
+
+class Memory(NamedTuple):
+    seen: jax.Array  # (T,) bool: observed by the last step
+    count: jax.Array  # (T,) looks so far
+    visited: jax.Array  # (T,) bool
+    facing_w: jax.Array  # (T, K) posterior over the facing hypotheses
+    facing_ll: jax.Array  # (T, K) its log form (carried)
+
+
+def update_memory(o, carry: PlanCarry, params: SimParams, cfg: PlanConfig, learn: bool,
+                  facing=None) -> Memory:
+    """What the last step observed, and what that says about the facings.
+
+    A target was observed when its Hbar changed, or when it lies clearly inside
+    the FOV (Hbar may not change when the new entropy equals the mean). The
+    entropy of its newest look is (n+1) Hbar_new - n Hbar_old, and its expected
+    value E[H](d, alpha) depends on the viewing angle, hence on the facing:
+    each look adds a Gaussian log-likelihood (std ``entropy_noise``) to each of
+    the ``FACING_BINS`` hypotheses. The oracle passes the true ``facing``."""
+    tab = entropy_tables(params)
+    mask, dist = o.mask, o.distance
+    hbar = jnp.where(mask, o.entropy, 1.0)
+    changed = hbar != carry.prev_entropy
+    if params.num_walls:
+        seen = changed
+    else:
+        clear = ((jnp.abs(o.heading_error) <= 0.5 * params.fov - FOV_MARGIN)
+                 & (dist > 2.0 * params.under_robot_eps))
+        seen = changed | clear
+    seen = seen & mask & carry.started
+    count = carry.count + seen.astype(jnp.int32)
+    visited = carry.visited | (seen & (dist <= cfg.close_dist))
+    hyp = hypotheses()
+    facing_ll = carry.facing_ll
+    if learn:
+        n_old = carry.count.astype(jnp.float32)
+        h_last = (n_old + 1.0) * hbar - n_old * carry.prev_entropy
+        from_t = carry.heading + psi(-o.dx, -o.dy)  # direction target -> robot
+        a_h = jnp.abs(wrap(from_t[:, None] - hyp[None, :]))  # (T, K)
+        pred = lookup_da(tab.h_da, jnp.broadcast_to(dist[:, None], a_h.shape), a_h)
+        ll = -0.5 * ((h_last[:, None] - pred) / cfg.entropy_noise) ** 2
+        facing_ll = facing_ll + jnp.where(seen[:, None], ll, 0.0)
+    if facing is not None:  # the oracle: all weight on the true facing
+        true = jnp.mod(carry.heading + facing, 360.0)
+        near = jnp.abs(wrap(true[:, None] - hyp[None, :]))
+        w = jax.nn.one_hot(jnp.argmin(near, axis=1), FACING_BINS)
+        return Memory(seen, count, visited, w, facing_ll)
+    return Memory(seen, count, visited, jax.nn.softmax(facing_ll, axis=-1), facing_ll)
+
+
+# ------------------------------------------------------------------ goal ---
+class Goal(NamedTuple):
+    index: jax.Array  # () int32 slot of the goal, valid when ``has``
+    has: jax.Array  # () bool
+    explore: jax.Array  # () bool: a first close look is still to be had somewhere
+    rate: jax.Array  # () value lost per step of delay in reaching the goal
+    arrive: jax.Array  # (T,) planned arrival steps of the targets still to visit
+
+
+def expected_look_entropy(tab: Tables, d, from_t, w):
+    """E[H] of a look at distance ``d`` from direction ``from_t`` (target -> robot,
+    planner's frame), averaged over the facing posterior ``w`` (..., K)."""
+    a = jnp.abs(wrap(from_t[..., None] - hypotheses()))
+    h = lookup_da(tab.h_da, jnp.broadcast_to(d[..., None], a.shape), a)
+    return jnp.sum(h * w, axis=-1)
+
+
+def best_look_entropy(tab: Tables, w, d0: float = 2.0):
+    """(T,) the lowest expected entropy of a look from distance ``d0`` over the
+    viewing directions, under each target's facing posterior ``w`` (T, K)."""
+    dirs = hypotheses()  # candidate viewing directions = the hypotheses
+    a = jnp.abs(wrap(dirs[:, None] - dirs[None, :]))  # (dir, K)
+    h = lookup_da(tab.h_da, jnp.full(a.shape, d0), a)  # (dir, K)
+    return jnp.min(w @ h.T, axis=-1)
+
+
+def choose_goal(o, carry: PlanCarry, mem: Memory, params: SimParams, cfg: PlanConfig) -> Goal:
+    """The next target of the best visiting order among those not yet visited;
+    when every target is visited (or none can be reached), the visited target
+    whose mean entropy the best reachable look would lower most,
+    (Hbar - E[H]_best) * R / (n + 1 + dwell), or none if no look pays."""
+    tab = entropy_tables(params)
+    budget = o.budget.astype(jnp.float32)
+    hbar = jnp.where(o.mask, o.entropy, 1.0)
+    todo = o.mask & ~mem.visited
+    keep = (carry.goal >= 0) & todo[jnp.maximum(carry.goal, 0)]
+    h_visit = float(tab.h_dist[1])
+    first, arrive, rate = plan_order(o.dx, o.dy, todo, budget, h_visit, params,
+                                     first=jnp.where(keep, carry.goal, -1))
+    explore = (first >= 0) & jnp.any(todo & (arrive < budget))
+    n = mem.count.astype(jnp.float32)
+    h_best = best_look_entropy(tab, mem.facing_w)
+    steps = o.distance / _motion(params)[0]
+    gain = (hbar - h_best) * jnp.maximum(budget - steps, 0.0) / (n + 1.0 + cfg.dwell_guess)
+    gain = jnp.where(o.mask & mem.visited, gain, -jnp.inf)
+    rev = jnp.argmax(gain).astype(jnp.int32)
+    rev_ok = gain[rev] > 0
+    index = jnp.where(explore, first, rev).astype(jnp.int32)
+    rate = jnp.where(explore, rate,
+                     cfg.endgame_weight * jnp.maximum(gain[rev], 0.0) / jnp.maximum(budget, 1.0))
+    return Goal(index, explore | rev_ok, explore, rate, arrive)
+
+
+# ------------------------------------------------------------- candidates ---
+def candidates(params: SimParams, cfg: PlanConfig) -> tuple[jax.Array, jax.Array]:
+    """(drive units, turn degrees) of every candidate move."""
+    lin, ang = _motion(params)
+    if params.action == "discrete":
+        return (jnp.array([0.0, 0.0, lin, 0.0, -lin]), jnp.array([0.0, -ang, 0.0, ang, 0.0]))
+    drives = jnp.linspace(0.0, lin, cfg.drive_grid)
+    if cfg.back_drive:
+        drives = jnp.concatenate([jnp.array([-0.25 * lin]), drives])
+    turns = jnp.linspace(-ang, ang, cfg.turn_grid)
+    s, t = jnp.meshgrid(drives, turns, indexing="ij")
+    return s.ravel(), t.ravel()
+
+
+class Prediction(NamedTuple):
+    dist: jax.Array  # (C, T) distance to each target after the move
+    bearing: jax.Array  # (C, T) its bearing from the new heading
+    from_t: jax.Array  # (C, T) direction target -> robot, planner's heading frame
+    in_view: jax.Array  # (C, T) bool, may be in view (within FOV_MARGIN of the edge)
+    sure: jax.Array  # (C, T) bool, certainly in view
+
+
+def predict(o, s, tau, heading, params: SimParams, pose=None) -> Prediction:
+    """Where every target would be after each candidate move (drive, then turn).
+    ``pose`` (oracle only: world position and heading) clamps the drive at the
+    world's edge as the simulator does."""
+    if pose is not None:
+        pos, head = pose
+        hr = jnp.deg2rad(head)
+        wx = jnp.clip(pos[0] + s * jnp.cos(hr), params.lo, params.hi) - pos[0]
+        wy = jnp.clip(pos[1] + s * jnp.sin(hr), params.lo, params.hi) - pos[1]
+        # the drive as a (right, forward) displacement in the body frame
+        px, py = wx * jnp.sin(hr) - wy * jnp.cos(hr), wx * jnp.cos(hr) + wy * jnp.sin(hr)
+    else:
+        px, py = jnp.zeros_like(s), s
+    ndx, ndy = drive_then_turn(o.dx[None, :] - px[:, None], o.dy[None, :], py[:, None],
+                               tau[:, None])
+    nd = jnp.sqrt(ndx**2 + ndy**2)
+    nb = psi(ndx, ndy)
+    from_t = heading + tau[:, None] + psi(-ndx, -ndy)
+    # a look is certain only well inside the FOV; one near its edge may happen
+    # (rounding): the looks a move may make by accident count with the margin
+    ok = (nd >= params.under_robot_eps) & o.mask[None, :]
+    in_view = (jnp.abs(nb) <= 0.5 * params.fov + FOV_MARGIN) & ok
+    sure = (jnp.abs(nb) <= 0.5 * params.fov - FOV_SURE) & ok
+    return Prediction(nd, nb, from_t, in_view, sure)
+
+
+def look_values(o, mem: Memory, goal: Goal, pred: Prediction, params: SimParams,
+                cfg: PlanConfig, stalled=False) -> jax.Array:
+    """(C,) what each candidate's looks are worth, in entropy-steps, for every
+    target but the goal (whose looks :func:`goal_cost` prices).
+
+    A visited target: R * (Hbar - Hbar'), the exact expected change of its mean
+    over the rest of the episode. A target still to be visited (planned arrival
+    t_k): the gain until its visit minus the loss after it, since a look now
+    dilutes the close looks to come (``dwell_guess`` of them). While
+    ``stalled``, looks stop counting against a move (only gains count)."""
+    tab = entropy_tables(params)
+    budget = o.budget.astype(jnp.float32)
+    hbar = jnp.where(o.mask, o.entropy, 1.0)[None, :]
+    n = mem.count.astype(jnp.float32)[None, :]
+    h_new = expected_look_entropy(tab, pred.dist, pred.from_t, mem.facing_w[None])
+    h_close = float(tab.h_dist[1])
+    new_mean = (n * hbar + h_new) / (n + 1.0)
+    v_known = budget * (hbar - new_mean)
+    d = cfg.dwell_guess
+    tk = jnp.where(jnp.isfinite(goal.arrive), jnp.minimum(goal.arrive, budget), budget)[None, :]
+    without = (n * hbar + d * h_close) / (n + d)
+    with_ = (n * hbar + h_new + d * h_close) / (n + 1.0 + d)
+    v_future = tk * (hbar - new_mean) - (budget - tk) * (with_ - without)
+    v = jnp.where(mem.visited[None, :], v_known, v_future)
+    v = jnp.where(stalled, jnp.maximum(v, 0.0), v)
+    is_goal = (jnp.arange(params.max_targets) == goal.index)[None, :] & goal.has
+    return jnp.sum(jnp.where(pred.in_view & ~is_goal, v, 0.0), axis=1)
+
+
+def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
+              cfg: PlanConfig) -> jax.Array:
+    """(C,) the approach cost of the goal after each candidate, in steps: the
+    first look's ``look_weight * E[H]`` if the move brings it into view, else
+    the approach table's cost from the new pose.
+
+    With the facing known (a one-hot posterior) that is the table of the true
+    facing. With a spread posterior, averaging the per-facing costs would
+    assume that the facing becomes known before the look (and so would always
+    put the look off); instead the cost blends the posterior average with the
+    unknown-facing table, by how concentrated the posterior is (1 minus its
+    normalised entropy)."""
+    k = cfg.look_weight
+    tab = entropy_tables(params)
+    g = goal.index
+    d, b, ft = pred.dist[:, g], pred.bearing[:, g], pred.from_t[:, g]
+    seen = pred.sure[:, g]
+    w = mem.facing_w[g]  # (K,)
+    phi = wrap(ft[:, None] - hypotheses()[None, :])  # (C, K) position angle off each facing
+    d_k = jnp.broadcast_to(d[:, None], phi.shape)
+    later = approach_cost(approach_table(params, k), d_k, phi,
+                          jnp.broadcast_to(b[:, None], phi.shape), params)
+    now = k * lookup_da(tab.h_da, d_k, jnp.abs(phi))
+    # the table interpolates between cells, which near the target makes it a
+    # little optimistic about getting closer first: putting a look off costs
+    # ``later_margin`` steps more than the table says
+    known = jnp.where(seen[:, None], now, later + cfg.later_margin) @ w
+    unknown = jnp.where(seen, k * lookup_dist(tab.h_dist, d),
+                        approach_cost(approach_table(params, k, False), d, jnp.zeros_like(d), b,
+                                      params) + cfg.later_margin)
+    conc = 1.0 + jnp.sum(jax.scipy.special.xlogy(w, w)) / math.log(FACING_BINS)
+    return conc * known + (1.0 - conc) * unknown
+
+
+# ---------------------------------------------------------------- decide ---
 def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfig(),
            facing=None, pose=None):
     """One decision. Returns ``(turn_deg, drive_units, discrete_index, new_carry)``.
 
     ``facing`` (T,) is each target's facing direction relative to the robot's
-    heading (degrees, counter-clockwise), known only to the oracle; ``None``
-    means unknown (the viewing angle is then averaged out). ``pose`` (the
-    robot's world position (2,) and heading), also the oracle's only, lets the
-    look-ahead clamp moves at the world's edge as the simulator does.
+    heading (degrees, counter-clockwise), known only to the oracle; ``pose`` (the
+    robot's world position and heading), also the oracle's only, lets the
+    prediction clamp moves at the world's edge as the simulator does.
     """
-    tab = entropy_tables(params)
     o = view(obs, params)
-    mask = o.mask
-    dist = o.distance
-    bear = o.heading_error
-    hbar = jnp.where(mask, o.entropy, 1.0)
-    eps = params.under_robot_eps
+    learn = facing is None and cfg.learn_facing
+    mem = update_memory(o, carry, params, cfg, learn, facing)
+    goal = choose_goal(o, carry, mem, params, cfg)
+    s, tau = candidates(params, cfg)
+    pred = predict(o, s, tau, carry.heading, params, pose)
+    cost = goal_cost(goal, mem, pred, params, cfg)
+    # stall guard: the one-step look-ahead can hold still where every way on
+    # shows some other target from afar (the approach table knows only the
+    # goal); after ``stall_steps`` without lowering the goal's cost such looks
+    # stop counting against a move
+    stalled = (carry.stall >= cfg.stall_steps) & (goal.index == carry.goal)
+    looks = look_values(o, mem, goal, pred, params, cfg, stalled)
+    score = looks - jnp.where(goal.has, goal.rate, 0.0) * cost
+    # a tie-break towards small moves (no goal: stay)
     lin, ang = _motion(params)
-    dclose = close_range(params)
-    budget = o.budget.astype(jnp.float32)
-
-    # --- book-keeping: which targets did the last step observe? --------------
-    # a change of Hbar is an observation; so is being clearly inside the FOV
-    # (Hbar may not change when the new entropy equals the mean, e.g. both 0)
-    changed = hbar != carry.prev_entropy
-    if params.num_walls:
-        seen = changed
-    else:
-        clear = (jnp.abs(bear) <= 0.5 * params.fov - FOV_MARGIN) & (dist > 1.0)
-        seen = changed | clear
-    seen = seen & mask & carry.started
-    count = carry.count + seen.astype(jnp.int32)
-    visited = carry.visited | (seen & (dist <= dclose))
-    n = count.astype(jnp.float32)
-
-    # --- the facing directions, from the entropies seen (planner only) -------
-    # the entropy of the last observation of m is (n+1) Hbar_new - n Hbar_old;
-    # its expected value depends on the viewing angle, hence on m's facing
-    hyp = jnp.arange(FACING_BINS, dtype=jnp.float32) * (360.0 / FACING_BINS)
-    facing_ll = carry.facing_ll
-    learn = facing is None and cfg.learn_facing and params.action != "discrete"
-    if learn:
-        n_old = carry.count.astype(jnp.float32)
-        h_last = (n_old + 1.0) * hbar - n_old * carry.prev_entropy
-        from_t = carry.heading + jnp.where(dist < eps, 180.0, psi(-o.dx, -o.dy))  # (T,)
-        a_h = jnp.abs(wrap(from_t[:, None] - hyp[None, :]))  # (T, K)
-        pred = lookup_da(tab.h_da, jnp.broadcast_to(dist[:, None], a_h.shape), a_h)
-        ll = -0.5 * ((h_last[:, None] - pred) / cfg.entropy_noise) ** 2
-        facing_ll = facing_ll + jnp.where(seen[:, None], ll, 0.0)
-    h_close = float(tab.h_dist[0]) if facing is None else float(tab.h_da[0, 0])
-    h_plan = float(tab.h_dist[0])
-
-    # --- goal: the next target of the best visiting order --------------------
-    todo = mask & ~visited
-    keep = (carry.goal >= 0) & todo[jnp.maximum(carry.goal, 0)]
-    first, arrive, rate = plan_order(o.dx, o.dy, todo, budget, h_plan, params, cfg,
-                                     first=jnp.where(keep, carry.goal, -1))
-    reachable = jnp.isfinite(arrive) & (arrive < budget)
-    explore = (first >= 0) & jnp.any(reachable)
-    # endgame: revisit the target whose mean entropy a close look improves most
-    j_all = steps_to_reach(dist, bear, params, cfg)
-    j_all = jnp.where(dist <= dclose, 0.0, j_all)
-    gain_rev = (hbar - h_close) * jnp.maximum(budget - j_all, 0.0) / (n + 1.0)
-    gain_rev = jnp.where(mask & visited, gain_rev, -jnp.inf)
-    rev = jnp.argmax(gain_rev).astype(jnp.int32)
-    rev_ok = gain_rev[rev] > 0
-    goal = jnp.where(explore, first, jnp.where(rev_ok, rev, -1)).astype(jnp.int32)
-    g = jnp.maximum(goal, 0)
-    has_goal = goal >= 0
-    rate = jnp.where(explore, rate,
-                     cfg.endgame_weight * jnp.maximum(gain_rev[rev], 0.0)
-                     / jnp.maximum(budget, 1.0))
-    t_arr = jnp.where(jnp.isfinite(arrive), jnp.minimum(arrive, budget), budget)
-    # stall guard: the one-step look-ahead can sit in a local optimum where
-    # every way forward shows some target from afar; after a few steps without
-    # getting closer to the goal, views stop counting against a move
-    same = goal == carry.goal
-    progress = (dist[g] < carry.best_dist - 0.5) | (dist[g] <= dclose)
-    best_dist = jnp.where(same & ~progress, carry.best_dist, dist[g])
-    stall = jnp.where(same & ~progress & explore,
-                      carry.stall + jnp.where(carry.dwelt, 0, 1), 0)
-    stalled = (stall >= cfg.stall_steps) & explore
-
-    # --- candidate actions ---------------------------------------------------
-    if params.action == "discrete":
-        tau = jnp.array([0.0, -ang, 0.0, ang, 0.0])
-        s = jnp.array([0.0, 0.0, lin, 0.0, -lin])
-    else:
-        tg = jnp.linspace(-ang, ang, cfg.turn_grid)
-        sg = jnp.linspace(0.0, lin, cfg.drive_grid)
-        tau = jnp.repeat(tg, sg.shape[0])
-        s = jnp.tile(sg, tg.shape[0])
-        # exact landing on the goal, when it is within one step's reach
-        can_land = has_goal & (dist[g] <= lin) & (jnp.abs(bear[g]) <= ang)
-        land_tau = jnp.where(can_land, bear[g], 0.0)
-        land_s = jnp.where(can_land, dist[g], 0.0)
-        tau = jnp.concatenate([tau, land_tau[None]])
-        s = jnp.concatenate([s, land_s[None]])
-    rad = jnp.deg2rad(tau)
-    fx, fy = -jnp.sin(rad), jnp.cos(rad)  # new forward, in the current body frame
-    rx, ry = jnp.cos(rad), jnp.sin(rad)  # new right
-    px, py = s * fx, s * fy  # new position
-    if pose is not None:
-        pos, head = pose
-        hr = jnp.deg2rad(head)
-        wx = jnp.clip(pos[0] + s * jnp.cos(hr + rad), params.lo, params.hi) - pos[0]
-        wy = jnp.clip(pos[1] + s * jnp.sin(hr + rad), params.lo, params.hi) - pos[1]
-        px = wx * jnp.sin(hr) - wy * jnp.cos(hr)
-        py = wx * jnp.cos(hr) + wy * jnp.sin(hr)
-    qx = o.dx[None, :] - px[:, None]  # (C, T)
-    qy = o.dy[None, :] - py[:, None]
-    ndx = qx * rx[:, None] + qy * ry[:, None]
-    ndy = qx * fx[:, None] + qy * fy[:, None]
-    nd = jnp.sqrt(ndx**2 + ndy**2)
-    under = nd < eps
-    nb = jnp.where(under, 0.0, psi(ndx, ndy))
-    # pessimistic and optimistic predictions of what will be in view
-    inview_p = (under | (jnp.abs(nb) <= 0.5 * params.fov + FOV_MARGIN)) & mask[None, :]
-    inview_o = (under | ((jnp.abs(nb) <= 0.5 * params.fov - FOV_MARGIN) & (nd > 1.0))
-                ) & mask[None, :]
-    if facing is None:
-        hn = lookup_dist(tab.h_dist, nd)
-    else:
-        from_t = jnp.where(under, tau[:, None] + 180.0, psi(-qx, -qy))
-        alpha = jnp.abs(wrap(from_t - facing[None, :]))
-        hn = lookup_da(tab.h_da, nd, alpha)
-
-    if learn:
-        # on top of a target, the heading sets the viewing angle: use the
-        # posterior over its facing to predict the look at each candidate turn
-        m_on = jnp.argmin(jnp.where(mask, dist, jnp.inf))
-        on = dist[m_on] < eps
-        w = jax.nn.softmax(facing_ll[m_on])
-        a_c = jnp.abs(wrap(carry.heading + tau[:, None] + 180.0 - hyp[None, :]))  # (C, K)
-        h_c = lookup_da(tab.h_da, jnp.zeros_like(a_c), a_c) @ w  # (C,)
-        col = (jnp.arange(params.max_targets) == m_on)[None, :] & on & under
-        hn = jnp.where(col, h_c[:, None], hn)
-
-    # value of what the step would observe, in (target-mean-entropy x steps)
-    tk = t_arr[None, :]
-    d = cfg.dwell_guess
-
-    def look_value(h_new):
-        """Value of one more look at each target whose entropy would be h_new."""
-        new_mean = (n * hbar + h_new) / (n + 1.0)
-        v_known = budget * (hbar - new_mean)
-        without = (n * hbar + d * h_close) / (n + d)
-        with_ = (n * hbar + h_new + d * h_close) / (n + 1.0 + d)
-        v_future = tk * (hbar - new_mean) - (budget - tk) * (with_ - without)
-        return jnp.where(visited[None, :], v_known, v_future)
-
-    v_obs = look_value(hn)
-    v_obs = jnp.where(nd <= dclose, (budget * (hbar - (n * hbar + hn) / (n + 1.0))), v_obs)
-    close = nd <= dclose
-    is_goal = (jnp.arange(params.max_targets) == g)[None, :] & has_goal
-    v_obs = jnp.where(is_goal & close & ~visited[None, :], 0.0, v_obs)
-    v_obs = jnp.where(stalled, jnp.maximum(v_obs, 0.0), v_obs)
-    v_each = v_obs
-    inview = jnp.where(v_obs > 0, inview_o, inview_p)
-    v_obs = jnp.sum(jnp.where(inview, v_obs, 0.0), axis=1)
-
-    # value to go: steps to the goal, times the value lost per step of delay,
-    # plus what turning to the goal would sweep into view. Two ways to turn:
-    # right, ending with the goal just right of the FOV, or left, ending with
-    # it just left of the FOV (the goal itself never crosses the FOV).
-    ndg, nbg = nd[:, g], nb[:, g]
-    landed = (ndg <= dclose) & inview_o[:, g]
-    landable = (ndg <= lin) & (jnp.abs(nbg) <= ang)
-    off = cfg.pursuit_offset
-    far = jnp.maximum(ndg - lin, 0.0)
-    near = ndg <= lin
-    pc = jnp.maximum(-v_each, 0.0) * (~is_goal) * mask[None, :]  # (C, T) cost of a look
-    edge = 0.5 * params.fov + FOV_MARGIN
-    # far: drive with the goal at a bearing u in [off, max_offset] on one side
-    # (a larger u, a longer path); near: turn until the goal is within one
-    # step's turn, then land
-    u_hi = jnp.where(near, ang, cfg.max_offset)
-    u_lo = jnp.where(near, 0.0, off)
-
-    def side(u, x_toward, x_away):
-        # u: the goal's angle on this side, in [0, 360); turning toward the goal
-        # by (u - u_hi) sweeps x_toward; turning away by (u_lo - u) sweeps x_away
-        turn_in = jnp.maximum(u - u_hi, 0.0)
-        turn_out = jnp.maximum(u_lo - u, 0.0)
-        poll = (jnp.sum(jnp.where(x_toward <= turn_in[:, None], pc, 0.0), axis=1)
-                + jnp.sum(jnp.where(x_away <= turn_out[:, None], pc, 0.0), axis=1))
-        turn = turn_in + turn_out
-        u_f = jnp.clip(u, u_lo, u_hi)
-        drive = far / (lin * jnp.cos(jnp.deg2rad(jnp.maximum(u_f, off))))
-        # far: the turn happens while driving, but landing needs the goal within
-        # one step's turn, which the remaining drive may not leave room for
-        land_turn = jnp.maximum((u_f - ang) / ang - far / lin, 0.0)
-        steps = jnp.where(near, jnp.ceil(turn / ang),
-                          jnp.maximum(turn - ang, 0.0) / ang + land_turn)
-        # at least one step per drive length (the estimate stays consistent near
-        # the goal), plus a small tie-break towards it
-        drive = jnp.maximum(drive, jnp.ceil(far / lin - 1e-3)) + 0.05 * far / lin
-        return 1.0 + drive + steps, poll
-
-    x_l = jnp.mod(nb - edge, 360.0)  # turn left by this much and k enters the FOV
-    x_r = jnp.mod(-nb - edge, 360.0)
-    j_r, poll_r = side(jnp.mod(-nbg, 360.0), x_r, x_l)
-    j_l, poll_l = side(jnp.mod(nbg, 360.0), x_l, x_r)
-    cost = jnp.where(landable, rate, jnp.minimum(j_l * rate + poll_l, j_r * rate + poll_r))
-    if cfg.landing_weight:  # measured: no gain, off by default
-        # the landing itself: on top of the goal, heading along the last step, the
-        # robot sees what lies within the FOV beyond the goal
-        gx, gy = o.dx[g] - px, o.dy[g] - py  # goal from the new position, current frame
-        lk_x = o.dx[None, :] - o.dx[g]  # other targets from the goal
-        lk_y = o.dy[None, :] - o.dy[g]
-        rel = jnp.abs(wrap(psi(lk_x, lk_y) - psi(gx, gy)[:, None]))  # (C, T)
-        lk_d = jnp.sqrt(lk_x**2 + lk_y**2)
-        seen_at_land = (rel <= edge) & (lk_d > dclose) & mask[None, :] & ~is_goal
-        land_cost = jnp.maximum(-look_value(lookup_dist(tab.h_dist, lk_d)), 0.0)
-        land_cost = jnp.sum(jnp.where(seen_at_land, land_cost, 0.0), axis=1)
-        land_cost = jnp.where(stalled | landed | visited[g], 0.0, land_cost)
-        cost = cost + cfg.landing_weight * land_cost
-    jg = jnp.where(landed, 0.0, jnp.where(landable, 1.0, jnp.minimum(j_l, j_r)))
-    v_go = -jnp.where(landed, 0.0, cost)
-    if facing is not None:
-        # the landing direction decides the viewing angle of the close visit
-        a_land = jnp.abs(wrap(psi(-qx[:, g], -qy[:, g]) - facing[g]))
-        h_land = lookup_da(tab.h_da, jnp.zeros_like(a_land), a_land)
-        h_land = jnp.where(landed | visited[g], h_close, h_land)
-        v_go = v_go - cfg.front_weight * jnp.maximum(budget - jg, 0.0) * (
-            h_land - h_close) * jnp.where(explore, 1.0, 0.0)
-    v_go = jnp.where(has_goal, v_go, 0.0)
-    score = v_obs + v_go
-    if params.action != "discrete":
-        score = score.at[-1].add(jnp.where(can_land, 1e-3, -jnp.inf))  # prefer exact landing
+    score = score - 1e-4 * (jnp.abs(s) / max(lin, 1e-6) + jnp.abs(tau) / max(ang, 1e-6))
     best = jnp.argmax(score)
-    dwelt = v_obs[best] > 0.0
-    # hard stall (twice as long): the steps-to-goal estimate itself has a local
-    # optimum (it happens with the discrete moves); drive straight at the goal
-    hard = stalled & (stall >= 2 * cfg.stall_steps)
-    bg, dg = bear[g], dist[g]
-    d_tau = jnp.clip(bg, -ang, ang)
-    d_s = jnp.where(jnp.abs(bg) <= ang, jnp.minimum(dg, lin), 0.0)
-    if params.action == "discrete":
-        d_idx = jnp.where(jnp.abs(bg) > 0.5 * ang, jnp.where(bg > 0, 3, 1), 2)
-        tau_b, s_b = jnp.where(hard, tau[d_idx], tau[best]), jnp.where(hard, s[d_idx], s[best])
-        best = jnp.where(hard, d_idx, best)
-    else:
-        tau_b, s_b = jnp.where(hard, d_tau, tau[best]), jnp.where(hard, d_s, s[best])
-    heading = jnp.mod(carry.heading + tau_b, 360.0)
-    new = PlanCarry(jnp.array(True), goal, visited, count, hbar, best_dist, stall, dwelt,
-                    heading, facing_ll)
-    return tau_b, s_b, best.astype(jnp.int32), new
+
+    # the planner cannot see the world's edge, so a goal whose approach runs
+    # beyond it could hold the robot pushing against it; after
+    # ``give_up_steps`` without lowering the goal's cost it is given up
+    same = goal.index == carry.goal
+    now_cost = cost[best]
+    progress = now_cost < carry.best_cost - 0.25
+    best_cost = jnp.where(same & ~progress, carry.best_cost, now_cost)
+    stall = jnp.where(same & ~progress & goal.has, carry.stall + 1, 0)
+    give_up = (stall >= cfg.give_up_steps) & goal.explore
+    visited = mem.visited | (give_up & (jnp.arange(params.max_targets) == goal.index))
+    stall = jnp.where(give_up, 0, stall)
+
+    heading = jnp.mod(carry.heading + tau[best], 360.0)
+    new = PlanCarry(jnp.array(True), jnp.where(goal.has, goal.index, -1).astype(jnp.int32),
+                    visited, mem.count, jnp.where(o.mask, o.entropy, 1.0), heading,
+                    mem.facing_ll, best_cost, stall.astype(jnp.int32))
+    return tau[best], s[best], best.astype(jnp.int32), new
 
 
 def act(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig, facing=None, pose=None):

@@ -1,27 +1,20 @@
-"""The oracle (issue 7): the planner, told what the observation hides.
+"""The oracle: the planner, told what the observation hides.
 
 :class:`OraclePolicy` runs the planner of :mod:`reload.policies.planner`
-(same visiting order, same out-of-view approach, same one-step look-ahead)
-but reads the true :class:`~reload.sim.core.SimState` (``uses_state = True``):
+(same visiting order, same approach tables, same one-step look-ahead) but reads
+the true :class:`~reload.sim.core.SimState` (``uses_state = True``):
 
-* the targets' **facing directions**: every predicted observation uses the
-  exact expected entropy E[H](d, alpha) at the viewing angle the candidate
-  move would give, instead of the angle-averaged E[H](d). On top of a target
-  it therefore turns in place to face it (alpha = 0, confidence ~1) while it
-  dwells, and it values dwelling and revisits against the best achievable
-  close look E[H](0, 0);
-* the robot's **world pose**, so the look-ahead clamps moves at the world's
-  edge exactly as the simulator does (the planner cannot know where the
-  edge is).
+* the targets' **facing directions**: its facing posterior is the truth, so
+  every predicted look uses the exact E[H](d, alpha) and the approach table of
+  the true facing, which brings the robot round to each target's front before
+  its first look;
+* the robot's **world pose**, so the prediction clamps moves at the world's
+  edge exactly as the simulator does (the planner cannot know where it is).
 
 The classes are known too but do not matter: the entropy does not depend on
 which class is true. The detector noise is not known to anyone. So the oracle
 bounds what a policy built on this planner's model can reach; it is not a
 proof of optimality over all policies (the look-ahead is one step deep).
-
-An optional term steers the approach so that the landing comes from the
-target's front (``PlanConfig.front_weight``); measured, it lowers the score
-(the one-step look-ahead circles targets), so it is off by default.
 """
 
 from __future__ import annotations
