@@ -193,6 +193,7 @@ def _eval(policies: list, names: list[str], tmp: Path, episodes: int, seed: int,
 
 def _available_baselines() -> list[str]:
     from reload.policies import get_policy
+    from reload.train.checkpoint import CheckpointError
 
     names = []
     for b in BASELINES:
@@ -201,6 +202,8 @@ def _available_baselines() -> list[str]:
             names.append(b)
         except (ImportError, AttributeError):
             continue
+        except CheckpointError as e:  # a shipped policy this version refuses: say so, go on
+            print(f"eval-baselines: leaving out {b!r}: {e}", file=sys.stderr)
     return names
 
 
