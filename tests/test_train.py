@@ -375,6 +375,24 @@ def test_corrupted_checkpoints_raise_checkpoint_error(good_ckpt, tmp_path):
         load_policy(tmp_path / "state.ckpt")
 
 
+def test_checkpoints_of_the_old_dynamics_are_refused(good_ckpt, tmp_path):
+    """reload 0.1 trained on semantics 1 (turn, then drive; a target under the
+    robot in view): such a policy or training state is refused, naming why."""
+    path, net, meta = good_ckpt
+    assert ckpt.read_file(path)[0]["sim_semantics"] == core.SEMANTICS_VERSION
+    old = dict(meta, sim_semantics=1, versions={"reload": "0.1.0"})
+    ckpt.save_policy(tmp_path / "old.ckpt", net, old)
+    with pytest.raises(CheckpointError, match="reload 0.1.0 for simulator semantics 1") as e:
+        load_policy(tmp_path / "old.ckpt")
+    assert "Retrain" in str(e.value)
+    # a file written before the field existed (every 0.1.0 file) counts as semantics 1
+    raw = {k: v for k, v in meta.items()}
+    payload = ckpt.encode(dict(raw, kind="policy", versions={"reload": "0.1.0"}), net)
+    (tmp_path / "none.ckpt").write_bytes(payload)
+    with pytest.raises(CheckpointError, match="semantics 1"):
+        load_policy(tmp_path / "none.ckpt")
+
+
 def test_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="unknown algorithm"):
         load_config("a2c")
