@@ -24,14 +24,19 @@ Shared by :mod:`reload.policies.planner` (observation only) and
 from __future__ import annotations
 
 import functools
+import hashlib
 import itertools
+import json
 import math
+import os
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from reload.fileio import atomic_write
 from reload.policies.base import view
 from reload.sim.params import SimParams
 
@@ -234,9 +239,42 @@ def _corners(r, phi, psi_, shape):
     return np.stack(idx).astype(np.int32), np.stack(wts).astype(np.float32)
 
 
+TABLE_VERSION = 1  # bump whenever the value iteration below changes
+
+
+def _cache_path(params: SimParams, look_weight: float, known_facing: bool) -> Path:
+    root = os.environ.get("RELOAD_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "reload")
+    key = json.dumps([TABLE_VERSION, params.to_dict(), float(look_weight), bool(known_facing)],
+                     sort_keys=True)
+    return Path(root) / f"approach-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npy"
+
+
 @functools.lru_cache(maxsize=16)
 def approach_table(params: SimParams, look_weight: float, known_facing: bool = True
                    ) -> np.ndarray:
+    """:func:`solve_approach_table`, cached in memory and on disk (under
+    ``$RELOAD_CACHE_DIR``, else ``~/.cache/reload``; the file name hashes the
+    parameters and ``TABLE_VERSION``). A missing, unreadable or unwritable
+    cache only means solving again (about 10 s)."""
+    path = _cache_path(params, look_weight, known_facing)
+    shape = (len(R_GRID), int(360 / PHI_STEP), int(360 / PSI_STEP))
+    try:
+        table = np.load(path)
+        if table.shape == shape and np.all(np.isfinite(table)):
+            return table
+    except (OSError, ValueError):
+        pass
+    table = solve_approach_table(params, look_weight, known_facing)
+    try:
+        atomic_write(path, lambda tmp: np.save(tmp, table), suffix=".npy")
+    except OSError:
+        pass
+    return table
+
+
+def solve_approach_table(params: SimParams, look_weight: float, known_facing: bool = True
+                         ) -> np.ndarray:
     """(Nr, Nphi, Npsi) cost, in steps, of the best way to a first look at a
     target, from the robot at distance r from it, at position angle phi around
     it (0 = straight in front of it) and with the target at bearing psi from the
