@@ -14,16 +14,21 @@ app = typer.Typer(
     pretty_exceptions_show_locals=False,
 )
 
-@app.callback()
-def _root(
-    version: bool = typer.Option(False, "--version", help="print the version and exit"),
-) -> None:
-    """ReLOaD: RL-based active object detection in SimpleSim."""
-    if version:
+
+def _print_version(value: bool) -> None:
+    if value:
         from reload import __version__
 
         typer.echo(f"reload {__version__}")
         raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="print the version and exit"),
+) -> None:
+    """ReLOaD: RL-based active object detection in SimpleSim."""
 
 
 _COMMAND_MODULES = [
@@ -43,7 +48,7 @@ def _register_all() -> None:
 
 def main() -> None:
     _register_all()
-    app()
+    app(prog_name="reload")  # also under ``python -m reload``
 
 
 if __name__ == "__main__":

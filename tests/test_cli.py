@@ -1,0 +1,40 @@
+"""The ``reload`` entry points themselves (issue 18): ``reload --version`` alone,
+``python -m reload``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from typer.testing import CliRunner
+
+import reload
+from reload.cli import _register_all, app
+
+
+def test_version_alone_exits_0_and_prints_the_version():
+    _register_all()
+    res = CliRunner().invoke(app, ["--version"])
+    assert res.exit_code == 0, res.output
+    assert res.output.strip() == f"reload {reload.__version__}"
+
+
+def test_version_before_a_subcommand_still_works():
+    _register_all()
+    res = CliRunner().invoke(app, ["--version", "evaluate", "--help"])
+    assert res.exit_code == 0, res.output
+    assert res.output.strip() == f"reload {reload.__version__}"
+
+
+def test_python_dash_m_reload():
+    # a real interpreter, as a user runs it: the package's __main__ and its prog name
+    res = subprocess.run([sys.executable, "-m", "reload", "--version"], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == f"reload {reload.__version__}"
+    res = subprocess.run([sys.executable, "-m", "reload", "--help"], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "Usage: reload" in res.stdout
+    for command in ("evaluate", "train", "play", "record", "reproduce"):
+        assert command in res.stdout
