@@ -9,14 +9,20 @@ Registered ids (all options are also ``gymnasium.make`` keyword arguments, see
 * ``reload/SimpleSimAbsolute-v0``: absolute (world-frame) observation, the
   thesis's ablation.
 
+Each id's ``spec.max_episode_steps`` is the default ``max_budget`` (400), so
+``gymnasium.make`` wraps it in a ``TimeLimit`` that the budget always beats; with
+a larger ``max_budget`` pass ``max_episode_steps`` too (a clear error says so).
+The envs also give ``get_keys_to_action`` for ``gymnasium.utils.play.play``.
+
 Each id also has a vector entry point: ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")`` gives a :class:`SimpleSimVectorEnv`.
 """
 
 from gymnasium.envs.registration import register, registry
 
-from reload.envs.gym_env import SimpleSimEnv, SimpleSimVectorEnv, make_params
+from reload.envs.gym_env import ForkError, SimpleSimEnv, SimpleSimVectorEnv, make_params
 from reload.envs.spaces import ActionError
+from reload.sim.params import SimParams
 
 ENV_IDS = {
     "reload/SimpleSim-v0": {},
@@ -34,11 +40,12 @@ def register_envs() -> None:
             entry_point="reload.envs.gym_env:SimpleSimEnv",
             vector_entry_point="reload.envs.gym_env:SimpleSimVectorEnv",
             kwargs=dict(kwargs),
+            max_episode_steps=SimParams().max_budget,
             disable_env_checker=False,
         )
 
 
 register_envs()
 
-__all__ = ["ENV_IDS", "ActionError", "SimpleSimEnv", "SimpleSimVectorEnv", "make_params",
-           "register_envs"]
+__all__ = ["ENV_IDS", "ActionError", "ForkError", "SimpleSimEnv", "SimpleSimVectorEnv",
+           "make_params", "register_envs"]

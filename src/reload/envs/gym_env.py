@@ -7,10 +7,24 @@ sets the stream to ``PRNGKey(s)``; every reset and step consumes one split of it
 the seed ``s + i``, so it reproduces ``N`` single envs seeded ``s, s+1, ...``.
 
 Episodes end by truncation (``truncated=True``) when the budget reaches 0.
+``gymnasium.make`` adds a ``TimeLimit`` of ``spec.max_episode_steps`` (the
+default ``max_budget``, 400) on the registered ids; the budget always ends an
+episode first.
+
+JAX cannot run in a process forked from one that has started it (the fork
+inherits JAX's thread pools without their threads, and the first compilation
+deadlocks), so both envs refuse to be built there with a :class:`ForkError`
+that says what to use instead: ``gymnasium.make_vec(..., vectorization_mode=
+"async")`` needs ``vector_kwargs={"context": "spawn"}`` where the default start
+method is ``fork`` (Linux before Python 3.14), and
+``vectorization_mode="vector_entry_point"`` is far faster anyway.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -24,6 +38,101 @@ from reload.sim import core, packing
 from reload.sim.params import SimParams
 
 RENDER_MODES = ["human", "rgb_array"]
+
+
+class ForkError(RuntimeError):
+    """A SimpleSim env was to be built in a process forked after JAX started."""
+
+
+def _fork_message(what: str) -> str:
+    return (f"{what}: JAX is multithreaded and deadlocks in a process forked from one that "
+            "has started it. With gymnasium.make_vec use vectorization_mode="
+            "'vector_entry_point' (every env in one jitted call, the fastest), or for "
+            "subprocess workers pass vector_kwargs={'context': 'spawn'} (or 'forkserver'); "
+            "with multiprocessing, use a 'spawn' or 'forkserver' context.")
+
+
+# Set in a forked child when JAX had started in the parent (cheap, safe at-fork hooks:
+# they only copy a flag; the check that uses it runs when an env is built).
+_jax_started_at_fork = False
+_forked_after_jax = False
+
+
+def _jax_started() -> bool:
+    try:
+        from jax._src import xla_bridge
+
+        return bool(xla_bridge.backends_are_initialized())
+    except Exception:  # a JAX without this private helper: assume it has started
+        return True
+
+
+def _before_fork() -> None:
+    global _jax_started_at_fork
+    _jax_started_at_fork = _jax_started()
+
+
+def _after_fork_in_child() -> None:
+    global _forked_after_jax
+    _forked_after_jax = _forked_after_jax or _jax_started_at_fork
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(before=_before_fork, after_in_child=_after_fork_in_child)
+
+
+def _calling_frames(depth: int = 8):
+    f = sys._getframe(2)
+    for _ in range(depth):
+        if f is None:
+            return
+        yield f
+        f = f.f_back
+
+
+def _check_process(what: str) -> None:
+    """Refuse, with the fix in the message, to build an env where JAX would deadlock:
+    in a forked child of a process that had started JAX, or (in the parent, before
+    any worker exists) for a ``gymnasium.vector.AsyncVectorEnv`` about to fork its
+    workers. AsyncVectorEnv builds one env in the parent first to read the spaces,
+    which is where the second case is caught."""
+    if _forked_after_jax:
+        raise ForkError(_fork_message(what))
+    from gymnasium.vector import AsyncVectorEnv
+
+    for f in _calling_frames():
+        if f.f_code is AsyncVectorEnv.__init__.__code__:
+            context = f.f_locals.get("context")
+            method = context if context is not None else (
+                multiprocessing.get_start_method(allow_none=True)
+                or multiprocessing.get_all_start_methods()[0])
+            if method == "fork":
+                raise ForkError(_fork_message(
+                    f"{what} in an AsyncVectorEnv whose workers fork (start method 'fork')"))
+            return
+
+
+def _check_time_limit(params: SimParams) -> None:
+    """Under ``gymnasium.make``, refuse a ``max_budget`` above the ``TimeLimit`` that
+    make adds from the id's ``spec.max_episode_steps`` when the caller gave no
+    ``max_episode_steps`` of their own: the wrapper would cut episodes short."""
+    from gymnasium.envs import registration
+
+    for f in _calling_frames():
+        if f.f_code is registration.make.__code__:
+            spec = f.f_locals.get("env_spec")
+            limit = getattr(spec, "max_episode_steps", None)
+            if (f.f_locals.get("max_episode_steps") is None and limit is not None
+                    and limit < params.max_budget):
+                from reload.sim.params import ParamError
+
+                raise ParamError(
+                    f"max_budget={params.max_budget} is above the TimeLimit gymnasium.make "
+                    f"puts on {spec.id} (spec.max_episode_steps={limit}, the default "
+                    f"max_budget): pass max_episode_steps={params.max_budget} (or -1 for no "
+                    "TimeLimit) to gymnasium.make, or episodes would be cut at "
+                    f"{limit} steps")
+            return
 
 
 def make_params(params: SimParams | None = None, **options: Any) -> SimParams:
@@ -60,9 +169,11 @@ class SimpleSimEnv(gym.Env):
 
     def __init__(self, render_mode: str | None = None, params: SimParams | None = None,
                  **options: Any):
+        _check_process(type(self).__name__)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode={render_mode!r}: must be None or one of {RENDER_MODES}")
         self.params = make_params(params, **options)
+        _check_time_limit(self.params)
         self.render_mode = render_mode
         self.observation_space = sp.observation_space(self.params)
         self.action_space = sp.action_space(self.params)
@@ -172,6 +283,23 @@ class SimpleSimEnv(gym.Env):
         return self._renderer.draw(self.state, info=self._last_info, reward=self._last_reward,
                                    trail=self._trail)
 
+    def get_keys_to_action(self) -> dict[tuple[int, ...], Any]:
+        """Pygame key combinations -> actions, for ``gymnasium.utils.play.play``: the
+        keys of ``reload play`` (arrows drive and turn and combine, space stays).
+        Every combination of those five keys is mapped, so play's ``noop`` is only
+        used while no key is held: pass ``noop=np.zeros(2, np.float32)`` for the
+        continuous ids (or ``wait_on_player=True``); the discrete id's 0 stays."""
+        import itertools
+
+        from reload.render.play import KEY_NAMES, keys_to_action
+
+        codes = [KEY_NAMES[k] for k in ("up", "down", "left", "right", "space")]
+        out = {}
+        for n in range(1, len(codes) + 1):
+            for combo in itertools.combinations(codes, n):
+                out[tuple(sorted(combo))] = keys_to_action(set(combo), self.params)
+        return out
+
     def close(self):
         if self._renderer is not None:
             self._renderer.close()
@@ -192,12 +320,24 @@ class SimpleSimVectorEnv(VectorEnv):
                 "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 8, render_mode: str | None = None,
-                 params: SimParams | None = None, **options: Any):
+                 params: SimParams | None = None, max_episode_steps: int | None = None,
+                 **options: Any):
+        _check_process(type(self).__name__)
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r}: must be an integer >= 1")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode={render_mode!r}: must be None or one of {RENDER_MODES}")
         self.params = p = make_params(params, **options)
+        if max_episode_steps is not None and 0 < max_episode_steps < p.max_budget:
+            # gymnasium.make_vec passes the id's spec.max_episode_steps (400) here
+            from reload.sim.params import ParamError
+
+            raise ParamError(
+                f"max_episode_steps={max_episode_steps} is below max_budget={p.max_budget}: "
+                "the vector env ends episodes by their budget alone; pass "
+                f"max_episode_steps={p.max_budget} for longer budgets, or max_budget="
+                f"{max_episode_steps} for shorter episodes")
+        self.max_episode_steps = max_episode_steps
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
         self.single_observation_space = sp.observation_space(p)
