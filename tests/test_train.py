@@ -320,6 +320,56 @@ def test_sb3_short_run_leaves_loadable_checkpoint(algo, tmp_path):
     env.close()
 
 
+def test_sb3_torch_threads_default_to_1_beside_jax_and_can_be_set(monkeypatch):
+    from reload.train.config import ConfigError
+    from reload.train.sb3_backend import TORCH_THREADS_ENV, torch_threads
+
+    for var in (TORCH_THREADS_ENV, "OMP_NUM_THREADS"):
+        monkeypatch.delenv(var, raising=False)
+    assert torch_threads() == 1
+    assert torch_threads(3) == 3
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    assert torch_threads() is None  # the user chose for torch already
+    monkeypatch.setenv(TORCH_THREADS_ENV, "4")
+    assert torch_threads() == 4 and torch_threads(2) == 2  # the config wins
+    for bad in (0, -1, "two", 1.5, True):
+        with pytest.raises(ConfigError, match="torch_threads"):
+            torch_threads(bad)
+    monkeypatch.setenv(TORCH_THREADS_ENV, "0")
+    with pytest.raises(ConfigError, match=TORCH_THREADS_ENV):
+        torch_threads()
+
+
+def test_sb3_training_runs_with_the_chosen_torch_threads_and_restores_them(tmp_path,
+                                                                            monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    from reload.train.sb3_backend import TORCH_THREADS_ENV
+
+    for var in (TORCH_THREADS_ENV, "OMP_NUM_THREADS"):
+        monkeypatch.delenv(var, raising=False)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        for cfg, want in ((TINY_SB3["ppo"], 1),
+                          ({**TINY_SB3["ppo"], "sb3": {**TINY_SB3["ppo"]["sb3"],
+                                                       "torch_threads": 2}}, 2)):
+            seen, lines = set(), []
+
+            def progress(line, seen=seen, lines=lines):
+                seen.add(torch.get_num_threads())
+                lines.append(line)
+
+            train("ppo", 128, seeds=1, config=cfg, out_dir=tmp_path / f"t{want}",
+                  backend="sb3", progress=progress)
+            assert seen == {want}, lines
+            assert any(f"{want} torch thread(s)" in x for x in lines), lines
+            assert torch.get_num_threads() == 2  # the caller's count is back
+    finally:
+        torch.set_num_threads(before)
+
+
 # ---------------------------------------------------------------------------
 # checkpoint errors and the shipped planner
 # ---------------------------------------------------------------------------

@@ -9,10 +9,19 @@ checkpoints load as the same jittable :class:`~reload.train.checkpoint.TrainedPo
 ``--resume`` reloads each seed's SB3 model zip (``seed<S>/sb3_model.zip``) and
 continues its step count; the replay buffer of SAC/DQN is not saved, so an
 off-policy run resumes with an empty buffer.
+
+Torch threads: torch's default (one intra-op thread per core) fights JAX's own
+thread pools for the same cores and slows small-network SB3 training by up to
+10x (SAC on SimpleSim, 2 cores: 4.3 env-steps/s with 2 threads, 53.7 with 1).
+Training therefore runs with :func:`torch_threads` threads, 1 unless the config's
+``sb3.torch_threads``, the ``RELOAD_TORCH_THREADS`` environment variable or
+``OMP_NUM_THREADS`` says otherwise, and torch's count is restored afterwards.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -25,6 +34,38 @@ from reload.train import checkpoint as ckpt
 from reload.train.config import ConfigError
 
 HEAD_OF = {"ppo": "gaussian_mean", "sac": "tanh_mean", "dqn": "argmax"}
+TORCH_THREADS_ENV = "RELOAD_TORCH_THREADS"
+
+
+def torch_threads(configured: Any = None) -> int | None:
+    """The intra-op thread count for torch while training beside JAX: ``configured``
+    (the config's ``sb3.torch_threads``) if given, else ``$RELOAD_TORCH_THREADS``,
+    else None (torch's own choice) when ``OMP_NUM_THREADS`` is set, else 1."""
+    where = "config sb3.torch_threads"
+    if configured is None and os.environ.get(TORCH_THREADS_ENV, "").strip():
+        configured, where = os.environ[TORCH_THREADS_ENV].strip(), TORCH_THREADS_ENV
+    if configured is None:
+        return None if os.environ.get("OMP_NUM_THREADS", "").strip() else 1
+    try:
+        n = int(configured)
+    except (TypeError, ValueError):
+        n = 0
+    if isinstance(configured, bool) or n < 1 or str(n) != str(configured).strip():
+        raise ConfigError(f"{where}={configured!r}: must be an integer >= 1")
+    return n
+
+
+@contextlib.contextmanager
+def _torch_thread_count(n: int | None):
+    import torch
+
+    before = torch.get_num_threads()
+    if n is not None:
+        torch.set_num_threads(n)
+    try:
+        yield torch.get_num_threads()
+    finally:
+        torch.set_num_threads(before)
 
 
 def _env_id(algo: str, observation: str) -> str:
@@ -45,7 +86,8 @@ def make_env(algo: str, sim: SimParams, normalize: bool, features: str = "raw",
     from reload.envs.gymnax_env import feature_size, obs_features
     from reload.envs.reward import RedistributedReward
 
-    env = gym.make(_env_id(algo, sim.observation), params=sim)
+    # a TimeLimit of the run's own max_budget (the id's is the default budget's)
+    env = gym.make(_env_id(algo, sim.observation), params=sim, max_episode_steps=sim.max_budget)
     if reward == "redistributed":
         env = RedistributedReward(env)
     if normalize:
@@ -90,6 +132,14 @@ def extract_net(algo: str, model) -> tuple[dict[str, Any], str]:
 
 def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, resume,
               progress, run_args):
+    threads = torch_threads(cfg["sb3"].get("torch_threads"))
+    with _torch_thread_count(threads):
+        return _train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir, observation, resume,
+                          progress, run_args)
+
+
+def _train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, resume,
+               progress, run_args):
     import jax
     import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import BaseCallback
@@ -108,6 +158,11 @@ def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, 
     files = RunFiles(run_dir, algo, "sb3", observation, seed_list,
                      keep_rows_upto=None if not resume else 10**18)
     prog = Progress(progress, algo, timesteps, 1)
+    if prog.out is not None:
+        import torch
+
+        prog.out(f"[{algo}] stable-baselines3 with {torch.get_num_threads()} torch thread(s) "
+                 f"(set sb3.torch_threads or ${TORCH_THREADS_ENV} to change)")
     evaluators: dict[str, Any] = {}
     t_start = time.perf_counter()
     total_steps, train_time = 0, 0.0
