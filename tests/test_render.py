@@ -227,6 +227,68 @@ def test_record_rejects_unknown_formats(tmp_path):
         record("random", tmp_path / "x.avi")
 
 
+def test_record_mp4_prints_no_fork_warning():
+    # as a user runs it: ffmpeg's fork+exec must not print JAX's os.fork() warning
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        res = subprocess.run([sys.executable, "-m", "reload", "record", "-p", "random",
+                              "-e", "max_budget=4", "--scale", "0.25", f"{d}/v.mp4"],
+                             capture_output=True, text=True, timeout=300,
+                             env={**os.environ, "PYTHONWARNINGS": "always"})
+        assert res.returncode == 0, res.stderr
+        assert os.path.getsize(f"{d}/v.mp4") > 0
+    assert "fork" not in res.stderr, res.stderr
+
+
+def test_record_into_a_path_under_a_file_or_onto_a_directory_says_so(tmp_path):
+    from typer.testing import CliRunner
+
+    from reload.cli import _register_all, app
+
+    (tmp_path / "afile").write_text("not a directory")
+    (tmp_path / "adir.mp4").mkdir()
+    with pytest.raises(ValueError, match="'.*afile' is a file, not a directory"):
+        record("random", tmp_path / "afile" / "sub" / "v.mp4")
+    with pytest.raises(ValueError, match="is a directory"):
+        record("random", tmp_path / "adir.mp4")
+    if not any(c.name == "record" for c in app.registered_commands):
+        _register_all()
+    r = CliRunner().invoke(app, ["record", "-p", "random", str(tmp_path / "afile" / "v.gif")])
+    assert r.exit_code == 2
+    assert "not a directory" in r.output and "FileExistsError" not in r.output
+
+
+def test_headless_play_without_a_display_says_what_to_do(monkeypatch):
+    from typer.testing import CliRunner
+
+    from reload.cli import _register_all, app
+    from reload.render.play import display_problem
+
+    assert display_problem({}, "linux") is not None
+    assert display_problem({"DISPLAY": ":0"}, "linux") is None
+    assert display_problem({"WAYLAND_DISPLAY": "wayland-0"}, "linux") is None
+    assert display_problem({"SDL_VIDEODRIVER": "dummy"}, "linux") is None
+    assert display_problem({}, "darwin") is None and display_problem({}, "win32") is None
+    for var in ("SDL_VIDEODRIVER", "DISPLAY", "WAYLAND_DISPLAY"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    if not any(c.name == "play" for c in app.registered_commands):
+        _register_all()
+    r = CliRunner().invoke(app, ["play"])
+    assert r.exit_code == 2, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: no display")
+    assert "SDL_VIDEODRIVER=dummy" in lines[0] and "DISPLAY" in lines[0]
+    with pytest.raises(RuntimeError, match="no display"):
+        play()
+    # scripted play picks the dummy driver itself
+    r = CliRunner().invoke(app, ["play", "--keys", "up,esc"])
+    assert r.exit_code == 0, r.output
+
+
 # ---------------------------------------------------------------------------
 # figures
 # ---------------------------------------------------------------------------

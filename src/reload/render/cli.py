@@ -42,10 +42,14 @@ def register(app: typer.Typer) -> None:
         R = new episode, Esc = quit. The episode's summary is printed at its end."""
         import os
 
-        from reload.render.play import play
+        from reload.render.play import display_problem, play
 
         if keys is not None:
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        problem = display_problem()
+        if problem is not None:  # one line, not a wrapped panel: say what to do and stop
+            typer.echo(f"error: {problem}", err=True)
+            raise typer.Exit(2)
         script = [k for k in keys.split(",") if k.strip()] if keys is not None else None
         try:
             log = play(_params(env), seed=seed, fps=fps, scripted_keys=script)
@@ -69,10 +73,14 @@ def register(app: typer.Typer) -> None:
         env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
     ) -> None:
         """Record videos of any policy with the scoreboard."""
-        from reload.render.video import FORMATS, record
+        from reload.render.video import FORMATS, check_output, record
 
         if out.suffix.lower() not in FORMATS:
             raise typer.BadParameter(f"{str(out)!r} must end in .mp4 or .gif", param_hint="OUT")
+        try:
+            check_output(out)
+        except ValueError as e:
+            raise typer.BadParameter(str(e).removeprefix("record: "), param_hint="OUT") from None
         if scale is None:
             scale = 0.5 if out.suffix.lower() == ".gif" else 1.0
         try:

@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Callable, Sequence
+import sys
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -115,6 +116,24 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+def display_problem(environ: Mapping[str, str] | None = None,
+                    platform: str | None = None) -> str | None:
+    """Why no window can open here (one line, with what to do), or None. On X11 and
+    Wayland systems SDL needs ``DISPLAY`` or ``WAYLAND_DISPLAY``; without them and
+    without an ``SDL_VIDEODRIVER`` it fails to open a window and ``play`` would wait
+    for keys that can never come."""
+    env = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    if env.get("SDL_VIDEODRIVER") or platform.startswith(("win", "cygwin", "darwin")):
+        return None
+    if env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"):
+        return None
+    return ("no display: reload play opens a window, and neither DISPLAY nor "
+            "WAYLAND_DISPLAY is set. Run it on a desktop (or under xvfb-run, or ssh -X), or "
+            "set SDL_VIDEODRIVER=dummy for a scripted session: "
+            "reload play --keys up,up,left,space,esc")
+
+
 def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
          scripted_keys: Sequence[str] | None = None, max_episodes: int | None = None,
          print_fn: Callable[[str], None] = print) -> PlayLog:
@@ -129,6 +148,9 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
 
     params = params or SimParams()
     script = parse_script(scripted_keys) if scripted_keys is not None else None
+    problem = display_problem()
+    if problem is not None:
+        raise RuntimeError(problem)
     env = SimpleSimEnv(params=params)
     renderer = SimRenderer(params, mode="human", fps=fps)
     renderer.title = "you drive: arrows, space stay, P pause, R new, Esc quit"

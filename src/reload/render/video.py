@@ -114,14 +114,30 @@ def _scaled(frame: np.ndarray, scale: float) -> np.ndarray:
     return np.ascontiguousarray(pygame.surfarray.array3d(small).transpose(1, 0, 2))
 
 
+def check_output(out: str | os.PathLike) -> Path:
+    """``out`` as a Path if a video can be written there, else a ValueError that says
+    why: the wrong ending, an existing directory, or a file where a directory of the
+    path would have to be."""
+    out = Path(out)
+    if out.suffix.lower() not in FORMATS:
+        raise ValueError(f"record: output {str(out)!r} must end in one of {FORMATS}")
+    if out.is_dir():
+        raise ValueError(f"record: output {str(out)!r} is a directory; name a file in it")
+    for parent in out.parents:
+        if parent.exists() or parent.is_symlink():
+            if not parent.is_dir():
+                raise ValueError(f"record: cannot write {str(out)!r}: {str(parent)!r} is a "
+                                 "file, not a directory")
+            break
+    return out
+
+
 def write_video(frames, out: str | os.PathLike, fps: int = 15) -> int:
     """Write frames to ``out`` (.mp4 or .gif), atomically. Returns the frame count."""
     import imageio.v2 as imageio
 
-    out = Path(out)
+    out = check_output(out)
     ext = out.suffix.lower()
-    if ext not in FORMATS:
-        raise ValueError(f"record: output {str(out)!r} must end in one of {FORMATS}")
     if not (isinstance(fps, (int, float)) and fps > 0):
         raise ValueError(f"record: fps={fps!r} must be a positive number")
     n = 0
@@ -129,20 +145,24 @@ def write_video(frames, out: str | os.PathLike, fps: int = 15) -> int:
     def write(tmp: str) -> None:
         nonlocal n
         if ext == ".mp4":
-            with warnings.catch_warnings():
-                # imageio-ffmpeg starts ffmpeg with fork+exec; JAX warns about any fork,
-                # but the child execs at once, so nothing of JAX runs in it
-                warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
-                writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
-                                            quality=7, macro_block_size=16,
-                                            ffmpeg_log_level="error")
+            writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
+                                        quality=7, macro_block_size=16,
+                                        ffmpeg_log_level="error")
         else:
             # the pillow GIF writer takes the frame duration in milliseconds
             writer = imageio.get_writer(tmp, format="GIF", mode="I", duration=1000.0 / fps,
                                         loop=0)
         with writer:
             for frame in frames:
-                writer.append_data(frame)
+                if n == 0:
+                    with warnings.catch_warnings():
+                        # imageio-ffmpeg starts ffmpeg (fork+exec) at the first frame; JAX
+                        # warns about any fork, but the child execs at once, so nothing
+                        # of JAX runs in it
+                        warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+                        writer.append_data(frame)
+                else:
+                    writer.append_data(frame)
                 n += 1
         if n == 0:
             raise ValueError("record: no frames to write")
@@ -158,9 +178,7 @@ def record(policy, out: str | os.PathLike, *, episodes: int = 1, seed: int = 0,
 
     Returns ``{"path", "frames", "episodes": [per-episode dicts]}``.
     """
-    ext = Path(out).suffix.lower()
-    if ext not in FORMATS:  # fail before compiling anything
-        raise ValueError(f"record: output {str(out)!r} must end in one of {FORMATS}")
+    check_output(out)  # fail before compiling anything
     summaries: list[dict] = []
     frames = rollout_frames(policy, params, episodes=episodes, seed=seed, max_steps=max_steps,
                             scale=scale, summaries=summaries)
