@@ -52,7 +52,7 @@ _ACTIVATIONS = {
     "elu": jax.nn.elu,
     "leaky_relu": jax.nn.leaky_relu,
 }
-PRETRAINED_FILE = "planner.ckpt"
+PRETRAINED_FILE = "ppo-mlp.ckpt"  # where it is looked for when none is shipped
 
 
 class CheckpointError(RuntimeError):
@@ -269,15 +269,23 @@ def load_policy(path: str | os.PathLike, name: str | None = None, **kw: Any) -> 
     return TrainedPolicy(net, meta, name=name or f"{meta['algo']}-{path.stem}")
 
 
+def pretrained_dir() -> Path:
+    return Path(str(resources.files("reload") / "pretrained"))
+
+
 def pretrained_path() -> Path:
-    return Path(str(resources.files("reload") / "pretrained" / PRETRAINED_FILE))
+    """The shipped policy's checkpoint (the one ``*.ckpt`` in ``reload/pretrained``,
+    named after what it is, e.g. ``ppo-mlp.ckpt``; its provenance is the ``.json``
+    beside it)."""
+    found = sorted(pretrained_dir().glob("*.ckpt"))
+    return found[0] if found else pretrained_dir() / PRETRAINED_FILE
 
 
 def pretrained_policy(**kw: Any) -> TrainedPolicy:
-    """The pre-trained planner shipped in the package (see its provenance JSON)."""
+    """The policy shipped in the package (see its provenance JSON)."""
     path = pretrained_path()
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {str(path)!r}: the pre-trained planner is missing "
+        raise CheckpointError(f"checkpoint {str(path)!r}: the pretrained policy is missing "
                               "from this installation of reload")
     pol = load_policy(path)
     pol.name = "pretrained"

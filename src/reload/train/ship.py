@@ -1,87 +1,93 @@
-"""Summaries of a trained policy, and shipping one as the packaged planner.
+"""Shipping a trained policy as the packaged ``pretrained`` policy.
 
-    PYTHONPATH=src python -m reload.train.ship runs/ppo/best.ckpt --command "..."
+    python -m reload.train.ship runs/ppo/best.ckpt --command "reload train ..."
 
-copies the checkpoint to ``reload/pretrained/planner.ckpt`` and writes its
-provenance, ``reload/pretrained/planner.json``: algorithm, config, seed, steps,
-training wall time on this machine, and the evaluation over 1000 harness
-episodes (seed 0) with mean, 95% CI, % of max available and the breakdown by
-number of targets.
+copies the checkpoint to ``reload/pretrained/<algo>-mlp.ckpt`` (named after
+what it is) and writes its provenance beside it (same name, ``.json``):
+algorithm, config, seed, steps, the training command and its wall time, the
+machine it ran on (read from the machine), library versions, and the
+evaluation over 1000 harness episodes (seed 0) with the same metrics as
+``reload evaluate`` (bootstrap CIs, % of max available, the breakdown by number
+of targets) and its paired comparison with the hand-crafted policy on the same
+episodes. Any earlier shipped checkpoint is removed, so one policy is shipped.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
+import platform
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from reload.fileio import atomic_write_bytes
 
-
-def summarize(res) -> dict[str, Any]:
-    """Mean, 95% CI of the mean, % of max available, overall and per M."""
-
-    def block(mask) -> dict[str, Any]:
-        r = res.episode_return[mask]
-        n = int(r.size)
-        sd = float(r.std(ddof=1)) if n > 1 else 0.0
-        half = 1.96 * sd / math.sqrt(n) if n > 1 else float("nan")
-        return {"episodes": n, "mean": float(r.mean()), "std": sd,
-                "ci95": [float(r.mean() - half), float(r.mean() + half)],
-                "pct_of_max": float(100 * r.mean() / res.max_available[mask].mean())}
-
-    out = block(np.ones(res.num_episodes, bool))
-    out["by_num_targets"] = {int(m): block(res.num_targets == m)
-                             for m in np.unique(res.num_targets)}
-    out["seed"] = res.seed
-    return out
+MAX_BYTES = 5 * 1024 * 1024
 
 
-def format_summary(name: str, s: dict[str, Any]) -> str:
-    lines = [f"{name}: {s['mean']:.1f} (95% CI {s['ci95'][0]:.1f}..{s['ci95'][1]:.1f}), "
-             f"{s['pct_of_max']:.2f}% of max available over {s['episodes']} episodes"]
-    for m, b in s["by_num_targets"].items():
-        lines.append(f"  M={m}: {b['mean']:.1f} +- {1.96 * b['std'] / math.sqrt(b['episodes']):.1f}"
-                     f" ({b['pct_of_max']:.2f}%, {b['episodes']} episodes)")
-    return "\n".join(lines)
+def machine() -> str:
+    """The machine, as it describes itself."""
+    proc = platform.processor() or platform.machine()
+    return f"{platform.system()} {platform.machine()}, {proc}, {os.cpu_count()} CPU cores"
 
 
 def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
          episodes: int = 1000) -> Path:
-    from reload.evaluate.harness import evaluate
+    from reload.evaluate import run_evaluation
+    from reload.evaluate.metrics import paired_comparison
     from reload.train import checkpoint as ckpt
 
     pol = ckpt.load_policy(checkpoint)
-    dest = ckpt.pretrained_path()
     data = Path(checkpoint).read_bytes()
-    if len(data) >= 5 * 1024 * 1024:
-        raise ValueError(f"{checkpoint}: {len(data)} bytes; the shipped planner must be < 5 MB")
-    res = evaluate(pol, episodes, seed=0)
+    if len(data) >= MAX_BYTES:
+        raise ValueError(f"{checkpoint}: {len(data)} bytes; a shipped policy must be < 5 MB")
+    pol.name = "pretrained"
+    ev = run_evaluation(["handcrafted", pol], episodes, seed=0)
     meta = pol.meta
     run_dir = Path(checkpoint).parent
     result_json = run_dir / "result.json"
     if wall_time_s is None and result_json.is_file():
         wall_time_s = json.loads(result_json.read_text()).get("wall_time_s")
+    dest = ckpt.pretrained_dir() / f"{meta['algo']}-mlp.ckpt"
+    summary = ev["pretrained"].summary
     prov = {
-        "file": dest.name, "bytes": len(data), "algo": meta["algo"], "backend": meta["backend"],
+        "file": dest.name, "bytes": len(data), "what": f"{meta['algo'].upper()} (MLP policy, "
+        f"{meta['backend']}) trained on reload's SimpleSim, simulator semantics "
+        f"{meta.get('sim_semantics')}", "algo": meta["algo"], "backend": meta["backend"],
         "seed": meta["seed"], "steps": meta["step"], "config": meta["config"],
         "training_eval_return": meta.get("eval_return"), "versions": meta.get("versions"),
-        "training_wall_time_s": wall_time_s, "command": command,
-        "machine": "2-core CPU (shared), no GPU",
-        "evaluation": summarize(res),
+        "training_wall_time_s": wall_time_s, "command": command, "machine": machine(),
+        "evaluation": {k: summary[k] for k in ("episodes", "seed", "mean", "std", "ci95",
+                                               "pct_max", "pct_max_ci95", "by_num_targets")},
+        "vs_handcrafted": paired_comparison(ev["pretrained"].results,
+                                            ev["handcrafted"].results),
     }
+    for old in ckpt.pretrained_dir().glob("*.ckpt"):
+        if old.name != dest.name:
+            old.unlink()
+            old.with_suffix(".json").unlink(missing_ok=True)
     atomic_write_bytes(dest, data)
     atomic_write_bytes(dest.with_suffix(".json"), json.dumps(prov, indent=2).encode())
-    print(format_summary("pretrained", prov["evaluation"]))
+    print(format_provenance(prov))
     return dest
 
 
+def format_provenance(p: dict[str, Any]) -> str:
+    e, c = p["evaluation"], p["vs_handcrafted"]
+    lines = [f"{p['file']}: {p['what']}",
+             f"  {e['mean']:.1f} (95% CI {e['ci95'][0]:.1f}..{e['ci95'][1]:.1f}), "
+             f"{e['pct_max']:.2f}% of max available over {e['episodes']} episodes (seed 0)",
+             f"  vs hand-crafted: {c['mean_difference']:+.1f} per episode "
+             f"[{c['ci95'][0]:+.1f}, {c['ci95'][1]:+.1f}], {c['pct_max_difference']:+.2f} points "
+             f"of max, better in {100 * c['a_wins']:.0f}% of episodes"]
+    for m, b in e["by_num_targets"].items():
+        lines.append(f"  M={m}: {b['mean']:.1f} ({b['pct_max']:.2f}%, {b['episodes']} episodes)")
+    return "\n".join(lines)
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description="ship a checkpoint as the pre-trained planner")
+    ap = argparse.ArgumentParser(description="ship a checkpoint as the pretrained policy")
     ap.add_argument("checkpoint")
     ap.add_argument("--command", required=True, help="the command that trained it")
     ap.add_argument("--wall-time", type=float, default=None)
