@@ -371,7 +371,7 @@ def test_sb3_training_runs_with_the_chosen_torch_threads_and_restores_them(tmp_p
 
 
 # ---------------------------------------------------------------------------
-# checkpoint errors and the shipped planner
+# checkpoint errors and the shipped policy
 # ---------------------------------------------------------------------------
 @pytest.fixture
 def good_ckpt(tmp_path):
@@ -458,10 +458,17 @@ def test_config_errors(tmp_path):
         assert load_config(algo)["version"] >= 1
 
 
-def test_pretrained_planner_loads_and_beats_random():
+def test_pretrained_policy_loads_and_beats_random():
     pol = get_policy("pretrained")
     assert pol.name == "pretrained" and pol.jittable
     assert ckpt.pretrained_path().stat().st_size < 5 * 1024 * 1024
+    assert ckpt.pretrained_path().name == "ppo-mlp.ckpt"  # named after what it is
     ours = evaluate(pol, 30, seed=0).episode_return.mean()
     rand = evaluate("random", 30, seed=0).episode_return.mean()
     assert ours > rand
+    # its provenance is the evaluation a user can rerun (first episodes of seed 0)
+    import json
+
+    prov = json.loads(ckpt.pretrained_path().with_suffix(".json").read_text())
+    assert prov["evaluation"]["episodes"] == 1000 and prov["vs_handcrafted"]["ci95"][0] > 0
+    assert pol.meta["sim_semantics"] == core.SEMANTICS_VERSION
