@@ -342,6 +342,27 @@ def test_every_figure_function_writes_a_png(results, tmp_path):
         _check_png(m)
 
 
+def test_a_short_training_run_is_marked_and_scaled_to_its_data(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    saved = []
+    monkeypatch.setattr(figures, "_save", lambda fig, out: saved.append(fig) or Path(out))
+    # what reload reproduce --quick logs: an evaluation at step 0 and one at the end
+    short = fake_curves(algos=("sac", "ppo"), seeds=(0, 1), steps=2, total=3000,
+                        plateau={"sac": 300.0, "ppo": 250.0})
+    for fig_fn in (figures.fig_training_curves, figures.fig_algorithm_comparison):
+        fig_fn(short, tmp_path / "f", max_available=1660.0)
+        fig, ax = saved[-1], saved[-1].axes[0]
+        assert "a short run: 2 evaluations per seed" in fig._suptitle.get_text()
+        assert ax.get_ylim()[1] < 1660.0 / 2  # the axis fits the curves, not the max line
+        assert any("1660 (off this scale)" in t.get_text() for t in ax.texts)
+    # a real run: no note, and the max-available line on the axis
+    figures.fig_training_curves(fake_curves(), tmp_path / "g", max_available=1660.0)
+    fig, ax = saved[-1], saved[-1].axes[0]
+    assert fig._suptitle is None and ax.get_ylim()[1] > 1660.0
+    assert figures.short_run_note(fake_curves()) is None
+
+
 def test_plot_all_draws_everything_its_inputs_allow(results, tmp_path):
     res = figures.plot_all(results["root"], tmp_path / "all", params=results["params"])
     assert set(res) == set(figures.FIGURES)

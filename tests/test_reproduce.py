@@ -4,14 +4,16 @@ figures, the no-op second run, and rerunning one deleted stage."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import time
 
+import imageio.v2 as imageio
 import pytest
 from typer.testing import CliRunner
 
 from reload.cli import _register_all, app
-from reload.reproduce import REPORT_SECTIONS
+from reload.reproduce import BASELINES, REPORT_SECTIONS, TRAIN_RUNS, _eval, _training_story
 
 FIGURES = ["fig4_3", "fig5_1", "fig5_2", "fig5_3", "fig5_4", "fig5_5", "fig5_6", "fig5_7",
            "fig5_8", "fig5_9"]
@@ -23,7 +25,11 @@ def quick_run(tmp_path_factory):
     _register_all()
     res = CliRunner().invoke(app, ["reproduce", "--quick", "--seeds", "2", "--out", str(out)])
     assert res.exit_code == 0, res.output
+    OUTPUT["first run"] = res.output
     return out
+
+
+OUTPUT: dict[str, str] = {}  # what the first run printed (stdout and stderr)
 
 
 def test_report_has_every_section_and_figure(quick_run):
@@ -36,8 +42,10 @@ def test_report_has_every_section_and_figure(quick_run):
         assert names, f"{fig} missing from {sorted(figures)}"
         assert not str(figures[names[0]]).startswith("skipped"), figures[names[0]]
         assert f"![{names[0]}]" in md
-    for what in ("SAC (ReLOaD): mean return", "hand-crafted", "random",
-                 "best training average reward, PPO", "relative vs absolute positions"):
+    # (an untrained SAC is labelled so: "SAC (ReLOaD), untrained network (...): mean return")
+    assert re.search(r"\| SAC \(ReLOaD\)[^|]*: mean return \|", md)
+    for what in ("hand-crafted", "random", "best training average reward, PPO",
+                 "relative vs absolute positions"):
         assert what in md
     html = (quick_run / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= len(FIGURES)
@@ -67,3 +75,94 @@ def test_deleting_one_stage_reruns_only_it(quick_run):
     assert (quick_run / "stages" / "eval-dqn" / "dqn" / "episodes.csv").is_file()
     after = {p.name: p.stat().st_mtime for p in (quick_run / "stages").iterdir()}
     assert after["train-sac"] == before["train-sac"]
+
+
+def test_every_image_the_report_links_opens(quick_run):
+    for report in (quick_run / "report.md", quick_run / "stages" / "report" / "report.md"):
+        links = re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", report.read_text())
+        assert len(links) >= len(FIGURES), (report, links)
+        for link in links:
+            image = imageio.imread(report.parent / link)  # relative to the report
+            assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100, link
+
+
+def test_no_empty_work_folder_is_left_behind(quick_run):
+    assert not (quick_run / "work").exists()
+
+
+def test_the_report_says_which_policies_are_untrained_shipped_or_trained_here(quick_run):
+    md = (quick_run / "report.md").read_text()
+    summary = md.split("## Comparison with the thesis")[0]
+    best = next(line for line in summary.splitlines() if line.startswith("Best learned policy"))
+    assert "trained by this run" in best  # either "(trained by this run)" or "not trained by"
+    if "`pretrained`" in best:
+        assert "shipped with reload" in best and "not trained by this run" in best
+    policies = md.split("## Policies")[1].split("## By number of targets")[0]
+    if "pretrained" in policies:
+        assert "pretrained (shipped, not trained by this run)" in policies
+    for suffix in TRAIN_RUNS:
+        train_dir = quick_run / "stages" / f"train-{suffix}"
+        story = _training_story(train_dir, json.loads((train_dir / "stage.json").read_text())
+                                ["meta"])
+        assert story["best_step"] is not None, suffix
+        named = f"| {suffix} (untrained: its best checkpoint is step 0) |" in policies
+        assert named == story["untrained"], (suffix, story)
+        assert (f"**{suffix} learned nothing in this run**" in summary) == story["untrained"]
+    if "learned nothing" in summary:
+        assert "A quick run trains for only" in summary
+
+
+def test_quick_training_figures_say_they_are_short(quick_run):
+    md = (quick_run / "report.md").read_text()
+    figures = md.split("## Figures")[1].split("## Where we differ")[0]
+    assert figures.count("*A quick run: training stopped after a few evaluations") >= 2
+
+
+def test_eval_stages_print_progress(quick_run):
+    out = OUTPUT["first run"]
+    for name in BASELINES:
+        if f"[eval-baselines] {name} (" in out:
+            assert re.search(rf"\[eval-baselines\] {name} \(\d/\d\): done in", out), name
+    assert "[eval-baselines] random (1/" in out
+    for suffix in TRAIN_RUNS:
+        assert f"[eval-{suffix}] {suffix} (1/1): done in" in out
+
+
+def test_eval_progress_lines_and_the_same_results_as_run_evaluation(tmp_path, capsys):
+    from reload.evaluate import run_evaluation
+
+    got = _eval(["random", "handcrafted"], ["random", "handcrafted"], tmp_path, 6, 1, 2,
+                stage="eval-test")
+    err = capsys.readouterr().err
+    assert "[eval-test] random (1/2): evaluating 6 episodes" in err
+    assert re.search(r"\[eval-test\] handcrafted \(2/2\): done in [\d.]+ s, mean return", err)
+    ref = run_evaluation(["random", "handcrafted"], 6, 1, record_paths=2,
+                         out_dir=tmp_path / "ref")
+    for name in ("random", "handcrafted"):
+        assert got[name]["mean"] == pytest.approx(ref[name].summary["mean"])
+        for f in ("episodes.csv", "summary.json", "paths.npz"):
+            assert (tmp_path / name / f).is_file()
+
+
+def test_training_story_calls_a_best_checkpoint_of_step_0_untrained(tmp_path):
+    import numpy as np
+
+    from reload.sim.params import SimParams
+    from reload.train import checkpoint as ckpt
+
+    sim = SimParams()
+    net = {"layers": {"0": {"kernel": np.zeros((sim.obs_size, 2), np.float32),
+                            "bias": np.zeros(2, np.float32)}}}
+    (tmp_path / "curves.csv").write_text(
+        "algo,seed,step,eval_return,observation,backend\n"
+        "sac,0,0,306.0,relative,rejax\nsac,1,0,300.0,relative,rejax\n"
+        "sac,0,3000,200.0,relative,rejax\nsac,1,3000,210.0,relative,rejax\n")
+    meta = {"algo": "sac", "backend": "rejax", "sim": sim.to_dict(), "activation": "relu",
+            "head": "tanh_mean", "config": {}}
+    for step, untrained in ((0, True), (3000, False)):
+        ckpt.save_policy(tmp_path / "best.ckpt", net, dict(meta, step=step))
+        story = _training_story(tmp_path, {"best_checkpoint": "best.ckpt", "steps": 3000,
+                                           "curves_csv": "curves.csv"})
+        assert story["untrained"] is untrained and story["best_step"] == step
+        assert story["first_return"] == pytest.approx(303.0)
+        assert story["last_return"] == pytest.approx(205.0) and story["evaluations"] == 2

@@ -7,7 +7,8 @@ depends on::
     eval-baselines  (random, hand-crafted, planner, oracle on the same episodes)
     eval-sac, eval-ppo, eval-dqn, eval-sac-absolute        (each run's best checkpoint)
     figures         (every figure of chapters 4 and 5)
-    report          (report.md and a self-contained report.html)
+    report          (report.md and a self-contained report.html; both are copied
+                     to OUT/, with the figures report.md links beside it)
 
 Caching: a stage's key is a hash of its config, the package version and its
 dependencies' keys. Its output lives in ``OUT/stages/<name>/`` with a
@@ -15,7 +16,8 @@ dependencies' keys. Its output lives in ``OUT/stages/<name>/`` with a
 A stage is built in ``OUT/stages/.<name>.tmp`` and renamed into place when it
 has finished, so its output is never half-written. Training works in
 ``OUT/work/<name>-<key>/`` and resumes from its last checkpoint if a run was
-killed midway.
+killed midway; ``OUT/work/`` is removed once nothing is left in it. Evaluation
+stages print a line per policy started, batch finished and 20 s spent, to stderr.
 """
 
 from __future__ import annotations
@@ -134,6 +136,10 @@ class Pipeline:
                 shutil.rmtree(work, ignore_errors=True)
             self.log(f"[{name}] done in {record['wall_time_s']:.1f} s")
             records[name] = record
+        try:  # training's scratch folder, once every run in it has moved into its stage
+            (self.out / "work").rmdir()
+        except OSError:  # absent, or a killed run's state waiting to be resumed
+            pass
         return records
 
     def _with_deps(self, names: list[str]) -> set[str]:
@@ -176,19 +182,70 @@ def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
                                      "timesteps": timesteps, "seeds": seeds}, [], run)
 
 
+class _Heartbeat:
+    """Progress lines for a long call: ``say(line)`` now, and every ``every`` seconds
+    ``line_of(elapsed)`` from a thread until the block ends."""
+
+    def __init__(self, line_of: Callable[[float], str], every: float = 20.0):
+        import threading
+
+        self.line_of, self.every = line_of, every
+        self.t0 = time.perf_counter()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.every):
+            _say(self.line_of(time.perf_counter() - self.t0))
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 def _eval(policies: list, names: list[str], tmp: Path, episodes: int, seed: int,
-          record_paths: int) -> dict[str, Any]:
-    from reload.evaluate import run_evaluation
+          record_paths: int, stage: str = "eval") -> dict[str, Any]:
+    """Evaluate each policy on the same episodes into ``tmp/<name>/`` (as
+    :func:`reload.evaluate.run_evaluation` does), printing progress lines to stderr:
+    one when a policy starts, one per finished batch of episodes, one every 20 s in
+    between, one with its result."""
+    from reload.evaluate import evaluate, save_results, summarize
     from reload.policies import get_policy
+    from reload.sim.params import SimParams
 
     out = {}
-    for spec, name in zip(policies, names, strict=True):
+    for i, (spec, name) in enumerate(zip(policies, names, strict=True)):
         pol = get_policy(spec)
         pol.name = name
-        ev = run_evaluation([pol], episodes, seed, out_dir=tmp, record_paths=record_paths)[name]
-        s = ev.summary
+        head = f"  [{stage}] {name} ({i + 1}/{len(names)})"
+        _say(f"{head}: evaluating {episodes} episodes")
+        t0 = time.perf_counter()
+
+        def batch_done(done, total, head=head, t0=t0):
+            if done < total:
+                _say(f"{head}: {done}/{total} episodes, {time.perf_counter() - t0:.0f} s")
+
+        with _Heartbeat(lambda dt, head=head: f"{head}: still running, {dt:.0f} s"):
+            r = evaluate(pol, episodes, seed, SimParams(), record_paths=record_paths,
+                         progress=batch_done)
+        s = summarize(r)
+        save_results(r, tmp / _safe_name(name), s)
+        _say(f"{head}: done in {time.perf_counter() - t0:.1f} s, mean return {s['mean']:.1f} "
+             f"({s['pct_max']:.2f}% of max available)")
         out[name] = {"mean": s["mean"], "std": s["std"], "pct_max": s["pct_max"]}
     return out
+
+
+def _safe_name(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
 def _available_baselines() -> list[str]:
@@ -219,7 +276,8 @@ def _eval_baselines_stage(cfg: dict[str, Any]) -> Stage:
     shipped = _file_digest(pretrained_path())
 
     def run(tmp, deps, work):
-        return _eval(names, names, tmp, cfg["episodes"], cfg["eval_seed"], cfg["record_paths"])
+        return _eval(names, names, tmp, cfg["episodes"], cfg["eval_seed"], cfg["record_paths"],
+                     stage="eval-baselines")
 
     return Stage("eval-baselines", {"policies": names, "episodes": cfg["episodes"],
                                     "seed": cfg["eval_seed"], "pretrained": shipped,
@@ -233,7 +291,7 @@ def _eval_trained_stage(suffix: str, cfg: dict[str, Any]) -> Stage:
         meta = json.loads((deps[train_name] / "stage.json").read_text())["meta"]
         ckpt = deps[train_name] / meta["best_checkpoint"]
         return _eval([str(ckpt)], [suffix], tmp, cfg["episodes"], cfg["eval_seed"],
-                     cfg["record_paths"])
+                     cfg["record_paths"], stage=f"eval-{suffix}")
 
     return Stage(f"eval-{suffix}", {"episodes": cfg["episodes"], "seed": cfg["eval_seed"],
                                     "record_paths": cfg["record_paths"]}, [train_name], run)
@@ -254,7 +312,8 @@ def _figures_stage(deps: list[str]) -> Stage:
                 out[k] = v if str(v).startswith("skipped") else f"skipped: {v}"
         return out
 
-    return Stage("figures", {"figures": "all"}, deps, run)
+    # format 2: figures of short training runs say so and are scaled to their data
+    return Stage("figures", {"figures": "all", "format": 2}, deps, run)
 
 
 def build_stages(quick: bool, seeds: int) -> list[Stage]:
@@ -265,7 +324,8 @@ def build_stages(quick: bool, seeds: int) -> list[Stage]:
     evals = ["eval-baselines"] + [f"eval-{s}" for s in TRAIN_RUNS]
     trains = [f"train-{s}" for s in TRAIN_RUNS]
     stages.append(_figures_stage(trains + evals))
-    stages.append(Stage("report", {"quick": quick, "seeds": seeds,
+    # format 2: says which policies are untrained or shipped, figures beside report.md
+    stages.append(Stage("report", {"quick": quick, "seeds": seeds, "format": 2,
                                    "sections": REPORT_SECTIONS},
                         trains + evals + ["figures"],
                         lambda tmp, deps, work: _write_report(tmp, deps, work, quick)))
@@ -280,6 +340,50 @@ def _summary(deps: dict[str, Path], stage: str, policy: str) -> dict | None:
 
 def _fmt_ci(ci: list[float], nd: int = 1) -> str:
     return f"[{ci[0]:.{nd}f}, {ci[1]:.{nd}f}]"
+
+
+def _training_story(train_dir: Path, meta: dict[str, Any]) -> dict[str, Any]:
+    """How a training run went, from its curves and best checkpoint: the mean
+    evaluation return (over seeds) at its first and last evaluation, the step of
+    its best checkpoint and whether that is the untrained network (step 0: training
+    never beat its first evaluation)."""
+    import csv
+
+    from reload.train.checkpoint import CheckpointError, read_file
+
+    story: dict[str, Any] = {"steps": meta.get("steps")}
+    by_step: dict[int, list[float]] = {}
+    curves = train_dir / (meta.get("curves_csv") or "curves.csv")
+    if curves.is_file():
+        with open(curves, newline="") as f:
+            for r in csv.DictReader(f):
+                by_step.setdefault(int(r["step"]), []).append(float(r["eval_return"]))
+    if by_step:
+        first, last = min(by_step), max(by_step)
+        story.update(first_step=first, first_return=sum(by_step[first]) / len(by_step[first]),
+                     last_step=last, last_return=sum(by_step[last]) / len(by_step[last]),
+                     evaluations=len(by_step))
+    best_step = None
+    if meta.get("best_checkpoint"):
+        try:
+            best_step = int(read_file(train_dir / meta["best_checkpoint"])[0]["step"])
+        except (CheckpointError, KeyError, TypeError, ValueError):
+            best_step = None
+    story["best_step"] = best_step
+    story["untrained"] = best_step is not None and best_step == min(by_step, default=0)
+    return story
+
+
+def _shipped_policy() -> str:
+    """What the shipped ``pretrained`` checkpoint is, in a few words."""
+    from reload.train.checkpoint import CheckpointError, pretrained_path, read_file
+
+    try:
+        meta = read_file(pretrained_path())[0]
+        return (f"shipped with reload: a {str(meta.get('algo', '?')).upper()} checkpoint of "
+                f"step {int(meta.get('step', 0)):,}, not trained by this run")
+    except (CheckpointError, OSError, TypeError, ValueError):
+        return "shipped with reload, not trained by this run"
 
 
 def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
@@ -302,6 +406,14 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
     for d, p in deps.items():
         stage_recs[d] = json.loads((p / "stage.json").read_text())
     train_meta = {s: stage_recs[f"train-{s}"]["meta"] for s in TRAIN_RUNS}
+    stories = {s: _training_story(deps[f"train-{s}"], train_meta[s]) for s in TRAIN_RUNS}
+    untrained = [s for s in TRAIN_RUNS if stories[s]["untrained"] and s in policies]
+    # what a policy's name stands for, wherever the report shows it
+    label = {name: name for name in policies}
+    for s in untrained:
+        label[s] = f"{s} (untrained: its best checkpoint is step 0)"
+    if "pretrained" in label:
+        label["pretrained"] = "pretrained (shipped, not trained by this run)"
     rows = []
 
     def row(what, thesis, ours, ci, diff):
@@ -319,7 +431,8 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         row(f"{label}: % of max available", f"{t['pct_max']:.2f}%", f"{s['pct_max']:.2f}%",
             _fmt_ci(s["pct_max_ci95"], 2), f"{s['pct_max'] - t['pct_max']:+.2f} pp")
 
-    policy_rows("sac", "SAC (ReLOaD)")
+    policy_rows("sac", "SAC (ReLOaD), untrained network (training never beat its first "
+                "evaluation)" if "sac" in untrained else "SAC (ReLOaD)")
     policy_rows("handcrafted", "hand-crafted")
     policy_rows("random", "random")
     for algo in ("sac", "ppo", "dqn"):
@@ -331,6 +444,10 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
     rel, ab = policies.get("sac"), policies.get("sac-absolute")
     if rel and ab:
         verdict = "relative better" if rel["mean"] > ab["mean"] else "absolute better"
+        if {"sac", "sac-absolute"} & set(untrained):
+            verdict += (" (untrained networks)" if {"sac", "sac-absolute"} <= set(untrained)
+                        else f" ({' and '.join(sorted({'sac', 'sac-absolute'} & set(untrained)))}"
+                        " untrained)")
         row("relative vs absolute positions (SAC)", "relative far better",
             f"{rel['mean']:.1f} vs {ab['mean']:.1f}: {verdict}",
             f"{_fmt_ci(rel['ci95'])} vs {_fmt_ci(ab['ci95'])}", f"{rel['mean'] - ab['mean']:+.1f}")
@@ -345,7 +462,8 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         # so the thesis's figures (below 1/M) are read as medians
         ours = ", ".join(f"{v['observation_share'].get('median', float('nan')):.2f}"
                          for m, v in sorted(rel["by_num_targets"].items()))
-        row("share of observations per target, SAC, M = 1..5 (median; the mean is 1/M "
+        sac = "SAC (untrained network)" if "sac" in untrained else "SAC"
+        row(f"share of observations per target, {sac}, M = 1..5 (median; the mean is 1/M "
             "by construction)", ", ".join(str(x) for x in THESIS["sac_share"]), ours, "", "")
     train_wall = sum(stage_recs[f"train-{s}"]["wall_time_s"] for s in TRAIN_RUNS)
     sac_m = train_meta["sac"]
@@ -354,13 +472,45 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         f"{stage_recs['train-sac']['wall_time_s'] / 60:.1f} min; all training "
         f"{train_wall / 60:.1f} min on {os.cpu_count()} CPU cores", "", "")
 
-    learned = ("sac", "ppo", "dqn", "pretrained")  # pretrained: the shipped checkpoint
-    best_learned = max((policies[s] for s in learned if s in policies),
-                       key=lambda s: s["mean"], default=None)
+    # learned policies: this run's (less any that never beat its untrained network) and
+    # the shipped checkpoint; the summary says which is which
+    trained_here = [s for s in ("sac", "ppo", "dqn") if s in policies and s not in untrained]
+    learned = trained_here + (["pretrained"] if "pretrained" in policies else [])
+    best_learned = max((policies[s] for s in learned), key=lambda s: s["mean"], default=None)
+    best_here = max((policies[s] for s in trained_here), key=lambda s: s["mean"], default=None)
+
+    def who(s: dict) -> str:
+        return ("`pretrained` (" + _shipped_policy() + ")" if s["policy"] == "pretrained"
+                else f"`{s['policy']}` (trained by this run)")
+
+    summary = []
+    if best_learned is not None:
+        summary.append(f"Best learned policy: {who(best_learned)} at "
+                       f"{best_learned['pct_max']:.2f}% of max available.")
+        if best_learned is not best_here:
+            summary.append(f"Best policy trained by this run: {who(best_here)} at "
+                           f"{best_here['pct_max']:.2f}%." if best_here is not None else
+                           "No policy trained by this run beat its untrained network.")
+    else:
+        summary.append("No learned policy was evaluated.")
+    summary.append("")
+    for s in untrained:
+        st = stories[s]
+        curve = ""
+        if "first_return" in st:
+            curve = (f" (mean evaluation return {st['first_return']:.1f} at step "
+                     f"{st['first_step']:,}, {st['last_return']:.1f} at step "
+                     f"{st['last_step']:,})")
+        short = (f" A quick run trains for only {st['steps']:,} steps per seed; drop "
+                 "`--quick` for a real training run." if quick_run else "")
+        summary += [f"**{s} learned nothing in this run**: its training never beat its first "
+                    f"evaluation{curve}, so its best checkpoint is the untrained network. "
+                    f"Its rows below, labelled \"untrained\", evaluate that network, not a "
+                    f"trained {s}.{short}", ""]
     pol_table = ["| policy | episodes | mean ± std | 95% CI | IQM | % of max | % of max 95% CI |",
                  "| --- | --- | --- | --- | --- | --- | --- |"]
     for name, s in policies.items():
-        pol_table.append(f"| {name} | {s['episodes']} | {s['mean']:.1f} ± {s['std']:.1f} | "
+        pol_table.append(f"| {label[name]} | {s['episodes']} | {s['mean']:.1f} ± {s['std']:.1f} | "
                          f"{_fmt_ci(s['ci95'])} | {s['iqm']:.1f} | {s['pct_max']:.2f}% | "
                          f"{_fmt_ci(s['pct_max_ci95'], 2)} |")
     by_m = ["| policy | M=1 | M=2 | M=3 | M=4 | M=5 |", "| --- | --- | --- | --- | --- | --- |"]
@@ -368,24 +518,31 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         cells = [f"{s['by_num_targets'][str(m)]['mean']:.0f} "
                  f"({s['by_num_targets'][str(m)]['pct_max']:.1f}%)"
                  if str(m) in s["by_num_targets"] else "-" for m in range(1, 6)]
-        by_m.append(f"| {name} | " + " | ".join(cells) + " |")
+        by_m.append(f"| {label[name]} | " + " | ".join(cells) + " |")
     train_table = ["| run | algo | observation | steps/seed | seeds | best eval return | "
                    "env-steps/s | wall time |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for s in TRAIN_RUNS:
         m = train_meta[s]
+        run = f"{s} (best checkpoint: step 0, untrained)" if stories[s]["untrained"] else s
         train_table.append(
-            f"| {s} | {m['algo']} | {m['observation']} | {m['steps']:,} | {len(m['seeds'])} | "
+            f"| {run} | {m['algo']} | {m['observation']} | {m['steps']:,} | {len(m['seeds'])} | "
             f"{m['best_eval_return']:.1f} | {m['env_steps_per_s']:,.0f} | "
             f"{stage_recs[f'train-{s}']['wall_time_s'] / 60:.1f} min |")
 
     fig_meta = stage_recs["figures"]["meta"]
     fig_dir = deps["figures"]
     figs_md, skipped = [], []
+    quick_steps = ", ".join(f"{s} {train_meta[s]['steps']:,}" for s in TRAIN_RUNS)
     for name, v in fig_meta.items():
         p = fig_dir / v
         if not v.startswith("skipped") and p.suffix == ".png" and p.is_file():
             shutil.copy(p, tmp / p.name)
             figs_md.append(f"### {name}\n\n![{name}]({p.name})\n")
+            if quick_run and name in ("fig5_1", "fig5_8", "fig5_9"):
+                figs_md.append(f"*A quick run: training stopped after a few evaluations "
+                               f"({quick_steps} steps per seed), so these curves show that the "
+                               "pipeline runs, not how the algorithms learn; the full run "
+                               "draws the thesis's curves.*\n")
         else:
             skipped.append(f"- {name}: {v}")
 
@@ -407,13 +564,15 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
     ]
     if best_learned is not None and hc is not None:
         if best_learned["mean"] > hc["mean"]:
-            differ.append(f"- **Learned vs hand-crafted.** Our best learned policy "
-                          f"({best_learned['pct_max']:.2f}%) beats the hand-crafted one "
-                          f"({hc['pct_max']:.2f}%); the thesis's did not (51.26% vs 54.75%).")
+            differ.append(f"- **Learned vs hand-crafted.** Our best learned policy, "
+                          f"{who(best_learned)} ({best_learned['pct_max']:.2f}%), beats the "
+                          f"hand-crafted one ({hc['pct_max']:.2f}%); the thesis's did not "
+                          "(51.26% vs 54.75%).")
         else:
-            differ.append(f"- **Learned vs hand-crafted.** In this run the best learned policy "
-                          f"({best_learned['pct_max']:.2f}%) does not beat the hand-crafted one "
-                          f"({hc['pct_max']:.2f}%), as in the thesis (51.26% vs 54.75%).")
+            differ.append(f"- **Learned vs hand-crafted.** In this run the best learned "
+                          f"policy, {who(best_learned)} ({best_learned['pct_max']:.2f}%), does "
+                          f"not beat the hand-crafted one ({hc['pct_max']:.2f}%), as in the "
+                          "thesis (51.26% vs 54.75%).")
     vers = versions()
     stage_lines = ["| stage | key | wall time | finished |", "| --- | --- | --- | --- |"]
     for name, r in stage_recs.items():
@@ -430,8 +589,7 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         + (" (a quick run: short training, fewer episodes; the thesis used 1000)."
            if quick_run else "."),
         "",
-        (f"Best learned policy: {best_learned['policy']} at {best_learned['pct_max']:.2f}% of "
-         "max available." if best_learned else "No learned policy was evaluated."), "",
+        *summary,
         "## Comparison with the thesis", "",
         "| what | thesis (1000 episodes) | ours | our 95% CI | difference |",
         "| --- | --- | --- | --- | --- |",
@@ -480,8 +638,10 @@ def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False,
     pipe.run(stages)
     report = pipe.stage_dir("report") / "report.md"
     if not stages or "report" in stages:
-        for f in ("report.md", "report.html"):
-            shutil.copy(pipe.stage_dir("report") / f, out / f)
+        # report.md links its figures by bare name: they go beside it here too
+        made = pipe.stage_dir("report")
+        for f in ["report.md", "report.html", *sorted(p.name for p in made.glob("*.png"))]:
+            shutil.copy(made / f, out / f)
         report = out / "report.md"
     log(f"finished in {time.perf_counter() - t0:.1f} s; report: {report}")
     return report

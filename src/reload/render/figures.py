@@ -173,7 +173,8 @@ def _draw_curves(ax, groups: dict[str, pd.DataFrame], colors: dict[str, str],
                 g = g.sort_values("step")
                 ax.plot(g["step"], g["eval_return"], color=c, lw=0.7, alpha=0.35)
         lab = f"{_label(name)} ({n} seed{'s' if n > 1 else ''})"
-        ax.plot(x, mean, color=c, lw=2.0, label=lab)
+        # a short run's few evaluations are marked, so they read as points, not a trend
+        ax.plot(x, mean, color=c, lw=2.0, label=lab, marker="o" if len(x) <= 5 else None)
         if n > 1:
             ax.fill_between(x, mean - std, mean + std, color=c, alpha=0.2, lw=0)
         i = int(np.argmax(mean))
@@ -182,15 +183,40 @@ def _draw_curves(ax, groups: dict[str, pd.DataFrame], colors: dict[str, str],
                     xytext=(4, 6), color=c, fontsize=9)
 
 
-def _curve_axes(ax, max_available: float | None) -> None:
+SHORT_RUN_EVALUATIONS = 3  # at most this many evaluations per run: a short run, said so
+
+
+def short_run_note(df: pd.DataFrame) -> str | None:
+    """The note drawn on a training figure whose runs were evaluated only a few times
+    (``reload reproduce --quick``), or None."""
+    keys = [df[c].astype(str) for c in ("algo", "observation") if c in df.columns]
+    counts = df.groupby([*keys, _run_ids(df)])["step"].nunique()
+    n = int(counts.min())
+    if n > SHORT_RUN_EVALUATIONS:
+        return None
+    what = "a short run:" if counts.max() == n else "short runs: as few as"
+    return (f"{what} {n} evaluation{'s' if n > 1 else ''} per seed, up to "
+            f"{int(df['step'].max()):,} steps (e.g. reload reproduce --quick): "
+            "not a learning curve")
+
+
+def _curve_axes(ax, max_available: float | None, note: str | None = None) -> None:
     ax.set_xlabel("environment steps")
     ax.set_ylabel("mean evaluation return per episode")
     ax.xaxis.set_major_formatter(EngFormatter(sep=""))
-    if max_available is not None:
+    top = float(ax.dataLim.ymax) if np.isfinite(ax.dataLim.ymax) else None
+    if max_available is not None and top is not None and top < max_available / 3:
+        # far above every curve: a line there would squash them into the bottom
+        ax.text(0.99, 0.90, f"mean max available {max_available:.0f} (off this scale)",
+                transform=ax.transAxes, fontsize=9, ha="right", va="top")
+        ax.set_ylim(0, top * 1.3)
+    elif max_available is not None:
         ax.axhline(max_available, color="k", ls="--", lw=1)
         ax.annotate(f"mean max available {max_available:.0f}", (0.99, max_available),
                     xycoords=("axes fraction", "data"), textcoords="offset points",
                     xytext=(0, 3), fontsize=9, ha="right")
+    if note is not None:  # above the title, where the layout makes room for it
+        ax.figure.suptitle(note, fontsize=9, color="0.3")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4, frameon=False)
@@ -227,7 +253,7 @@ def fig_training_curves(curves: pd.DataFrame, out, *, algo: str | None = None,
     fig = _new_figure()
     ax = fig.add_subplot()
     _draw_curves(ax, {algo: sel}, {algo: _colors([algo])[algo]}, seeds_faint=True)
-    _curve_axes(ax, max_available)
+    _curve_axes(ax, max_available, short_run_note(sel))
     ax.set_title(f"{_label(algo)} average return over training ({observation} observations)")
     return _save(fig, out)
 
@@ -244,7 +270,7 @@ def fig_algorithm_comparison(curves: pd.DataFrame, out, *, observation: str = "r
     fig = _new_figure()
     ax = fig.add_subplot()
     _draw_curves(ax, {a: df[df["algo"] == a] for a in algos}, _colors(algos), seeds_faint=False)
-    _curve_axes(ax, max_available)
+    _curve_axes(ax, max_available, short_run_note(df))
     ax.set_title("Learning algorithms compared on the final MDP")
     return _save(fig, out)
 
@@ -267,7 +293,7 @@ def fig_observation_ablation(curves: pd.DataFrame, out, *, algo: str | None = No
     ax = fig.add_subplot()
     named = {f"{o} positions": g for o, g in groups.items()}
     _draw_curves(ax, named, _colors(list(named)), seeds_faint=False)
-    _curve_axes(ax, max_available)
+    _curve_axes(ax, max_available, short_run_note(sel))
     ax.set_title(f"{_label(algo)}: relative vs absolute target positions in the observation")
     return _save(fig, out)
 
