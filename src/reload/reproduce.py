@@ -36,6 +36,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from reload import provenance
 from reload.fileio import atomic_write_json, atomic_write_text
 
 # The thesis's numbers (docs/semantics.md section 8).
@@ -127,6 +128,9 @@ class Pipeline:
             record = {"name": name, "key": st.key, "config": st.config, "deps": st.deps,
                       "wall_time_s": time.perf_counter() - t0,
                       "finished_at": datetime.now(UTC).isoformat(timespec="seconds"),
+                      # how busy the machine was: wall times on a shared machine are
+                      # upper bounds (1-minute load average when the stage finished)
+                      "load_avg": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
                       "meta": meta}
             atomic_write_json(tmp / "stage.json", record)
             if final.exists():
@@ -391,7 +395,7 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
     import markdown
 
     from reload import __version__
-    from reload.evaluate.io import versions
+    from reload.provenance import versions
 
     policies: dict[str, dict] = {}
     for name in _available_baselines():
@@ -574,10 +578,13 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
                           f"not beat the hand-crafted one ({hc['pct_max']:.2f}%), as in the "
                           "thesis (51.26% vs 54.75%).")
     vers = versions()
-    stage_lines = ["| stage | key | wall time | finished |", "| --- | --- | --- | --- |"]
+    stage_lines = ["| stage | key | wall time | finished | load average then |",
+                   "| --- | --- | --- | --- | --- |"]
     for name, r in stage_recs.items():
+        load = r.get("load_avg")
         stage_lines.append(f"| {name} | `{r['key']}` | {r['wall_time_s']:.1f} s | "
-                           f"{r['finished_at']} |")
+                           f"{r['finished_at']} | "
+                           f"{'not recorded' if load is None else f'{load:.2f}'} |")
     quick = "--quick " if quick_run else ""
     n_episodes = next(iter(policies.values()))["episodes"] if policies else 0
     md = "\n".join([
@@ -600,8 +607,8 @@ def _write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         "## Figures", "", *figs_md, *(["Skipped:", "", *skipped, ""] if skipped else []),
         "## Where we differ from the thesis", "", *[d for d in differ if d], "",
         "## Machine and versions", "",
-        f"- machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} CPU cores",
+        f"- machine: {provenance.machine()}; the load average when each stage finished is in "
+        "the stage table (wall times on a shared machine are upper bounds)",
         f"- python {platform.python_version()}; "
         + ", ".join(f"{k} {v}" for k, v in vers.items()), "",
         "## Stages", "", *stage_lines, "",

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from reload import provenance
 from reload.evaluate.harness import EpisodeResults
 from reload.fileio import atomic_write, atomic_write_json
 from reload.sim.params import SimParams
@@ -45,15 +46,7 @@ def to_frame(r: EpisodeResults) -> pd.DataFrame:
 
 
 def versions() -> dict[str, str]:
-    import importlib.metadata as md
-
-    out = {}
-    for pkg in ("reload", "jax", "jaxlib", "numpy", "gymnasium"):
-        try:
-            out[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            pass
-    return out
+    return provenance.versions()
 
 
 def save_results(r: EpisodeResults, out_dir: str | os.PathLike,

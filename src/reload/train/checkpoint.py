@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
+from reload import provenance
 from reload.envs.gymnax_env import FEATURES, feature_size, obs_features
 from reload.fileio import atomic_write_bytes
 from reload.policies.base import Policy
@@ -61,17 +62,7 @@ class CheckpointError(RuntimeError):
 
 def library_versions() -> dict[str, str]:
     """Versions of reload and the libraries a checkpoint depends on."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    import reload
-
-    out = {"reload": reload.__version__}
-    for pkg in ("jax", "flax", "optax", "rejax", "gymnax", "stable-baselines3", "torch"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            pass
-    return out
+    return provenance.versions(provenance.TRAINING_PACKAGES)
 
 
 # ---------------------------------------------------------------------------

@@ -16,20 +16,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 from pathlib import Path
 from typing import Any
 
+from reload import provenance
 from reload.fileio import atomic_write_bytes
 
 MAX_BYTES = 5 * 1024 * 1024
-
-
-def machine() -> str:
-    """The machine, as it describes itself."""
-    proc = platform.processor() or platform.machine()
-    return f"{platform.system()} {platform.machine()}, {proc}, {os.cpu_count()} CPU cores"
 
 
 def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
@@ -57,7 +50,7 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         f"{meta.get('sim_semantics')}", "algo": meta["algo"], "backend": meta["backend"],
         "seed": meta["seed"], "steps": meta["step"], "config": meta["config"],
         "training_eval_return": meta.get("eval_return"), "versions": meta.get("versions"),
-        "training_wall_time_s": wall_time_s, "command": command, "machine": machine(),
+        "training_wall_time_s": wall_time_s, "command": command, "machine": provenance.machine(),
         "evaluation": {k: summary[k] for k in ("episodes", "seed", "mean", "std", "ci95",
                                                "pct_max", "pct_max_ci95", "by_num_targets")},
         "vs_handcrafted": paired_comparison(ev["pretrained"].results,
