@@ -1,0 +1,52 @@
+# The documentation site: the guides in docs/ and an API reference built from the
+# docstrings (mkdocstrings). Builds offline: mkdocs build --strict --site-dir DIR
+# (tests/test_docs.py does, in CI).
+site_name: reload
+site_description: ReLOaD's SimpleSim in JAX, with baselines, planners, training and evaluation
+docs_dir: docs
+strict: true
+theme:
+  name: mkdocs
+  navigation_depth: 3
+nav:
+  - Home: index.md
+  - Guides:
+      - Simulator semantics: semantics.md
+      - Training: training.md
+      - Planner: planner.md
+      - Rendering, play, videos, figures: rendering.md
+      - Chapter 5 reproduced: report/report.md
+      - Changelog: changelog.md
+  - API reference:
+      - reload.sim: api/sim.md
+      - reload.envs: api/envs.md
+      - reload.policies: api/policies.md
+      - reload.evaluate: api/evaluate.md
+      - reload.train: api/train.md
+      - reload.render: api/render.md
+      - reload.reproduce and the CLI: api/reproduce.md
+markdown_extensions:
+  - toc:
+      permalink: true
+  - tables
+  - fenced_code
+hooks:
+  - docs_hooks.py
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            filters: ["!^_"]
+            separate_signature: true
+            show_signature_annotations: true
+            merge_init_into_class: true
+            heading_level: 2
