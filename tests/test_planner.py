@@ -252,3 +252,21 @@ def test_oracle_bounds_the_planner_on_paired_episodes():
     # and the planner beats the hand-crafted baseline on the same episodes
     hand = evaluate("handcrafted", 200, seed=7, params=small)
     assert plan.episode_return.mean() > hand.episode_return.mean()
+
+
+def test_approach_tables_are_cached_once_for_params_that_do_not_change_them(tmp_path,
+                                                                           monkeypatch):
+    """The table depends on motion and sensing only: a budget or a number of
+    targets reuses the cached file, which holds the solved table exactly."""
+    monkeypatch.setenv("RELOAD_CACHE_DIR", str(tmp_path))
+    _plan._approach_table.cache_clear()
+    base = P.replace(action="discrete")
+    a = _plan.approach_table(base.replace(max_budget=50), 20.0)
+    files = list(tmp_path.glob("approach-*.npy"))
+    assert len(files) == 1
+    _plan._approach_table.cache_clear()
+    b = _plan.approach_table(base.replace(max_targets=3), 20.0)
+    assert list(tmp_path.glob("approach-*.npy")) == files
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, _plan.solve_approach_table(base, 20.0))
+    _plan._approach_table.cache_clear()

@@ -250,13 +250,26 @@ def _cache_path(params: SimParams, look_weight: float, known_facing: bool) -> Pa
     return Path(root) / f"approach-{hashlib.sha256(key.encode()).hexdigest()[:20]}.npy"
 
 
-@functools.lru_cache(maxsize=16)
+# the SimParams fields an approach table depends on (motion, sensing, detector);
+# the others (numbers of targets and walls, budget, reward scale, ...) do not
+# change it, so they are reset to their defaults before caching
+TABLE_FIELDS = ("world_size", "fov", "num_classes", "linear_step", "angular_step",
+                "discrete_move", "discrete_turn", "distance_weight", "orientation_weight",
+                "distance_falloff", "noise_std", "under_robot_eps", "action")
+
+
 def approach_table(params: SimParams, look_weight: float, known_facing: bool = True
                    ) -> np.ndarray:
     """:func:`solve_approach_table`, cached in memory and on disk (under
     ``$RELOAD_CACHE_DIR``, else ``~/.cache/reload``; the file name hashes the
-    parameters and ``TABLE_VERSION``). A missing, unreadable or unwritable
-    cache only means solving again (about 10 s)."""
+    fields in ``TABLE_FIELDS`` and ``TABLE_VERSION``). A missing, unreadable or
+    unwritable cache only means solving again (about 10 s)."""
+    canon = SimParams(**{f: getattr(params, f) for f in TABLE_FIELDS})
+    return _approach_table(canon, float(look_weight), bool(known_facing))
+
+
+@functools.lru_cache(maxsize=16)
+def _approach_table(params: SimParams, look_weight: float, known_facing: bool) -> np.ndarray:
     path = _cache_path(params, look_weight, known_facing)
     shape = (len(R_GRID), int(360 / PHI_STEP), int(360 / PSI_STEP))
     try:
