@@ -42,8 +42,13 @@ _COMMAND_MODULES = [
 def _register_all() -> None:
     import importlib
 
-    for mod in _COMMAND_MODULES:
-        importlib.import_module(mod).register(app)
+    from reload.cliutil import guard
+
+    if not app.registered_commands:
+        for mod in _COMMAND_MODULES:
+            importlib.import_module(mod).register(app)
+    for cmd in app.registered_commands:  # expected errors -> one ``error:`` line, exit 2
+        cmd.callback = guard(cmd.callback)
 
 
 def main() -> None:

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from reload.cliutil import fail
+
 _ENV_HELP = "A SimParams field for the simulator, KEY=VALUE (repeatable), e.g. -e max_targets=3"
 
 
@@ -15,17 +17,16 @@ def _params(env: list[str] | None):
     opts = {}
     for item in env or []:
         if "=" not in item:
-            raise typer.BadParameter(f"--env-option {item!r}: expected KEY=VALUE",
-                                     param_hint="--env-option")
+            fail(f"--env-option {item!r}: expected KEY=VALUE")
         k, v = item.split("=", 1)
         try:
             opts[k.strip()] = coerce_option(k.strip(), v.strip())
         except ParamError as e:
-            raise typer.BadParameter(str(e), param_hint="--env-option") from None
+            fail(f"--env-option: {e}")
     try:
         return SimParams().replace(**opts)
     except ParamError as e:
-        raise typer.BadParameter(str(e), param_hint="--env-option") from None
+        fail(f"--env-option: {e}")
 
 
 def register(app: typer.Typer) -> None:
@@ -48,13 +49,12 @@ def register(app: typer.Typer) -> None:
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         problem = display_problem()
         if problem is not None:  # one line, not a wrapped panel: say what to do and stop
-            typer.echo(f"error: {problem}", err=True)
-            raise typer.Exit(2)
+            fail(problem)
         script = [k for k in keys.split(",") if k.strip()] if keys is not None else None
         try:
             log = play(_params(env), seed=seed, fps=fps, scripted_keys=script)
         except ValueError as e:
-            raise typer.BadParameter(str(e), param_hint="--keys") from None
+            fail(f"--keys: {e}")
         typer.echo(f"{sum(len(p) for p in log.poses)} steps over {len(log.poses)} episode(s)")
 
     @app.command("record")
@@ -76,18 +76,18 @@ def register(app: typer.Typer) -> None:
         from reload.render.video import FORMATS, check_output, record
 
         if out.suffix.lower() not in FORMATS:
-            raise typer.BadParameter(f"{str(out)!r} must end in .mp4 or .gif", param_hint="OUT")
+            fail(f"OUT {str(out)!r} must end in .mp4 or .gif")
         try:
             check_output(out)
         except ValueError as e:
-            raise typer.BadParameter(str(e).removeprefix("record: "), param_hint="OUT") from None
+            fail(f"OUT: {str(e).removeprefix('record: ')}")
         if scale is None:
             scale = 0.5 if out.suffix.lower() == ".gif" else 1.0
         try:
             res = record(policy, out, episodes=episodes, seed=seed, params=_params(env), fps=fps,
                          max_steps=max_steps, scale=scale)
         except ValueError as e:
-            raise typer.BadParameter(str(e), param_hint="--policy") from None
+            fail(f"--policy: {e}")
         for s in res["episodes"]:
             pct = 100 * s["return"] / s["max_available"]
             typer.echo(f"episode {s['episode']}: {s['num_targets']} targets, {s['steps']} of "
@@ -105,13 +105,11 @@ def register(app: typer.Typer) -> None:
         from reload.render.figures import plot_all
 
         if not results_dir.is_dir():
-            raise typer.BadParameter(f"{str(results_dir)!r} is not a directory",
-                                     param_hint="RESULTS_DIR")
+            fail(f"RESULTS_DIR {str(results_dir)!r} is not a directory")
         try:
             res = plot_all(results_dir, out)
         except ValueError as e:
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(1) from None
+            fail(str(e))
         made = 0
         for name, v in res.items():
             if isinstance(v, Path):

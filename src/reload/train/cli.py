@@ -45,6 +45,7 @@ def register(app: typer.Typer) -> None:
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
     ) -> None:
         """Train a policy; writes checkpoints (best.ckpt), curves.csv and TensorBoard events."""
+        from reload.cliutil import fail
         from reload.train import CheckpointError, ConfigError, train
 
         try:
@@ -52,8 +53,7 @@ def register(app: typer.Typer) -> None:
                         observation=observation.value, backend=backend.value, resume=resume,
                         progress=not quiet, seed=seed)
         except (ConfigError, CheckpointError) as e:
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(2) from None
+            fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "
                    f"evaluation {res.best_eval_return:.1f})")
         typer.echo(f"curves: {res.curves_csv}  tensorboard: {res.tensorboard_dir}")
