@@ -425,6 +425,42 @@ def test_corrupted_checkpoints_raise_checkpoint_error(good_ckpt, tmp_path):
         load_policy(tmp_path / "state.ckpt")
 
 
+@pytest.mark.parametrize(("layer", "part", "value", "why"), [
+    ("0", "kernel", np.nan, "layer 0 kernel has 1 non-finite weight.*NaN"),
+    ("1", "bias", np.inf, "layer 1 bias has 1 non-finite weight.*inf"),
+    ("1", "kernel", -np.inf, "layer 1 kernel has 1 non-finite weight.*inf"),
+    ("0", "bias", 1e38, "layer 0 bias has a weight of magnitude 1e\\+38"),
+    ("1", "kernel", -1e31, "layer 1 kernel has a weight of magnitude 1e\\+31"),
+])
+def test_checkpoints_with_bad_weights_are_refused(good_ckpt, tmp_path, layer, part, value,
+                                                  why):
+    """The checksum is valid (the file is as written) but the weights are unusable."""
+    _, net, meta = good_ckpt
+    import copy
+
+    bad = copy.deepcopy(net)
+    arr = np.array(bad["layers"][layer][part], dtype=np.float32)
+    arr.flat[0] = value
+    bad["layers"][layer][part] = arr
+    p = tmp_path / "bad_weights.ckpt"
+    ckpt.save_policy(p, bad, meta)
+    with pytest.raises(CheckpointError, match=why) as e:
+        load_policy(p)
+    assert str(p) in str(e.value)
+
+
+def test_large_but_finite_weights_still_load(good_ckpt, tmp_path):
+    _, net, meta = good_ckpt
+    import copy
+
+    ok = copy.deepcopy(net)
+    arr = np.array(ok["layers"]["0"]["kernel"], dtype=np.float32)
+    arr.flat[0] = 1e6
+    ok["layers"]["0"]["kernel"] = arr
+    ckpt.save_policy(tmp_path / "ok.ckpt", ok, meta)
+    load_policy(tmp_path / "ok.ckpt")
+
+
 def test_checkpoints_of_the_old_dynamics_are_refused(good_ckpt, tmp_path):
     """reload 0.1 trained on semantics 1 (turn, then drive; a target under the
     robot in view): such a policy or training state is refused, naming why."""

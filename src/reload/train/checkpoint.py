@@ -247,6 +247,36 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
     if width != want:
         raise CheckpointError(f"{where}: incompatible: the network outputs {width} numbers; "
                               f"the {sim.action} action needs {want}")
+    _check_weights(where, layers, n)
+
+
+_MAX_WEIGHT = 1e30  # far above any trained weight; beyond it float32 products overflow
+
+
+def _check_weights(where: str, layers: dict, n: int) -> None:
+    """A valid checksum proves only that the bytes are those written: refuse weights
+    that are NaN, infinite or absurd (|x| > 1e30), naming the layer."""
+    for i in range(n):
+        for part in ("kernel", "bias"):
+            try:
+                a = np.asarray(layers[str(i)][part], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise CheckpointError(f"{where}: layer {i} {part} is not numeric") from None
+            if a.size == 0:
+                continue
+            bad = ~np.isfinite(a)
+            if bad.any():
+                kinds = sorted({"NaN" if np.isnan(x) else "inf" for x in a[bad]})
+                raise CheckpointError(
+                    f"{where}: layer {i} {part} has {int(bad.sum())} non-finite weight(s) "
+                    f"({', '.join(kinds)}); the file is intact but its content is not a "
+                    "usable network")
+            big = float(np.abs(a).max())
+            if big > _MAX_WEIGHT:
+                raise CheckpointError(
+                    f"{where}: layer {i} {part} has a weight of magnitude {big:.3g} "
+                    f"(> {_MAX_WEIGHT:.0e}); the file is intact but its content is not a "
+                    "usable network")
 
 
 def load_policy(path: str | os.PathLike, name: str | None = None, **kw: Any) -> TrainedPolicy:
