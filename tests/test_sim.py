@@ -1,4 +1,4 @@
-"""SimpleSim core semantics (SPEC.md sections 1-5)."""
+"""SimpleSim core semantics (docs/semantics.md sections 1-5)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ STEP = jax.jit(lambda k, s, a: core.step(k, s, a, P))
 
 
 def conf_by_hand(d: float, alpha: float) -> float:
-    """The detector of SPEC 3, written out independently of the code."""
+    """The detector of semantics §3, written out independently of the code."""
     return 0.8 * math.exp(-3 * d / D) + 0.2 * (1 - alpha / 180)
 
 
@@ -97,7 +97,7 @@ def test_out_of_fov_yields_no_observation():
 
 @pytest.mark.parametrize("heading", [0.0, 33.0, 90.0, 180.0, 271.0])
 def test_target_under_robot_is_not_in_view_at_any_heading(heading):
-    """SPEC 3: a target closer than under_robot_eps is never in view, so a robot
+    """semantics §3: a target closer than under_robot_eps is never in view, so a robot
     sitting on it cannot choose its viewing angle by turning in place."""
     s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=heading,
                         target_pos=[[250.0, 250.0], [250.0 + 0.5 * P.under_robot_eps, 250.0]],
@@ -154,7 +154,7 @@ def test_reward_is_eq_4_4_with_running_means():
 
 # ------------------------------------------------------------------- motion ---
 def test_twist_drives_along_the_current_heading_then_turns():
-    """SPEC 2: twist (1, 1) from heading 0 drives 20 units along +x, then turns
+    """semantics §2: twist (1, 1) from heading 0 drives 20 units along +x, then turns
     to 20 deg; the position does not depend on the turn of the same step."""
     s = core.make_state(P, robot_pos=[100.0, 100.0], robot_heading=0.0, target_pos=[[0.0, 0.0]])
     s1 = core.move(s, jnp.array([1.0, 1.0]), P)

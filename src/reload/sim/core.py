@@ -1,4 +1,4 @@
-"""SimpleSim as pure JAX functions (SPEC.md sections 1-5).
+"""SimpleSim as pure JAX functions (docs/semantics.md sections 1-5).
 
 The style is gymnax's: explicit :class:`SimState`, a frozen
 :class:`~reload.sim.params.SimParams`, and pure functions::
@@ -11,11 +11,11 @@ for that). Every function is jit-able and vmap-able; the work per step is O(1)
 per target thanks to running sums of entropy, observation count and class
 probabilities.
 
-Semantics decided here where SPEC.md leaves a choice:
+Semantics decided here where docs/semantics.md leaves a choice:
 
-* **Motion order** (SPEC 2, the original's): drive along the current heading,
+* **Motion order** (semantics §2, the original's): drive along the current heading,
   then turn, then clamp.
-* **Target under the robot** (SPEC 3). When the distance between the robot's
+* **Target under the robot** (semantics §3). When the distance between the robot's
   centre and a target's centre is below ``params.under_robot_eps``, the target
   is *not* in view, at any heading: a camera does not see what it stands on,
   and turning in place on top of a target cannot choose the viewing angle (the
@@ -83,13 +83,13 @@ def target_mask(state: SimState, params: SimParams) -> Array:
 
 
 def mean_entropy(state: SimState) -> Array:
-    """Hbar_m (SPEC 4): the mean entropy of target m's observations, 1 while unseen."""
+    """Hbar_m (semantics §4): the mean entropy of target m's observations, 1 while unseen."""
     count = state.obs_count.astype(jnp.float32)
     return jnp.where(state.obs_count > 0, state.entropy_sum / jnp.maximum(count, 1.0), 1.0)
 
 
 def reward_level(state: SimState, params: SimParams, hbar: Array | None = None) -> Array:
-    """The reward paid for being in ``state`` (SPEC 4): 10 * (1/M) sum_m (1 - Hbar_m);
+    """The reward paid for being in ``state`` (semantics §4): 10 * (1/M) sum_m (1 - Hbar_m);
     0 before any target has been seen. ``hbar``: :func:`mean_entropy` of ``state``
     if the caller has it already."""
     hbar = mean_entropy(state) if hbar is None else hbar
@@ -115,7 +115,7 @@ def _segments_cross(p1: Array, p2: Array, q1: Array, q2: Array) -> Array:
 
 def sight_blocked(robot_pos: Array, target_pos: Array, walls: Array) -> Array:
     """(T,) bool: a wall blocks the robot-to-target line when the segment crosses
-    either diagonal of the wall's rectangle (SPEC 1)."""
+    either diagonal of the wall's rectangle (semantics §1)."""
     if walls.shape[0] == 0:
         return jnp.zeros(target_pos.shape[:-1], dtype=bool)
     p1 = robot_pos[None, None, :]  # (1,1,2)
@@ -144,7 +144,7 @@ def _inside_walls(points: Array, walls: Array, margin: float) -> Array:
 
 def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
     """Push a robot that overlaps a wall out along the axis of larger centre
-    offset (SPEC 1). The robot is taken as its bounding square."""
+    offset (semantics §1). The robot is taken as its bounding square."""
     for i in range(walls.shape[0]):  # W is static and small
         xmin, ymin, xmax, ymax = walls[i, 0], walls[i, 1], walls[i, 2], walls[i, 3]
         cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
@@ -165,7 +165,7 @@ def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
 # reset
 # ---------------------------------------------------------------------------
 def _draw_count(u: Array, maximum: int) -> Array:
-    """1 + round((maximum - 1) * U), U ~ Uniform(0, 1) (SPEC 1)."""
+    """1 + round((maximum - 1) * U), U ~ Uniform(0, 1) (semantics §1)."""
     return (1 + jnp.round((maximum - 1) * u)).astype(jnp.int32)
 
 
@@ -235,7 +235,7 @@ def num_step_draws(params: SimParams) -> int:
 
 
 def reset(key: Array, params: SimParams = SimParams()) -> tuple[Array, SimState]:
-    """Start an episode: draw M, B, walls, targets and the robot's pose (SPEC 1)."""
+    """Start an episode: draw M, B, walls, targets and the robot's pose (semantics §1)."""
     _, u = _uniform_draws(key, num_reset_draws(params), with_key=False)
     return reset_from_uniforms(u, params)
 
@@ -328,7 +328,7 @@ def action_to_twist(action: Array, params: SimParams) -> tuple[Array, Array]:
 
 def move(state: SimState, action: Array, params: SimParams) -> SimState:
     """Drive along the *current* heading, then turn, then clamp and leave walls
-    (SPEC 2: the original's ``set_velocity`` before ``set_rot_velocity``).
+    (semantics §2: the original's ``set_velocity`` before ``set_rot_velocity``).
 
     A twist (v, w) thus moves the robot 20 v units straight ahead of where it
     was facing, and only then rotates it by 20 w degrees; each discrete action
@@ -360,7 +360,7 @@ def geometry(state: SimState, params: SimParams) -> Geometry:
     fwd = jnp.stack([jnp.cos(rad), jnp.sin(rad)])
     delta = state.target_pos - state.robot_pos  # robot -> target
     dist = jnp.sqrt(jnp.sum(delta**2, axis=-1))
-    # SPEC 3: a target under the robot (closer than under_robot_eps) is not in
+    # semantics §3: a target under the robot (closer than under_robot_eps) is not in
     # view, whatever the heading; its bearing is taken as straight ahead only to
     # keep the arithmetic finite (arctan2(0, 0) has no direction)
     under = dist < params.under_robot_eps
@@ -376,7 +376,7 @@ def geometry(state: SimState, params: SimParams) -> Geometry:
 
 
 def true_class_confidence(distance: Array, alpha: Array, params: SimParams) -> Array:
-    """The noiseless detector confidence on the true class (SPEC 3)."""
+    """The noiseless detector confidence on the true class (semantics §3)."""
     wsum = params.distance_weight + params.orientation_weight
     dist_factor = jnp.exp(-params.distance_falloff * distance / params.diagonal)
     orient_factor = 1.0 - alpha / 180.0
@@ -424,7 +424,7 @@ def body_frame_offsets(state: SimState) -> Array:
 
 
 def observe(state: SimState, params: SimParams) -> Array:
-    """The observation vector (SPEC 5), float32.
+    """The observation vector (semantics §5), float32.
 
     relative: [budget, M, dx_0..dx_{T-1}, dy_0..dy_{T-1}, H_0..H_{T-1}]
     absolute: [budget, M, x, y, heading, tx_0.., ty_0.., H_0..]
@@ -444,7 +444,7 @@ def observe(state: SimState, params: SimParams) -> Array:
 
 
 def max_available(initial_budget: Array, params: SimParams) -> Array:
-    """The thesis's "maximum available reward" 10 * (1 - 0.1717) * B (SPEC 4)."""
+    """The thesis's "maximum available reward" 10 * (1 - 0.1717) * B (semantics §4)."""
     return params.reward_scale * (1.0 - params.reference_min_entropy) * initial_budget
 
 
@@ -454,7 +454,7 @@ def max_available(initial_budget: Array, params: SimParams) -> Array:
 def step(
     key: Array, state: SimState, action: Array, params: SimParams = SimParams()
 ) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
-    """One step: move, clamp, budget -= 1, sense every target, reward (SPEC 2-4).
+    """One step: move, clamp, budget -= 1, sense every target, reward (semantics §2-4).
 
     ``done`` is True when the budget reaches 0 (a truncation: the episode has
     exactly B steps). No auto-reset.
