@@ -29,6 +29,7 @@ import itertools
 import json
 import math
 import os
+import sys
 from pathlib import Path
 from typing import NamedTuple
 
@@ -278,6 +279,8 @@ def _approach_table(params: SimParams, look_weight: float, known_facing: bool) -
             return table
     except (OSError, ValueError):
         pass
+    print(f"planner: solving an approach table (once per machine, about 10 s; cached in "
+          f"{path.parent})", file=sys.stderr, flush=True)
     table = solve_approach_table(params, look_weight, known_facing)
     try:
         atomic_write(path, lambda tmp: np.save(tmp, table), suffix=".npy")
