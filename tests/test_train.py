@@ -206,6 +206,41 @@ def test_rejax_short_run_leaves_loadable_checkpoints(algo, tmp_path):
     assert get_policy(str(res.best_checkpoint)).meta["seed"] == pol.meta["seed"]
 
 
+def test_progress_says_what_is_trained_and_never_exceeds_100_percent(tmp_path):
+    """--timesteps is rounded up to whole chunks: said at the start, and the percentage
+    is against the steps actually trained."""
+    import re
+
+    from reload.train.trainer import Progress, planned_message, planned_steps
+
+    lines: list[str] = []
+    res = train("ppo", 100, seeds=1, config=TINY["ppo"], out_dir=tmp_path / "p",
+                progress=lines.append)
+    chunk = TINY["ppo"]["train"]["chunk_steps"]
+    assert res.steps == chunk
+    assert (f"[ppo] training {chunk:,} steps per seed: --timesteps 100 rounded up to whole "
+            f"chunks of {chunk:,} (train.chunk_steps)") in lines, lines
+    pcts = [float(m.group(1)) for ln in lines if (m := re.search(r"\(([\d.]+)%\)", ln))]
+    assert pcts and max(pcts) == 100.0 and all(p <= 100.0 for p in pcts), lines
+    assert all(f"/{chunk:,} per seed" in ln for ln in lines if " step " in ln), lines
+
+    assert planned_steps(20_000, 131_072) == 131_072
+    assert planned_steps(131_072, 131_072) == 131_072
+    assert planned_steps(131_073, 131_072) == 262_144
+    assert planned_steps(300_000, 131_072, start_step=131_072) == 393_216
+    assert planned_steps(100, 131_072, start_step=131_072) == 131_072
+    assert planned_message(20_000, 131_072) == (
+        "training 131,072 steps per seed: --timesteps 20,000 rounded up to whole chunks of "
+        "131,072 (train.chunk_steps)")
+    assert "nothing to train" in planned_message(100, 512, start_step=512)
+    # a backend that overshoots its total still shows at most 100%
+    out: list[str] = []
+    p = Progress(out.append, "sac", 1000, 1)
+    p(1500, 10.0, None)
+    p.close()
+    assert "1,500/1,500 per seed (100.0%)" in out[0], out
+
+
 def test_uniform_replay_buffer_samples_only_stored_transitions():
     from gymnax.environments import spaces
 

@@ -100,6 +100,7 @@ class Progress:
         self._line(step, rate, eval_mean, "")
 
     def _line(self, step: int, rate: float, eval_mean: float | None, approx: str) -> None:
+        self.total = max(self.total, step)  # never more than 100%, whatever the backend did
         left = max(self.total - step, 0)
         eta = left * self.k / rate if rate > 0 else float("nan")
         ev = "-" if eval_mean is None else f"{eval_mean:.1f}"
@@ -282,6 +283,23 @@ def train(
                         progress, run_args)
 
 
+def planned_steps(timesteps: int, chunk_steps: int, start_step: int = 0) -> int:
+    """The env steps per seed the rejax loop will have trained at its end: whole chunks
+    from ``start_step`` until ``timesteps`` is reached (``start_step`` if already)."""
+    left = max(timesteps - start_step, 0)
+    return start_step + -(-left // chunk_steps) * chunk_steps
+
+
+def planned_message(timesteps: int, chunk_steps: int, start_step: int = 0) -> str:
+    planned = planned_steps(timesteps, chunk_steps, start_step)
+    if planned <= start_step:
+        return (f"nothing to train: the run is at step {start_step:,} per seed, "
+                f"--timesteps is {timesteps:,}")
+    since = f" from step {start_step:,}" if start_step else ""
+    return (f"training {planned:,} steps per seed: --timesteps {timesteps:,} rounded up to "
+            f"whole chunks of {chunk_steps:,} (train.chunk_steps){since}")
+
+
 def _train_rejax(algo, timesteps, seed_list, cfg, sim, run_dir, observation, resume, progress,
                  run_args) -> TrainResult:
     import jax
@@ -337,7 +355,10 @@ def _train_rejax(algo, timesteps, seed_list, cfg, sim, run_dir, observation, res
                 "best": {str(s): b for s, b in files.best.items()}}
         ckpt.write_file(state_file, meta, serialization.to_state_dict(jax.device_get(ts)))
 
-    prog = Progress(progress, algo, timesteps, len(seed_list))
+    planned = planned_steps(timesteps, runner.chunk_steps, start_step)
+    prog = Progress(progress, algo, planned, len(seed_list))
+    if prog.out is not None and planned != timesteps:
+        prog.out(f"[{algo}] " + planned_message(timesteps, runner.chunk_steps, start_step))
     step = start_step
     returns: dict[int, float] = dict(files.last_returns)
     if step == 0:
