@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import reload  # noqa: F401
 from reload.envs import ENV_IDS, ActionError, SimpleSimEnv, SimpleSimVectorEnv
-from reload.sim.params import ParamError
+from reload.sim.params import ParamError, SimParams
 
 
 @pytest.mark.parametrize("env_id", list(ENV_IDS))
@@ -83,6 +83,52 @@ def test_truncates_after_exactly_b_steps():
         _, _, term, trunc, _ = env.step(env.action_space.sample())
         assert not term
         assert trunc == (t == b - 1)
+
+
+def test_step_after_the_episode_ended_raises_until_reset():
+    """Like Gymnasium's order enforcing: no stepping on with a negative budget."""
+    from reload.envs import EpisodeEndedError
+
+    env = SimpleSimEnv()
+    _, info = env.reset(seed=11)
+    for _ in range(info["budget"]):
+        *_, trunc, _ = env.step(env.action_space.sample())
+    assert trunc
+    for _ in range(2):  # it keeps refusing, and changes nothing
+        with pytest.raises(EpisodeEndedError, match=r"call reset\(\) before step\(\)"):
+            env.step(env.action_space.sample())
+    assert issubclass(EpisodeEndedError, gym.error.ResetNeeded)
+    assert issubclass(EpisodeEndedError, RuntimeError)
+    assert int(env.state.budget) == 0
+    obs_next, _ = env.reset()  # the seedless reset continues the stream as before
+    ref = SimpleSimEnv()
+    _, info = ref.reset(seed=11)
+    for _ in range(info["budget"]):
+        ref.step(env.action_space.sample())
+    np.testing.assert_array_equal(obs_next, ref.reset()[0])
+    obs, *_ = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+
+
+def test_gymnasium_wrappers_and_vector_autoreset_step_across_episodes():
+    env = gym.make("reload/SimpleSim-v0")  # TimeLimit, OrderEnforcing, env checker
+    env.reset(seed=3)
+    ended = 0
+    for _ in range(2 * SimParams().max_budget + 5):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            ended += 1
+            env.reset()
+    assert ended >= 2
+    env.close()
+    venv = gym.vector.SyncVectorEnv([lambda: SimpleSimEnv() for _ in range(2)])
+    venv.reset(seed=5)
+    dones = 0
+    for _ in range(2 * SimParams().max_budget + 5):
+        _, _, term, trunc, _ = venv.step(venv.action_space.sample())
+        dones += int(np.sum(term | trunc))
+    assert dones >= 2
+    venv.close()
 
 
 def test_vector_env_matches_single_envs():

@@ -20,7 +20,13 @@ vectorization_mode="vector_entry_point")`` gives a :class:`SimpleSimVectorEnv`.
 
 from gymnasium.envs.registration import register, registry
 
-from reload.envs.gym_env import ForkError, SimpleSimEnv, SimpleSimVectorEnv, make_params
+from reload.envs.gym_env import (
+    EpisodeEndedError,
+    ForkError,
+    SimpleSimEnv,
+    SimpleSimVectorEnv,
+    make_params,
+)
 from reload.envs.spaces import ActionError
 from reload.sim.params import SimParams
 
@@ -47,5 +53,5 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["ENV_IDS", "ActionError", "ForkError", "SimpleSimEnv", "SimpleSimVectorEnv",
-           "make_params", "register_envs"]
+__all__ = ["ENV_IDS", "ActionError", "EpisodeEndedError", "ForkError", "SimpleSimEnv",
+           "SimpleSimVectorEnv", "make_params", "register_envs"]

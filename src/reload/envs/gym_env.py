@@ -151,6 +151,11 @@ def _info_to_numpy(info: dict[str, jax.Array]) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in info.items()}
 
 
+class EpisodeEndedError(gym.error.ResetNeeded, RuntimeError):
+    """``step()`` called after the episode ended (``truncated=True``) without a
+    ``reset()``: the budget would go negative, outside ``observation_space``."""
+
+
 class SimpleSimEnv(gym.Env):
     """SimpleSim as a Gymnasium environment.
 
@@ -210,6 +215,7 @@ class SimpleSimEnv(gym.Env):
         self._reset_fn = jax.jit(reset_packed)
         self._step_fn = jax.jit(step_packed)
         self._carry: jax.Array | None = None
+        self._ended = False
         self._renderer = None
         self._trail: list[tuple[float, float]] = []
         self._last_info: dict[str, Any] = {}
@@ -222,6 +228,7 @@ class SimpleSimEnv(gym.Env):
         else:
             key = self._key
         self._carry, obs = self._reset_fn(key)
+        self._ended = False
         obs = np.asarray(obs)
         info = {
             "num_targets": int(self.state.num_targets),
@@ -238,6 +245,10 @@ class SimpleSimEnv(gym.Env):
     def step(self, action):
         if self._carry is None:
             raise RuntimeError("SimpleSimEnv.step() called before reset()")
+        if self._ended:
+            raise EpisodeEndedError(
+                f"{type(self).__name__}.step(): the episode ended (truncated=True, the budget "
+                "is spent); call reset() before step() after the episode ended")
         a = sp.validate_actions(action, self.params, where=f"{type(self).__name__}.step action")
         self._carry, res = self._step_fn(self._carry, a)
         res = np.asarray(res)
@@ -245,6 +256,7 @@ class SimpleSimEnv(gym.Env):
         obs = res[sl["obs"]]
         reward = float(res[sl["reward"]][0])
         done = bool(res[sl["done"]][0])
+        self._ended = done
         info = {
             "mean_entropy": res[sl["mean_entropy"]],
             "in_view": res[sl["in_view"]] > 0.5,
