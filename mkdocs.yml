@@ -15,6 +15,7 @@ nav:
       - Training: training.md
       - Planner: planner.md
       - Rendering, play, videos, figures: rendering.md
+      - Reliability: reliability.md
       - Chapter 5 reproduced: report/report.md
       - Changelog: changelog.md
   - API reference:
