@@ -36,6 +36,11 @@ def test_make_kwargs_reach_params():
     assert env.action_space == gym.spaces.Discrete(5)
     with pytest.raises(ParamError, match="fov"):
         gym.make("reload/SimpleSim-v0", fov=200.0)
+    for bad in ("x", 5, {"max_targets": 3}):
+        with pytest.raises(TypeError, match="params must be a reload.sim.params.SimParams"):
+            SimpleSimEnv(params=bad)
+        with pytest.raises(TypeError, match="params must be a reload.sim.params.SimParams"):
+            SimpleSimVectorEnv(num_envs=2, params=bad)
     with pytest.raises(ParamError, match="unknown SimParams field"):
         gym.make("reload/SimpleSim-v0", not_an_option=1)
 

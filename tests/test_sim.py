@@ -285,7 +285,7 @@ def test_invariants_over_random_states_and_actions(x):
 # ------------------------------------------------------------------ params ---
 @pytest.mark.parametrize("field, value, words", [
     ("fov", 0.0, "fov"), ("fov", 180.0, "(0, 180)"), ("fov", -5.0, "fov"),
-    ("max_targets", 0, ">= 1"), ("max_budget", 0, "max_budget"), ("num_classes", 1, ">= 2"),
+    ("max_targets", 0, "[1, 64]"), ("max_budget", 0, "max_budget"), ("num_classes", 1, "[2, 1000]"),
     ("world_size", 40.0, "larger than the robot"), ("noise_std", -0.1, "noise_std"),
     ("num_walls", -1, "num_walls"), ("observation", "pixels", "relative"),
     ("action", "joystick", "continuous"), ("max_targets", 2.5, "integer"),
@@ -294,6 +294,57 @@ def test_bad_params_raise_naming_the_field(field, value, words):
     with pytest.raises(ParamError) as e:
         SimParams(**{field: value})
     assert field in str(e.value) and words in str(e.value)
+
+
+BAD_PARAMS = [
+    # (field, value, words in the message): each outside the range in SimParams' docstring
+    ("world_size", 1e39, "1e+06"), ("world_size", 1e6 + 1, "1e+06"),
+    ("world_size", float("nan"), "finite"), ("world_size", float("inf"), "finite"),
+    ("robot_radius", 0.0, "> 0"), ("target_radius", -1.0, "> 0"),
+    ("reward_scale", 1e39, "(0, 1e+06]"), ("reward_scale", 0.0, "(0, 1e+06]"),
+    ("reward_scale", -1.0, "(0, 1e+06]"),
+    ("discrete_move", -1.0, "[0, 500]"), ("discrete_move", 501.0, "[0, 500]"),
+    ("discrete_move", float("inf"), "finite"),
+    ("discrete_turn", -5.0, "[0, 180]"), ("discrete_turn", 181.0, "[0, 180]"),
+    ("discrete_turn", float("nan"), "finite"),
+    ("linear_step", 1e9, "[0, 500]"), ("linear_step", -1.0, "[0, 500]"),
+    ("angular_step", 720.0, "[0, 180]"), ("angular_step", -1.0, "[0, 180]"),
+    ("max_targets", 10**6, "[1, 64]"), ("max_targets", 65, "[1, 64]"),
+    ("num_classes", 10**6, "[2, 1000]"), ("num_classes", 1001, "[2, 1000]"),
+    ("num_walls", 10**6, "[0, 64]"), ("num_walls", 65, "[0, 64]"),
+    ("max_budget", 10**6, "[1, 100000]"), ("max_budget", 100_001, "[1, 100000]"),
+    ("max_budget", True, "integer"),
+    ("under_robot_eps", 1e6, "(0, 25)"), ("under_robot_eps", 25.0, "(0, 25)"),
+    ("under_robot_eps", 0.0, "(0, 25)"),
+    ("class_names", 5, "distinct non-empty strings"),
+    ("class_names", "abcdefghij", "distinct non-empty strings"),
+    ("class_names", tuple(range(10)), "distinct non-empty strings"),
+    ("class_names", ("a",) * 10, "duplicates"),
+    ("class_names", ("",) + tuple("abcdefghi"), "distinct non-empty strings"),
+    ("class_names", ("a", "b"), "num_classes=10"),
+    ("noise_std", 1e39, "[0, 10]"), ("distance_falloff", -1.0, "[0, 50]"),
+    ("distance_falloff", 1e39, "[0, 50]"), ("distance_weight", 1e39, "[0, 1e+06]"),
+    ("orientation_weight", -1.0, "[0, 1e+06]"), ("reference_min_entropy", 1.0, "[0, 1)"),
+    ("fov", float("nan"), "finite"), ("observation", 3, "relative"), ("action", None, "continuous"),
+]
+
+
+@pytest.mark.parametrize("field, value, words", BAD_PARAMS)
+def test_bad_params_catalogue(field, value, words):
+    with pytest.raises(ParamError) as e:
+        SimParams(**{field: value})
+    msg = str(e.value)
+    assert f"SimParams.{field}=" in msg and words in msg, msg
+
+
+def test_params_at_the_edges_of_their_ranges_are_accepted():
+    for kw in (dict(world_size=1e6), dict(reward_scale=1e6), dict(max_targets=64),
+               dict(num_classes=1000), dict(num_walls=64), dict(max_budget=100_000),
+               dict(discrete_move=0.0, discrete_turn=0.0), dict(linear_step=500.0),
+               dict(angular_step=180.0), dict(under_robot_eps=24.9),
+               dict(num_classes=2, class_names=["x", "y"])):
+        p = SimParams(**kw)
+        assert hash(p) == hash(SimParams.from_dict(p.to_dict()))
 
 
 def test_walls_that_cannot_fit():

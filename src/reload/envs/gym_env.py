@@ -137,6 +137,11 @@ def _check_time_limit(params: SimParams) -> None:
 
 def make_params(params: SimParams | None = None, **options: Any) -> SimParams:
     """SimParams from an optional base and keyword options (validated)."""
+    if params is not None and not isinstance(params, SimParams):
+        raise TypeError(
+            f"params must be a reload.sim.params.SimParams or None, got {type(params).__name__} "
+            f"{params!r:.60}; pass single fields as keyword options instead, e.g. max_targets=3"
+        )
     base = params if params is not None else SimParams()
     return base.replace(**options) if options else base
 

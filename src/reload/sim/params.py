@@ -30,6 +30,14 @@ DEFAULT_CLASS_NAMES: tuple[str, ...] = (
 OBSERVATION_TYPES = ("relative", "absolute")
 ACTION_TYPES = ("continuous", "discrete")
 
+# Upper bounds that keep the float32 core finite and the shapes sane.
+MAX_WORLD_SIZE = 1e6
+MAX_REWARD_SCALE = 1e6
+MAX_TARGETS = 64
+MAX_CLASSES = 1000
+MAX_WALLS = 64
+MAX_BUDGET = 100_000
+
 
 class ParamError(ValueError):
     """A SimParams field is outside its allowed range."""
@@ -51,6 +59,25 @@ class SimParams:
     ``reference_min_entropy`` (the thesis's 0.1717, used for "max available").
     Interface (semantics §5): ``observation`` ("relative" or "absolute") and
     ``action`` ("continuous" or "discrete").
+
+    Allowed ranges (checked on construction; a :class:`ParamError` names the
+    field and its range). Every float must be finite; the bounds keep the
+    float32 core finite:
+
+    - ``robot_radius``, ``target_radius``: > 0;
+      ``world_size``: in (2 * max(robot_radius, target_radius), 1e6].
+    - ``max_targets``: int in [1, 64]; ``max_budget``: int in [1, 100000];
+      ``num_walls``: int in [0, 64]; with walls, ``wall_min_size`` > 0 and
+      ``wall_min_size`` <= ``wall_max_size`` <= world_size - 4 * robot_radius.
+    - ``linear_step``, ``discrete_move``: in [0, world_size];
+      ``angular_step``, ``discrete_turn``: in [0, 180] degrees.
+    - ``fov``: in (0, 180) degrees; ``num_classes``: int in [2, 1000];
+      ``class_names``: None or a sequence of num_classes distinct non-empty strings.
+    - ``distance_weight``, ``orientation_weight``: in [0, 1e6], sum > 0;
+      ``distance_falloff``: in [0, 50]; ``noise_std``: in [0, 10];
+      ``under_robot_eps``: in (0, robot_radius).
+    - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
+    - ``observation``: "relative" or "absolute"; ``action``: "continuous" or "discrete".
     """
 
     world_size: float = 500.0
@@ -104,14 +131,17 @@ class SimParams:
         for f in ("num_classes", "max_targets", "max_budget", "num_walls"):
             integer(f)
 
-        if not 0.0 < self.fov < 180.0:
-            fail("fov", "in the open interval (0, 180) degrees")
-        if self.num_classes < 2:
-            fail("num_classes", ">= 2")
-        if self.max_targets < 1:
-            fail("max_targets", ">= 1")
-        if self.max_budget < 1:
-            fail("max_budget", ">= 1")
+        def within(field: str, lo: float, hi: float, lo_open: bool = False,
+                   hi_open: bool = False) -> None:
+            v = getattr(self, field)
+            if (v < lo or (lo_open and v == lo)) or (v > hi or (hi_open and v == hi)):
+                fail(field, f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}")
+
+        within("fov", 0.0, 180.0, lo_open=True, hi_open=True)
+        within("num_classes", 2, MAX_CLASSES)
+        within("max_targets", 1, MAX_TARGETS)
+        within("max_budget", 1, MAX_BUDGET)
+        within("num_walls", 0, MAX_WALLS)
         if self.robot_radius <= 0:
             fail("robot_radius", "> 0")
         if self.target_radius <= 0:
@@ -120,22 +150,19 @@ class SimParams:
             fail("world_size", f"> 2 * max(robot_radius, target_radius) = "
                  f"{2 * max(self.robot_radius, self.target_radius)} (the world must be larger "
                  "than the robot)")
-        if self.noise_std < 0:
-            fail("noise_std", ">= 0")
-        if self.distance_weight < 0:
-            fail("distance_weight", ">= 0")
-        if self.orientation_weight < 0:
-            fail("orientation_weight", ">= 0")
+        if self.world_size > MAX_WORLD_SIZE:
+            fail("world_size", f"in (2 * max(robot_radius, target_radius), {MAX_WORLD_SIZE:g}] "
+                 "(larger worlds lose float32 precision)")
+        within("noise_std", 0.0, 10.0)
+        within("distance_weight", 0.0, 1e6)
+        within("orientation_weight", 0.0, 1e6)
         if self.distance_weight + self.orientation_weight <= 0:
             fail("distance_weight", "such that distance_weight + orientation_weight > 0")
-        if self.distance_falloff < 0:
-            fail("distance_falloff", ">= 0")
-        if self.linear_step < 0:
-            fail("linear_step", ">= 0")
-        if self.angular_step < 0:
-            fail("angular_step", ">= 0")
-        if self.num_walls < 0:
-            fail("num_walls", ">= 0")
+        within("distance_falloff", 0.0, 50.0)
+        within("linear_step", 0.0, self.world_size)
+        within("discrete_move", 0.0, self.world_size)
+        within("angular_step", 0.0, 180.0)
+        within("discrete_turn", 0.0, 180.0)
         if self.num_walls > 0:
             if self.wall_min_size <= 0:
                 fail("wall_min_size", "> 0")
@@ -150,19 +177,28 @@ class SimParams:
                     f"<= world_size - 4 * robot_radius ({self.world_size - 4 * self.robot_radius}) "
                     "so a wall cannot cut the world in two",
                 )
-        if not 0.0 <= self.reference_min_entropy < 1.0:
-            fail("reference_min_entropy", "in [0, 1)")
-        if self.under_robot_eps <= 0:
-            fail("under_robot_eps", "> 0")
-        if self.observation not in OBSERVATION_TYPES:
+        within("reward_scale", 0.0, MAX_REWARD_SCALE, lo_open=True)
+        within("reference_min_entropy", 0.0, 1.0, hi_open=True)
+        within("under_robot_eps", 0.0, self.robot_radius, lo_open=True, hi_open=True)
+        if not isinstance(self.observation, str) or self.observation not in OBSERVATION_TYPES:
             fail("observation", f"one of {OBSERVATION_TYPES}")
-        if self.action not in ACTION_TYPES:
+        if not isinstance(self.action, str) or self.action not in ACTION_TYPES:
             fail("action", f"one of {ACTION_TYPES}")
         if self.class_names is not None:
-            names = tuple(self.class_names)
-            object.__setattr__(self, "class_names", names)
+            cn = self.class_names
+            if isinstance(cn, (str, bytes)) or not isinstance(cn, (tuple, list)):
+                fail("class_names", f"None or a sequence of num_classes={self.num_classes} "
+                     "distinct non-empty strings")
+            names = tuple(cn)
             if len(names) != self.num_classes:
                 fail("class_names", f"a sequence of num_classes={self.num_classes} names")
+            if not all(isinstance(n, str) and n.strip() for n in names):
+                fail("class_names", f"a sequence of num_classes={self.num_classes} "
+                     "distinct non-empty strings")
+            if len(set(names)) != len(names):
+                fail("class_names", f"a sequence of num_classes={self.num_classes} "
+                     "distinct non-empty strings (duplicates given)")
+            object.__setattr__(self, "class_names", names)
         elif self.num_classes == len(DEFAULT_CLASS_NAMES):
             object.__setattr__(self, "class_names", DEFAULT_CLASS_NAMES)
         else:
