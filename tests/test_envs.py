@@ -219,3 +219,57 @@ def test_step_before_reset_and_bad_render_mode():
         SimpleSimEnv().step(np.zeros(2, np.float32))
     with pytest.raises(ValueError, match="render_mode"):
         SimpleSimEnv(render_mode="ascii")
+
+
+# ------------------------------------------------------------------- seeds ---
+def _old_first_obs(seed):
+    """The first observation as the code before seed_to_key made it: the env's own
+    jitted reset from PRNGKey(seed)."""
+    import jax
+
+    return np.asarray(SimpleSimEnv()._reset_fn(jax.random.PRNGKey(seed))[1])
+
+
+@pytest.mark.parametrize("seed", [0, 12345, 2**31 + 7, 2**32 - 2])
+def test_existing_seeds_give_the_same_episodes_as_before(seed):
+    import jax
+
+    from reload.envs.gym_env import seed_to_key
+
+    np.testing.assert_array_equal(np.asarray(seed_to_key(seed)),
+                                  np.asarray(jax.random.PRNGKey(seed)))
+    first = SimpleSimEnv().reset(seed=seed)[0]
+    np.testing.assert_array_equal(first, _old_first_obs(seed))
+    vobs, _ = SimpleSimVectorEnv(num_envs=2).reset(seed=seed)
+    np.testing.assert_allclose(vobs[0], first, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(vobs[1], _old_first_obs(seed + 1), rtol=1e-6, atol=1e-4)
+
+
+def test_large_seeds_do_not_alias_and_are_reproducible():
+    env = SimpleSimEnv()
+    o0 = env.reset(seed=0)[0]
+    o32 = env.reset(seed=2**32)[0]
+    assert not np.array_equal(o0, o32)  # 2**32 no longer replays seed 0
+    a = env.reset(seed=2**70)[0]
+    b = SimpleSimEnv().reset(seed=2**70)[0]
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, env.reset(seed=2**70 + 2**64)[0])
+    venv = SimpleSimVectorEnv(num_envs=2)
+    vobs, _ = venv.reset(seed=2**70)  # sub-env i gets seed 2**70 + i, as single envs
+    np.testing.assert_allclose(vobs[0], a, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(vobs[1], SimpleSimEnv().reset(seed=2**70 + 1)[0],
+                               rtol=1e-6, atol=1e-4)
+    vobs, _ = venv.reset(seed=[0, 2**32])
+    np.testing.assert_allclose(vobs[0], o0, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(vobs[1], o32, rtol=1e-6, atol=1e-4)
+    venv.step(np.zeros((2, 2), np.float32))
+
+
+@pytest.mark.parametrize("seed", [-1, -(2**40), 1.5, "3", True, None.__class__])
+def test_bad_seeds_refused_by_both_fronts(seed):
+    with pytest.raises(ValueError, match="seed="):
+        SimpleSimEnv().reset(seed=seed)
+    with pytest.raises(ValueError, match="seed="):
+        SimpleSimVectorEnv(num_envs=2).reset(seed=seed)
+    with pytest.raises(ValueError, match="seed="):
+        SimpleSimVectorEnv(num_envs=2).reset(seed=[0, seed])

@@ -2,7 +2,9 @@
 batched :class:`SimpleSimVectorEnv` (one jitted call steps every env).
 
 Both draw their randomness from one stream key per environment: ``reset(seed=s)``
-sets the stream to ``PRNGKey(s)``; every reset and step consumes one split of it
+sets the stream to ``PRNGKey(s)`` (for ``s >= 2**32`` the higher 32-bit words are
+folded in, see :func:`seed_to_key`; negative or non-integer seeds are refused with a
+ValueError); every reset and step consumes one split of it
 (see :func:`reload.sim.core.step_autoreset`). The vector env gives sub-env ``i``
 the seed ``s + i``, so it reproduces ``N`` single envs seeded ``s, s+1, ...``.
 
@@ -146,10 +148,37 @@ def make_params(params: SimParams | None = None, **options: Any) -> SimParams:
     return base.replace(**options) if options else base
 
 
+def _check_seed(seed: Any, where: str = "reset(seed=...)") -> int:
+    """``seed`` as a Python int, or a ValueError naming it: any non-negative integer."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"{where}: seed={seed!r} is invalid: must be a non-negative integer "
+                         f"(or None), got {type(seed).__name__}")
+    seed = int(seed)
+    if seed < 0:
+        raise ValueError(f"{where}: seed={seed} is invalid: must be a non-negative integer")
+    return seed
+
+
+def seed_to_key(seed: int) -> jax.Array:
+    """The stream key of a non-negative integer seed, without aliasing.
+
+    ``PRNGKey(seed)`` for ``0 <= seed < 2**32`` (the keys every existing seed has always
+    given); for larger seeds, ``PRNGKey(seed mod 2**32)`` with each higher 32-bit word
+    folded in (``jax.random.fold_in``), so ``2**32`` does not replay ``0``.
+    """
+    seed = _check_seed(seed)
+    key = jax.random.PRNGKey(seed & 0xFFFFFFFF)
+    rest = seed >> 32
+    while rest:
+        key = jax.random.fold_in(key, rest & 0xFFFFFFFF)
+        rest >>= 32
+    return key
+
+
 def _seed_key(seed: int | None) -> jax.Array:
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1)[0])
-    return jax.random.PRNGKey(int(seed))
+    return seed_to_key(seed)
 
 
 def _info_to_numpy(info: dict[str, jax.Array]) -> dict[str, np.ndarray]:
@@ -227,6 +256,8 @@ class SimpleSimEnv(gym.Env):
         self._last_reward = 0.0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            seed = _check_seed(seed, f"{type(self).__name__}.reset(seed=...)")
         super().reset(seed=seed)
         if seed is not None or self._carry is None:
             key = _seed_key(seed)
@@ -369,16 +400,24 @@ class SimpleSimVectorEnv(VectorEnv):
         self._single = None
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        where = f"{type(self).__name__}.reset(seed=...)"
         if seed is None:
-            seeds = np.random.SeedSequence().generate_state(self.num_envs).astype(np.int64)
-        elif isinstance(seed, (int, np.integer)):
-            seeds = int(seed) + np.arange(self.num_envs)
+            seeds = [int(s) for s in np.random.SeedSequence().generate_state(self.num_envs)]
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            first = _check_seed(seed, where)
+            seeds = [first + i for i in range(self.num_envs)]
         else:
-            seeds = np.asarray(seed)
-            if seeds.shape != (self.num_envs,):
-                raise ValueError(f"reset(seed=...): a list of seeds needs {self.num_envs} "
-                                 f"entries, got {seeds.shape}")
-        keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds, dtype=jnp.uint32))
+            if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+                raise ValueError(f"{where}: seed={seed!r} is invalid: must be a non-negative "
+                                 f"integer, a list of {self.num_envs} of them, or None")
+            if len(seed) != self.num_envs:
+                raise ValueError(f"{where}: a list of seeds needs {self.num_envs} "
+                                 f"entries, got {len(seed)}")
+            seeds = [_check_seed(s, where) for s in seed]
+        if all(s < 2**32 for s in seeds):  # PRNGKey(s), exactly as single envs seeded s
+            keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds, dtype=jnp.uint32))
+        else:
+            keys = jnp.stack([seed_to_key(s) for s in seeds])
         self._keys, obs, self.state = self._reset_fn(keys)
         info = {
             "num_targets": np.asarray(self.state.num_targets),
