@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -64,3 +65,106 @@ def _jsonable(x: Any) -> Any:
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_jsonable)
                              + "\n")
+
+
+# ---------------------------------------------------------------------------
+# one writer per run directory
+# ---------------------------------------------------------------------------
+LOCK_NAME = ".reload.lock"
+
+
+class RunDirBusy(OSError):
+    """Another live process is writing into the same run directory."""
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def _read_lock(lock: Path) -> tuple[int, str]:
+    try:
+        text = lock.read_text()
+    except OSError:
+        return -1, ""
+    first, _, rest = text.partition("\n")
+    try:
+        return int(first.strip()), rest.strip()
+    except ValueError:
+        return -1, text.strip()
+
+
+class RunDirLock:
+    """An exclusive lock on a run directory: the file ``DIR/.reload.lock``, created
+    with ``O_CREAT | O_EXCL`` and holding the owner's pid and command, removed on
+    release. A lock whose pid is no longer alive (a killed run) is stale and is
+    taken over. A second live writer gets :class:`RunDirBusy` naming the directory
+    and the other process. Re-entrant within one process (nested ``with``)."""
+
+    _held: dict[str, int] = {}  # resolved lock path -> depth, this process
+
+    def __init__(self, directory: str | os.PathLike, what: str = ""):
+        self.dir = Path(directory)
+        self.what = what or " ".join(sys.argv) or "python"
+        self.lock = self.dir / LOCK_NAME
+        self._key = ""
+
+    def acquire(self) -> RunDirLock:
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self._key = str(self.lock.resolve())
+        if self._held.get(self._key):
+            self._held[self._key] += 1
+            return self
+        for _ in range(3):
+            try:
+                fd = os.open(self.lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                pid, cmd = _read_lock(self.lock)
+                if pid == os.getpid() or not _pid_alive(pid):
+                    # stale (its owner died) or unreadable: take it over
+                    try:
+                        self.lock.unlink()
+                    except FileNotFoundError:
+                        pass
+                    continue
+                raise RunDirBusy(
+                    f"run directory '{self.dir}' is in use by another reload process "
+                    f"(pid {pid}: {cmd or '?'}); wait for it to finish or write to "
+                    f"another directory (remove {self.lock} only if that process is gone)"
+                ) from None
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()}\n{self.what}\n")
+            self._held[self._key] = 1
+            return self
+        raise RunDirBusy(f"run directory '{self.dir}': could not take {self.lock}")
+
+    def release(self) -> None:
+        depth = self._held.get(self._key, 0)
+        if depth > 1:
+            self._held[self._key] = depth - 1
+            return
+        self._held.pop(self._key, None)
+        pid, _ = _read_lock(self.lock)
+        if pid == os.getpid():
+            try:
+                self.lock.unlink()
+            except FileNotFoundError:
+                pass
+
+    def __enter__(self) -> RunDirLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def lock_run_dir(directory: str | os.PathLike, what: str = "") -> RunDirLock:
+    """``with lock_run_dir(out): ...``: hold :class:`RunDirLock` on ``out``."""
+    return RunDirLock(directory, what)

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from reload import provenance
-from reload.fileio import atomic_write_json, atomic_write_text
+from reload.fileio import atomic_write_json, atomic_write_text, lock_run_dir
 
 # The thesis's numbers (docs/semantics.md section 8).
 THESIS = {
@@ -107,6 +107,13 @@ class Pipeline:
             return False
 
     def run(self, only: list[str] | None = None) -> dict[str, dict]:
+        """Run the wanted stages (and their dependencies) that are not up to date.
+        Holds ``OUT/.reload.lock`` meanwhile: a second live pipeline on the same
+        ``OUT`` raises :class:`reload.fileio.RunDirBusy`."""
+        with lock_run_dir(self.out):
+            return self._run(only)
+
+    def _run(self, only: list[str] | None) -> dict[str, dict]:
         wanted = set(self.stages) if not only else self._with_deps(only)
         records = {}
         for name, st in self.stages.items():

@@ -52,10 +52,29 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Evaluate policies on the same seeded episodes with the thesis's metrics."""
         from reload.cliutil import fail
+        from reload.fileio import lock_run_dir
+
+        console = Console(width=max(Console().width, 110))
+        if out is not None:
+            # one writer for the whole directory, comparison.json included
+            lock = lock_run_dir(out)
+            try:
+                lock.acquire()
+            except OSError as e:
+                fail(str(e))
+        try:
+            _evaluate_and_report(policy, episodes, seed, env_option, out, quiet,
+                                 record_paths, console)
+        finally:
+            if out is not None:
+                lock.release()
+
+    def _evaluate_and_report(policy, episodes, seed, env_option, out, quiet,
+                             record_paths, console) -> None:
+        from reload.cliutil import fail
         from reload.evaluate import paired_comparison, run_evaluation
         from reload.evaluate.harness import PolicyError
 
-        console = Console(width=max(Console().width, 110))
         try:
             evals = run_evaluation(policy, episodes, seed, env_option, out,
                                    progress=not quiet, record_paths=record_paths)

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from reload.fileio import atomic_write, atomic_write_bytes
+from reload.fileio import atomic_write, atomic_write_bytes, lock_run_dir
 from reload.sim.params import SimParams
 from reload.train import checkpoint as ckpt
 from reload.train.config import ACTION_OF, ConfigError, check_algo, load_config
@@ -261,6 +261,14 @@ def train(
     sim = SimParams().replace(**sim_kw)
     run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
     run_dir.mkdir(parents=True, exist_ok=True)
+    # one writer per run directory: a second live train() into it raises RunDirBusy
+    with lock_run_dir(run_dir):
+        return _train_locked(algo, timesteps, cfg, sim, run_dir, observation, backend,
+                             resume, progress, seed, seeds, env_options)
+
+
+def _train_locked(algo, timesteps, cfg, sim, run_dir, observation, backend, resume,
+                  progress, seed, seeds, env_options) -> TrainResult:
     seed_list = [seed + i for i in range(seeds)]
     run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
                 "observation": observation, "backend": backend,
