@@ -45,7 +45,9 @@ def register(app: typer.Typer) -> None:
         env_option: Annotated[list[str] | None, typer.Option(
             "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable)")] = None,
         out: Annotated[Path | None, typer.Option(help="write OUT/<policy>/episodes.csv, "
-                                                 "summary.json, paths.npz")] = None,
+                                                 "summary.json, paths.npz; an OUT holding "
+                                                 "another evaluation (other seed, episodes "
+                                                 "or -e) is refused")] = None,
         record_paths: Annotated[int, typer.Option(help="keep the paths of the first K "
                                                   "episodes (for figures)")] = 0,
         quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
