@@ -61,7 +61,7 @@ def param_sets() -> dict[str, dict]:
         "classes_100": {"num_classes": 100},
         "reward_scale_1e6": {"reward_scale": 1e6},
         "big_steps": {"linear_step": 400.0, "angular_step": 180.0},
-        "under_robot_eps_100": {"under_robot_eps": 100.0, "max_targets": 10},
+        "under_robot_eps_20": {"under_robot_eps": 20.0, "max_targets": 10},
     }
 
 
