@@ -416,7 +416,6 @@ def hypotheses() -> jax.Array:
 
 
 class Memory(NamedTuple):
-    seen: jax.Array  # (T,) bool: observed by the last step
     count: jax.Array  # (T,) looks so far
     visited: jax.Array  # (T,) bool
     facing_w: jax.Array  # (T, K) posterior over the facing hypotheses
@@ -460,8 +459,8 @@ def update_memory(o, carry: PlanCarry, params: SimParams, cfg: PlanConfig, learn
         true = jnp.mod(carry.heading + facing, 360.0)
         near = jnp.abs(wrap(true[:, None] - hyp[None, :]))
         w = jax.nn.one_hot(jnp.argmin(near, axis=1), FACING_BINS)
-        return Memory(seen, count, visited, w, facing_ll)
-    return Memory(seen, count, visited, jax.nn.softmax(facing_ll, axis=-1), facing_ll)
+        return Memory(count, visited, w, facing_ll)
+    return Memory(count, visited, jax.nn.softmax(facing_ll, axis=-1), facing_ll)
 
 
 # ------------------------------------------------------------------ goal ---
