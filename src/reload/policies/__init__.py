@@ -21,7 +21,7 @@ _REGISTRY: dict[str, str | Callable[..., Policy]] = {
     "handcrafted": HandcraftedPolicy,
     "planner": "reload.policies.planner:PlannerPolicy",
     "oracle": "reload.policies.oracle:OraclePolicy",
-    "pretrained": "reload.train.checkpoint:pretrained_policy",
+    "pretrained": "reload.policies.trained:pretrained_policy",
 }
 
 
@@ -52,7 +52,7 @@ def get_policy(spec: str | Policy | Callable[..., Any], **kwargs: Any) -> Policy
     if spec in _REGISTRY:
         return _resolve(_REGISTRY[spec])(**kwargs)
     if spec.endswith(".ckpt") or os.path.isfile(spec) or os.path.isdir(spec):
-        from reload.train.checkpoint import load_policy
+        from reload.policies.trained import load_policy
 
         return load_policy(spec, **kwargs)
     raise ValueError(
