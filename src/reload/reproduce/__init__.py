@@ -1,0 +1,82 @@
+"""``reload reproduce``: regenerate the thesis's Chapter 5 on one CPU.
+
+The pipeline is a list of stages, each with a config and the stages it
+depends on::
+
+    train-sac, train-ppo, train-dqn, train-sac-absolute    (K seeds each, vmapped)
+    eval-baselines  (random, hand-crafted, planner, oracle on the same episodes)
+    eval-sac, eval-ppo, eval-dqn, eval-sac-absolute        (each run's best checkpoint)
+    figures         (every figure of chapters 4 and 5)
+    report          (report.md and a self-contained report.html; both are copied
+                     to OUT/, with the figures report.md links beside it)
+
+The generic cache is :mod:`reload.reproduce.pipeline`, the thesis's stages are
+:mod:`reload.reproduce.stages` and the report is :mod:`reload.reproduce.report`.
+
+Caching: a stage's key is a hash of its config, the package version and its
+dependencies' keys. Its output lives in ``OUT/stages/<name>/`` with a
+``stage.json`` holding that key; a stage whose ``stage.json`` matches is skipped.
+A stage is built in ``OUT/stages/.<name>.tmp`` and renamed into place when it
+has finished, so its output is never half-written. Training works in
+``OUT/work/<name>-<key>/`` and resumes from its last checkpoint if a run was
+killed midway; ``OUT/work/`` is removed once nothing is left in it. Evaluation
+stages print a line per policy started, batch finished and 20 s spent, to stderr.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from reload.reproduce.pipeline import Pipeline, Stage, _hash
+from reload.reproduce.report import REPORT_SECTIONS, _training_story, write_report
+from reload.reproduce.stages import BASELINES, FULL, QUICK, THESIS, TRAIN_RUNS, _eval, build_stages
+
+__all__ = ["BASELINES", "FULL", "QUICK", "REPORT_SECTIONS", "THESIS", "TRAIN_RUNS", "Pipeline",
+           "Stage", "_eval", "_hash", "_training_story", "build_stages", "register", "reproduce",
+           "write_report"]
+
+
+def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False, seeds: int = 3,
+              stages: list[str] | None = None, log: Callable[[str], None] = print) -> Path:
+    """Run (or resume) the pipeline; returns the path of ``report.md``."""
+    if seeds < 1:
+        raise ValueError(f"seeds={seeds}: must be >= 1")
+    out = Path(out)
+    pipe = Pipeline(out, build_stages(quick, seeds), log=log)
+    t0 = time.perf_counter()
+    pipe.run(stages)
+    report = pipe.stage_dir("report") / "report.md"
+    if not stages or "report" in stages:
+        # report.md links its figures by bare name: they go beside it here too
+        made = pipe.stage_dir("report")
+        for f in ["report.md", "report.html", *sorted(p.name for p in made.glob("*.png"))]:
+            shutil.copy(made / f, out / f)
+        report = out / "report.md"
+    log(f"finished in {time.perf_counter() - t0:.1f} s; report: {report}")
+    return report
+
+
+def register(app) -> None:
+    import typer
+
+    @app.command("reproduce")
+    def reproduce_cmd(
+        quick: bool = typer.Option(False, "--quick", help="short training and 100 episodes: "
+                                   "the same code path in a few minutes"),
+        out: Path = typer.Option(Path("results/reproduce"), help="output directory"),
+        seeds: int = typer.Option(3, min=1, help="training seeds per algorithm"),
+        stage: list[str] = typer.Option(None, "--stage", help="run only this stage (and what "
+                                        "it needs); repeatable"),
+    ) -> None:
+        """Train, evaluate, plot and report the thesis's Chapter 5 (cached, resumable)."""
+        from reload.cliutil import fail
+
+        try:
+            report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None)
+        except ValueError as e:
+            fail(str(e))
+        typer.echo(f"report: {report} (and {report.with_suffix('.html')})")

@@ -1,0 +1,193 @@
+"""The thesis's Chapter 5 as stages of a :class:`~reload.reproduce.pipeline.Pipeline`:
+training runs, evaluations of the baselines and of each run's best checkpoint,
+the figures and the report (:mod:`reload.reproduce.report`)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from reload.reproduce.pipeline import Stage, _Heartbeat, _say
+
+# The thesis's numbers (docs/semantics.md section 8).
+THESIS = {
+    "sac": {"mean": 849.21, "std": 643.68, "pct_max": 51.26},
+    "handcrafted": {"mean": 906.98, "std": 637.06, "pct_max": 54.75},
+    "random": {"mean": 580.21, "std": 568.24, "pct_max": 35.02},
+    "best_training": {"sac": 880.0, "ppo": 440.0, "dqn": 270.0},
+    "sac_share": [1.0, 0.5, 0.16, 0.12, 0.08],
+}
+
+TRAIN_RUNS = {  # stage suffix -> (algo, observation)
+    "sac": ("sac", "relative"),
+    "ppo": ("ppo", "relative"),
+    "dqn": ("dqn", "relative"),
+    "sac-absolute": ("sac", "absolute"),
+}
+
+# Timesteps per seed. Full: sized for the 60-minute budget with 3 seeds each;
+# quick: the same code path in a few minutes.
+FULL = {"timesteps": {"sac": 2_000_000, "ppo": 10_000_000, "dqn": 300_000,
+                      "sac-absolute": 500_000},
+        "episodes": 1000, "eval_seed": 0, "record_paths": 16}
+QUICK = {"timesteps": {"sac": 3_000, "ppo": 30_000, "dqn": 10_000, "sac-absolute": 3_000},
+         "episodes": 100, "eval_seed": 0, "record_paths": 16}
+BASELINES = ["random", "handcrafted", "planner", "oracle", "pretrained"]
+
+
+def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
+    algo, observation = TRAIN_RUNS[suffix]
+
+    def run(tmp: Path, deps: dict[str, Path], work: Path) -> dict[str, Any]:
+        from reload.train import train
+
+        resume = (work / "state.ckpt").exists() or any(work.glob("**/state*.ckpt"))
+        res = train(algo, timesteps, seeds=seeds, out_dir=work, observation=observation,
+                    resume=resume, progress=lambda s: print(f"  [train-{suffix}] {s}",
+                                                            file=sys.stderr, flush=True))
+        for item in work.iterdir():
+            shutil.move(str(item), tmp / item.name)
+        meta = res.to_json()
+        rel = lambda p: str(Path(p).relative_to(work)) if p else None  # noqa: E731
+        meta["best_checkpoint"] = rel(res.best_checkpoint)
+        for k in ("run_dir", "curves_csv", "tensorboard_dir"):
+            meta[k] = rel(meta[k])
+        meta.pop("checkpoints", None)
+        meta.pop("best_checkpoints", None)
+        return meta
+
+    return Stage(f"train-{suffix}", {"algo": algo, "observation": observation,
+                                     "timesteps": timesteps, "seeds": seeds}, [], run)
+
+
+
+def _eval(policies: list, names: list[str], tmp: Path, episodes: int, seed: int,
+          record_paths: int, stage: str = "eval") -> dict[str, Any]:
+    """Evaluate each policy on the same episodes into ``tmp/<name>/`` (as
+    :func:`reload.evaluate.run_evaluation` does), printing progress lines to stderr:
+    one when a policy starts, one per finished batch of episodes, one every 20 s in
+    between, one with its result."""
+    from reload.evaluate import evaluate, save_results, summarize
+    from reload.policies import get_policy
+    from reload.sim.params import SimParams
+
+    out = {}
+    for i, (spec, name) in enumerate(zip(policies, names, strict=True)):
+        pol = get_policy(spec)
+        pol.name = name
+        head = f"  [{stage}] {name} ({i + 1}/{len(names)})"
+        _say(f"{head}: evaluating {episodes} episodes")
+        t0 = time.perf_counter()
+
+        def batch_done(done, total, head=head, t0=t0):
+            if done < total:
+                _say(f"{head}: {done}/{total} episodes, {time.perf_counter() - t0:.0f} s")
+
+        with _Heartbeat(lambda dt, head=head: f"{head}: still running, {dt:.0f} s"):
+            r = evaluate(pol, episodes, seed, SimParams(), record_paths=record_paths,
+                         progress=batch_done)
+        s = summarize(r)
+        save_results(r, tmp / _safe_name(name), s)
+        _say(f"{head}: done in {time.perf_counter() - t0:.1f} s, mean return {s['mean']:.1f} "
+             f"({s['pct_max']:.2f}% of max available)")
+        out[name] = {"mean": s["mean"], "std": s["std"], "pct_max": s["pct_max"]}
+    return out
+
+
+def _safe_name(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+def _available_baselines() -> list[str]:
+    from reload.policies import get_policy
+    from reload.train.checkpoint import CheckpointError
+
+    names = []
+    for b in BASELINES:
+        try:
+            get_policy(b)
+            names.append(b)
+        except (ImportError, AttributeError):
+            continue
+        except CheckpointError as e:  # a shipped policy this version refuses: say so, go on
+            print(f"eval-baselines: leaving out {b!r}: {e}", file=sys.stderr)
+    return names
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else "missing"
+
+
+def _eval_baselines_stage(cfg: dict[str, Any]) -> Stage:
+    names = _available_baselines()
+    from reload.train.checkpoint import pretrained_path
+
+    # the shipped policy is part of the stage's inputs: a new file reruns the stage
+    shipped = _file_digest(pretrained_path())
+
+    def run(tmp, deps, work):
+        return _eval(names, names, tmp, cfg["episodes"], cfg["eval_seed"], cfg["record_paths"],
+                     stage="eval-baselines")
+
+    return Stage("eval-baselines", {"policies": names, "episodes": cfg["episodes"],
+                                    "seed": cfg["eval_seed"], "pretrained": shipped,
+                                    "record_paths": cfg["record_paths"]}, [], run)
+
+
+def _eval_trained_stage(suffix: str, cfg: dict[str, Any]) -> Stage:
+    train_name = f"train-{suffix}"
+
+    def run(tmp, deps, work):
+        meta = json.loads((deps[train_name] / "stage.json").read_text())["meta"]
+        ckpt = deps[train_name] / meta["best_checkpoint"]
+        return _eval([str(ckpt)], [suffix], tmp, cfg["episodes"], cfg["eval_seed"],
+                     cfg["record_paths"], stage=f"eval-{suffix}")
+
+    return Stage(f"eval-{suffix}", {"episodes": cfg["episodes"], "seed": cfg["eval_seed"],
+                                    "record_paths": cfg["record_paths"]}, [train_name], run)
+
+
+def _figures_stage(deps: list[str]) -> Stage:
+    def run(tmp, dep_dirs, work):
+        from reload.render.figures import plot_all
+
+        # every dependency lives in OUT/stages/, the tree plot_all searches
+        made = plot_all(tmp.parent, tmp)
+        out = {}
+        for k, v in made.items():
+            p = Path(v) if isinstance(v, (str, Path)) else None
+            if p is not None and p.is_file() and p.resolve().is_relative_to(tmp.resolve()):
+                out[k] = str(p.resolve().relative_to(tmp.resolve()))
+            else:
+                out[k] = v if str(v).startswith("skipped") else f"skipped: {v}"
+        return out
+
+    # format 2: figures of short training runs say so and are scaled to their data
+    return Stage("figures", {"figures": "all", "format": 2}, deps, run)
+
+
+def build_stages(quick: bool, seeds: int) -> list[Stage]:
+    """Every stage of a run, in dependency order: ``QUICK`` or ``FULL`` training
+    budgets, ``seeds`` training seeds per run."""
+    # the report reads this module's tables: imported here, not at the top
+    from reload.reproduce.report import REPORT_SECTIONS, write_report
+
+    cfg = QUICK if quick else FULL
+    stages = [_train_stage(s, cfg["timesteps"][s], seeds) for s in TRAIN_RUNS]
+    stages.append(_eval_baselines_stage(cfg))
+    stages += [_eval_trained_stage(s, cfg) for s in TRAIN_RUNS]
+    evals = ["eval-baselines"] + [f"eval-{s}" for s in TRAIN_RUNS]
+    trains = [f"train-{s}" for s in TRAIN_RUNS]
+    stages.append(_figures_stage(trains + evals))
+    # format 2: says which policies are untrained or shipped, figures beside report.md
+    stages.append(Stage("report", {"quick": quick, "seeds": seeds, "format": 2,
+                                   "sections": REPORT_SECTIONS},
+                        trains + evals + ["figures"],
+                        lambda tmp, deps, work: write_report(tmp, deps, work, quick)))
+    return stages
+
