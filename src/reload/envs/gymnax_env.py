@@ -7,12 +7,13 @@ budget: the budget and M are in the observation, so treating it as terminal is
 correct for bootstrapping.
 
 ``normalize=True`` (the default) scales the observation to roughly [-1, 1] with
-fixed constants (:func:`obs_scale`): budget / max_budget, M / max_targets,
-offsets / world diagonal (absolute positions / world size, heading / 360), and
-the entropies as they are. A fixed scale (rather than running statistics) keeps a
-trained policy a pure function of the raw observation: the same scale is applied
-by :class:`reload.train.checkpoint.TrainedPolicy` before its network.
-``features`` adds fixed functions of the observation (:func:`obs_features`:
+the fixed constants of its format (:meth:`reload.sim.formats.ObservationFormat.scale`:
+budget / max_budget, M / max_targets, offsets / world diagonal, absolute
+positions / world size, heading / 360, the entropies as they are). A fixed scale
+(rather than running statistics) keeps a trained policy a pure function of the
+raw observation: the same network input is built by
+:class:`reload.policies.trained.TrainedPolicy` before its network.
+``features`` adds fixed functions of the observation (the format's ``features``:
 "polar", and "near" for resolution within a target's radius), and
 ``reward="redistributed"`` pays the thesis reward when it is earned, with the
 same return per episode (:mod:`reload.envs.reward`); both are for training.
@@ -33,7 +34,11 @@ from gymnax.environments import environment, spaces
 
 from reload.envs.reward import REWARDS, redistribute
 from reload.sim import core
+from reload.sim.formats import FEATURES, action_format, observation_format
 from reload.sim.params import SimParams
+
+__all__ = ["FEATURES", "EnvParams", "SimpleSimGymnax", "feature_size", "normalize_obs",
+           "obs_features", "obs_scale"]
 
 
 @struct.dataclass
@@ -46,66 +51,23 @@ class EnvParams:
 
 
 def obs_scale(params: SimParams) -> jax.Array:
-    """The fixed per-component divisor of :func:`normalize_obs` (float32, obs_size)."""
-    t = params.max_targets
-    head = [float(params.max_budget), float(params.max_targets)]
-    ones = [1.0] * t
-    if params.observation == "relative":
-        d = [params.diagonal] * t
-        scale = head + d + d + ones
-    else:
-        w = [params.world_size] * t
-        scale = head + [params.world_size, params.world_size, 360.0] + w + w + ones
-    return jnp.asarray(scale, jnp.float32)
+    """The fixed per-component divisor of the network input (its format's ``scale``)."""
+    return observation_format(params).scale(params)
 
 
 def normalize_obs(obs: jax.Array, params: SimParams) -> jax.Array:
     """Raw observation(s) (..., obs_size) -> the scaled network input."""
-    return obs / obs_scale(params)
-
-
-FEATURES = ("raw", "polar", "near")
-BODY_FRAME_FEATURES = ("polar", "near")  # need the relative observation
-NEAR_SCALE = 25.0  # units: a target radius
+    return observation_format(params).normalize(obs, params)
 
 
 def feature_size(params: SimParams, features: str = "raw") -> int:
-    """Width of :func:`obs_features`."""
-    if features == "polar":
-        return params.obs_size + 4 * params.max_targets
-    if features == "near":
-        return params.obs_size + 7 * params.max_targets
-    return params.obs_size
+    """Width of :func:`obs_features` (its format's ``feature_size``)."""
+    return observation_format(params).feature_size(params, features)
 
 
 def obs_features(obs: jax.Array, params: SimParams, features: str = "raw") -> jax.Array:
-    """The network input for one raw observation: the scaled observation, and for
-    ``features="polar"`` (relative observation only) also, per target slot, its
-    distance / diagonal, the cosine and sine of its bearing off the heading, and
-    whether it is inside the field of view (0 in unused slots). Every extra
-    number is a fixed function of the observation itself."""
-    x = normalize_obs(obs, params)
-    if features == "raw":
-        return x
-    if features not in BODY_FRAME_FEATURES:
-        raise ValueError(f"features={features!r}: must be one of {FEATURES}")
-    if params.observation != "relative":
-        raise ValueError(f"features={features!r} needs the relative observation (the absolute "
-                         "ablation must not be given body-frame features)")
-    t = params.max_targets
-    mask = (jnp.arange(t) < obs[1]).astype(jnp.float32)
-    dx, dy = obs[2 : 2 + t], obs[2 + t : 2 + 2 * t]
-    dist = jnp.sqrt(dx**2 + dy**2)
-    safe = jnp.maximum(dist, 1e-6)
-    cos_b, sin_b = dy / safe, -dx / safe  # bearing measured counter-clockwise (left +)
-    in_view = ((jnp.abs(jnp.arctan2(-dx, dy)) <= jnp.deg2rad(0.5 * params.fov))
-               & (dist >= params.under_robot_eps))  # docs/semantics.md §3: not what it stands on
-    extra = [dist / params.diagonal, cos_b, sin_b, in_view.astype(jnp.float32)]
-    if features == "near":
-        # fine resolution close to a target, where the detector pays most and
-        # offsets / diagonal are all ~0
-        extra += [jnp.exp(-dist / NEAR_SCALE), jnp.tanh(dx / NEAR_SCALE), jnp.tanh(dy / NEAR_SCALE)]
-    return jnp.concatenate([x] + [e * mask for e in extra])
+    """The network input for one raw observation (its format's ``features``)."""
+    return observation_format(params).features(obs, params, features)
 
 
 class SimpleSimGymnax(environment.Environment):
@@ -125,8 +87,7 @@ class SimpleSimGymnax(environment.Environment):
             raise ValueError(f"features={features!r}: must be one of {FEATURES}")
         if features != "raw" and not self.normalize:
             raise ValueError("features other than 'raw' need normalize=True")
-        if features in BODY_FRAME_FEATURES and self.sim.observation != "relative":
-            raise ValueError(f"features={features!r} needs the relative observation")
+        observation_format(self.sim).check_features(features)
         self.features = features
 
     # gymnax hashes ``self`` as a static argument of its jitted step/reset
@@ -148,7 +109,7 @@ class SimpleSimGymnax(environment.Environment):
 
     @property
     def num_actions(self) -> int:
-        return 5 if self.sim.action == "discrete" else 2
+        return action_format(self.sim).output_size
 
     def _obs(self, obs: jax.Array) -> jax.Array:
         if not self.normalize:
@@ -175,9 +136,10 @@ class SimpleSimGymnax(environment.Environment):
         return state.budget <= 0
 
     def action_space(self, params: EnvParams | None = None):
-        if self.sim.action == "discrete":
-            return spaces.Discrete(5)
-        return spaces.Box(-1.0, 1.0, (2,), jnp.float32)
+        fmt = action_format(self.sim)
+        if fmt.discrete:
+            return spaces.Discrete(fmt.num_actions)
+        return spaces.Box(-1.0, 1.0, fmt.shape, jnp.float32)
 
     def observation_space(self, params: EnvParams | None = None):
         if self.normalize:

@@ -26,6 +26,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from reload.sim.formats import observation_format
+
 REWARDS = ("thesis", "redistributed")
 
 
@@ -38,13 +40,15 @@ def redistribute(level: Any, previous: Any, budget_left: Any) -> Any:
 
 
 class RedistributedReward(gym.Wrapper):
-    """A Gymnasium SimpleSim env (raw observation, budget at index 0) paying the
-    redistributed reward; ``info["thesis_reward"]`` keeps the original. Wrap it
-    before any observation transform."""
+    """A Gymnasium SimpleSim env (raw observation) paying the redistributed reward;
+    ``info["thesis_reward"]`` keeps the original. Wrap it before any observation
+    transform (the budget is read from the raw observation by its format)."""
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
         self._level = 0.0
+        params = env.unwrapped.params
+        self._budget_of = observation_format(params).budget
 
     def reset(self, **kwargs: Any):
         self._level = 0.0
@@ -52,7 +56,7 @@ class RedistributedReward(gym.Wrapper):
 
     def step(self, action: Any):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        shaped = redistribute(float(reward), self._level, float(obs[0]))
+        shaped = redistribute(float(reward), self._level, float(self._budget_of(obs)))
         self._level = float(reward)
         info = dict(info, thesis_reward=float(reward))
         return obs, shaped, terminated, truncated, info

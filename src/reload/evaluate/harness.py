@@ -1,12 +1,11 @@
 """The evaluation harness: run any policy on a fixed, seeded set of episodes.
 
-Episode ``e`` of a run with seed ``s`` is drawn from ``fold_in(PRNGKey(s), e)``:
-the environment's stream key is ``fold_in(that, 0)`` and the policy's is
-``fold_in(that, 1)``. So every policy evaluated with the same seed sees the same
-worlds, budgets and target counts, and the same detector noise at every step
-where its actions agree with another's (common random numbers: the noise at
-step ``t`` never depends on the actions). Episodes run batched: ``vmap`` over
-episodes, ``lax.scan`` over ``max_budget`` steps, one ``jit`` per batch.
+Episodes are keyed and run by the one rollout (:mod:`reload.sim.rollout`):
+episode ``e`` of a run with seed ``s`` is drawn from ``fold_in(PRNGKey(s), e)``,
+so every policy evaluated with the same seed sees the same worlds, budgets and
+target counts, and the same detector noise wherever its actions agree with
+another's. Episodes run batched: ``vmap`` over episodes, ``lax.scan`` over
+``max_budget`` steps, one ``jit`` per batch.
 """
 
 from __future__ import annotations
@@ -22,7 +21,9 @@ import numpy as np
 from reload.policies import Policy, get_policy
 from reload.policies.base import CallablePolicy
 from reload.sim import core
+from reload.sim.formats import ActionError, action_format
 from reload.sim.params import SimParams
+from reload.sim.rollout import episode_keys, episode_outcome, rollout, rollout_callable
 
 
 class PolicyError(RuntimeError):
@@ -51,21 +52,13 @@ class EpisodeResults:
         return len(self.episode)
 
 
-def _episode_keys(seed: int, start: int, count: int) -> tuple[jax.Array, jax.Array]:
-    base = jax.random.PRNGKey(seed)
-    ek = jax.vmap(lambda e: jax.random.fold_in(base, e))(jnp.arange(start, start + count))
-    env_k = jax.vmap(lambda k: jax.random.fold_in(k, 0))(ek)
-    pol_k = jax.vmap(lambda k: jax.random.fold_in(k, 1))(ek)
-    return env_k, pol_k
-
-
 def _check_action_shape(policy: Policy, params: SimParams) -> None:
     obs_s = jax.ShapeDtypeStruct((params.obs_size,), jnp.float32)
     state_s = jax.eval_shape(lambda k: core.reset(k, params)[1], jax.random.PRNGKey(0))
     carry_s = jax.eval_shape(lambda: policy.init(params))
     out = jax.eval_shape(lambda k, o, c, s: policy.act(k, o, c, s, params)[0],
                          jax.random.PRNGKey(0), obs_s, carry_s, state_s)
-    want = (2,) if params.action == "continuous" else ()
+    want = action_format(params).shape
     if out.shape != want:
         raise PolicyError(
             f"policy {policy.name!r} returned actions of shape {out.shape} at step 1; "
@@ -74,50 +67,21 @@ def _check_action_shape(policy: Policy, params: SimParams) -> None:
 
 
 def make_batch_rollout(policy: Policy, params: SimParams, record_paths: bool) -> Callable:
-    """A jitted function ``(env_keys, policy_keys) -> per-episode outputs``."""
-    horizon = params.max_budget
-    is_cont = params.action == "continuous"
+    """A jitted function ``(env_keys, policy_keys) -> per-episode outputs``: the one
+    rollout (:func:`reload.sim.rollout.rollout`) under ``vmap``."""
+
+    def act(key, obs, carry, state):
+        return policy.act(key, obs, carry, state, params)
 
     def one_episode(env_key, pol_key):
-        key, obs, state = core.reset_stream(env_key, params)
-        carry = policy.init(params)
-
-        def body(c, t):
-            key, obs, state, carry, bad = c
-            alive = state.budget > 0
-            action, new_carry = policy.act(jax.random.fold_in(pol_key, t), obs, carry, state,
-                                           params)
-            if is_cont:
-                finite = jnp.all(jnp.isfinite(action))
-            else:
-                finite = (action >= 0) & (action <= 4)
-            bad = jnp.where(alive & ~finite & (bad < 0), t + 1, bad)
-            nkey, nobs, nstate, _, _, _ = core.step_stream(key, state, action, params)
-            pick = lambda a, b: jnp.where(alive, a, b)  # noqa: E731
-            nstate = jax.tree.map(pick, nstate, state)
-            out = (pick(nkey, key), pick(nobs, obs), nstate,
-                   jax.tree.map(pick, new_carry, carry), bad)
-            pose = jnp.concatenate([nstate.robot_pos, nstate.robot_heading[None]])
-            return out, pose if record_paths else None
-
-        init = (key, obs, state, carry, jnp.array(-1, jnp.int32))
-        (key, obs, final, carry, bad), poses = jax.lax.scan(body, init, jnp.arange(horizon))
-        out = {
-            "num_targets": final.num_targets,
-            "budget": final.initial_budget,
-            "episode_return": final.episode_return,
-            "max_available": core.max_available(final.initial_budget, params),
-            "obs_count": final.obs_count,
-            "final_entropy": jnp.where(core.target_mask(final, params), core.mean_entropy(final),
-                                       0.0),
-            "bad_step": bad,
-        }
+        r = rollout(env_key, pol_key, act, policy.init(params), params,
+                    "pose" if record_paths else None)
+        out = episode_outcome(r.first, r.final, params)
+        out["bad_step"] = r.bad_step
         if record_paths:
-            start = jnp.concatenate([state.robot_pos, state.robot_heading[None]])
-            out["paths"] = jnp.concatenate([start[None], poses], axis=0)
-            out["targets"] = jnp.concatenate(
-                [final.target_pos, final.target_heading[:, None],
-                 final.target_class[:, None].astype(jnp.float32)], axis=-1)
+            out["paths"] = r.poses
+        else:
+            del out["targets"]
         return out
 
     return jax.jit(jax.vmap(one_episode))
@@ -125,54 +89,24 @@ def make_batch_rollout(policy: Policy, params: SimParams, record_paths: bool) ->
 
 def _run_callable(policy: CallablePolicy, params: SimParams, env_k: jax.Array,
                   record_paths: bool) -> dict[str, np.ndarray]:
-    """Step a batch of episodes with a NumPy policy between jitted env steps."""
-    from reload.envs.spaces import ActionError, validate_actions
-
+    """A batch of episodes of a NumPy policy (:func:`reload.sim.rollout.rollout_callable`),
+    its actions checked by the action format."""
+    fmt = action_format(params)
     n = env_k.shape[0]
-    reset_b = jax.jit(jax.vmap(lambda k: core.reset_stream(k, params)))
 
-    @jax.jit
-    def step_b(keys, obs, states, actions):
-        alive = states.budget > 0
-        nk, no, ns, _, _, _ = jax.vmap(lambda k, s, a: core.step_stream(k, s, a, params))(
-            keys, states, actions)
-        sel = lambda a, b: jnp.where(alive.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)  # noqa
-        return sel(nk, keys), sel(no, obs), jax.tree.map(sel, ns, states)
-
-    keys, obs, states = reset_b(env_k)
-    first = states
-    def pose(st):
-        return np.concatenate([np.asarray(st.robot_pos), np.asarray(st.robot_heading)[:, None]], 1)
-
-    poses = [pose(states)]
-    for t in range(params.max_budget):
-        if not np.any(np.asarray(states.budget) > 0):
-            break
+    def act_batch(obs, t):
         try:
-            a = validate_actions(policy.act_batch(np.asarray(obs)), params, batch=n,
-                                 where=f"policy {policy.name!r} at step {t + 1}")
+            return fmt.validate(policy.act_batch(obs), params, batch=n,
+                                where=f"policy {policy.name!r} at step {t + 1}")
         except ActionError as e:
             raise PolicyError(str(e)) from None
-        keys, obs, states = step_b(keys, obs, states, jnp.asarray(a))
-        if record_paths:
-            poses.append(pose(states))
-    out = {
-        "num_targets": np.asarray(states.num_targets),
-        "budget": np.asarray(states.initial_budget),
-        "episode_return": np.asarray(states.episode_return),
-        "max_available": np.asarray(core.max_available(states.initial_budget, params)),
-        "obs_count": np.asarray(states.obs_count),
-        "final_entropy": np.asarray(jax.vmap(
-            lambda s: jnp.where(core.target_mask(s, params), core.mean_entropy(s), 0.0))(states)),
-        "bad_step": np.full(n, -1),
-    }
+
+    out = rollout_callable(env_k, act_batch, params, record_poses=record_paths)
+    out["bad_step"] = np.full(n, -1)
     if record_paths:
-        p = np.stack(poses, axis=1)
-        pad = params.max_budget + 1 - p.shape[1]
-        out["paths"] = np.concatenate([p, np.repeat(p[:, -1:], pad, axis=1)], axis=1)
-        out["targets"] = np.concatenate(
-            [np.asarray(first.target_pos), np.asarray(first.target_heading)[..., None],
-             np.asarray(first.target_class)[..., None].astype(np.float32)], axis=-1)
+        out["paths"] = out.pop("poses")
+    else:
+        del out["targets"]
     return out
 
 
@@ -206,8 +140,7 @@ def evaluate(
     pol = get_policy(policy)
     if not isinstance(num_episodes, int) or num_episodes < 1:
         raise ValueError(f"num_episodes={num_episodes!r}: must be an integer >= 1")
-    if getattr(pol, "params_override", None) is not None:
-        params = pol.params_override(params)
+    params = pol.params_override(params)
     if pol.jittable:
         _check_action_shape(pol, params)
         fn = make_batch_rollout(pol, params, record_paths > 0)
@@ -215,7 +148,7 @@ def evaluate(
     done = 0
     while done < num_episodes:
         n = min(batch_size, num_episodes - done)
-        env_k, pol_k = _episode_keys(seed, done, n)
+        env_k, pol_k = episode_keys(seed, done, n)
         rec = record_paths > done
         if pol.jittable:
             out = jax.device_get(fn(env_k, pol_k))

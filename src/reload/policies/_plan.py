@@ -39,6 +39,7 @@ import numpy as np
 
 from reload.fileio import atomic_write
 from reload.policies.base import view
+from reload.sim.formats import action_format
 from reload.sim.params import SimParams
 
 D_STEP = 2.0  # distance resolution of the entropy table (world units)
@@ -164,7 +165,7 @@ def psi(x: jax.Array, y: jax.Array) -> jax.Array:
 
 
 def _motion(params: SimParams) -> tuple[float, float]:
-    if params.action == "discrete":
+    if action_format(params).discrete:
         return params.discrete_move, params.discrete_turn
     return params.linear_step, params.angular_step
 
@@ -208,9 +209,9 @@ def _interp3(table, r, phi, psi_):
 
 def _dp_actions(params: SimParams) -> tuple[np.ndarray, np.ndarray]:
     lin, ang = _motion(params)
-    if params.action == "discrete":
-        return (np.array([0.0, 0.0, lin, 0.0, -lin], np.float32),
-                np.array([0.0, -ang, 0.0, ang, 0.0], np.float32))
+    fmt = action_format(params)
+    if fmt.discrete:
+        return fmt.moves(params)
     drives = np.array([-0.25, 0.0, 0.125, 0.25, 0.5, 0.75, 1.0], np.float32) * lin
     turns = np.linspace(-ang, ang, 9).astype(np.float32)
     s, t = np.meshgrid(drives, turns, indexing="ij")
@@ -520,8 +521,9 @@ def choose_goal(o, carry: PlanCarry, mem: Memory, params: SimParams, cfg: PlanCo
 def candidates(params: SimParams, cfg: PlanConfig) -> tuple[jax.Array, jax.Array]:
     """(drive units, turn degrees) of every candidate move."""
     lin, ang = _motion(params)
-    if params.action == "discrete":
-        return (jnp.array([0.0, 0.0, lin, 0.0, -lin]), jnp.array([0.0, -ang, 0.0, ang, 0.0]))
+    fmt = action_format(params)
+    if fmt.discrete:
+        return tuple(jnp.asarray(x) for x in fmt.moves(params))
     drives = jnp.linspace(0.0, lin, cfg.drive_grid)
     if cfg.back_drive:
         drives = jnp.concatenate([jnp.array([-0.25 * lin]), drives])
@@ -678,7 +680,7 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
 def act(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig, facing=None, pose=None):
     """:func:`decide`, then the action in the env's format (always in range)."""
     tau, s, idx, new = decide(obs, carry, params, cfg, facing, pose)
-    if params.action == "discrete":
+    if action_format(params).discrete:
         return idx, new
     lin, ang = _motion(params)
     v = jnp.clip(s / lin, -1.0, 1.0) if lin > 0 else jnp.zeros(())

@@ -21,52 +21,21 @@ under jit and calls the function between steps (``jittable = False``).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from reload.sim import core
+from reload.sim.formats import ObsView, action_format, observation_format
 from reload.sim.params import SimParams
 
-
-class ObsView(NamedTuple):
-    """The observation decoded, whatever its format (docs/semantics.md section 5), for one env."""
-
-    budget: jax.Array  # () remaining steps
-    num_targets: jax.Array  # () M
-    dx: jax.Array  # (T,) body-frame offset, to the right
-    dy: jax.Array  # (T,) body-frame offset, forward
-    entropy: jax.Array  # (T,) Hbar_m (0 in unused slots)
-    mask: jax.Array  # (T,) bool, slot in use
-
-    @property
-    def distance(self) -> jax.Array:
-        return jnp.sqrt(self.dx**2 + self.dy**2)
-
-    @property
-    def heading_error(self) -> jax.Array:
-        """Bearing to each target minus the heading, degrees in (-180, 180]
-        (positive = to the left, counter-clockwise)."""
-        return jnp.rad2deg(jnp.arctan2(-self.dx, self.dy))
+__all__ = ["CallablePolicy", "ObsView", "Policy", "RandomPolicy", "twist_or_discrete", "view"]
 
 
 def view(obs: jax.Array, params: SimParams) -> ObsView:
-    """Decode one observation vector (relative or absolute format)."""
-    t = params.max_targets
-    budget, m = obs[0], obs[1]
-    mask = jnp.arange(t) < m
-    if params.observation == "relative":
-        dx, dy, h = obs[2 : 2 + t], obs[2 + t : 2 + 2 * t], obs[2 + 2 * t : 2 + 3 * t]
-    else:
-        x, y, heading = obs[2], obs[3], obs[4]
-        tx, ty, h = obs[5 : 5 + t], obs[5 + t : 5 + 2 * t], obs[5 + 2 * t : 5 + 3 * t]
-        rad = jnp.deg2rad(heading)
-        ddx, ddy = tx - x, ty - y
-        dx = jnp.where(mask, ddx * jnp.sin(rad) - ddy * jnp.cos(rad), 0.0)
-        dy = jnp.where(mask, ddx * jnp.cos(rad) + ddy * jnp.sin(rad), 0.0)
-    return ObsView(budget, m, dx, dy, h, mask)
+    """Decode one observation vector by its format (:meth:`ObservationFormat.decode`)."""
+    return observation_format(params).decode(obs, params)
 
 
 class Policy:
@@ -81,6 +50,12 @@ class Policy:
         """Memory at the start of an episode (a pytree; ``()`` if none)."""
         return ()
 
+    def params_override(self, params: SimParams) -> SimParams:
+        """The environment this policy must be run in, given the one asked for: the
+        same, unless the policy can act only in some formats (a trained network
+        sets its observation and action format here)."""
+        return params
+
     def act(self, key: jax.Array, obs: jax.Array, carry: Any, state: core.SimState,
             params: SimParams) -> tuple[jax.Array, Any]:
         raise NotImplementedError
@@ -90,20 +65,9 @@ class Policy:
 
 
 def twist_or_discrete(v: jax.Array, w: jax.Array, params: SimParams) -> jax.Array:
-    """A twist (v, w) in the env's action format: continuous as is, discrete as
-    the closest of the 5 actions (turn first while the turn is larger than half
-    a discrete turn step, else drive)."""
-    if params.action == "continuous":
-        return jnp.stack([v, w]).astype(jnp.float32)
-    turn_deg = w * params.angular_step
-    move_units = v * params.linear_step
-    half_turn = 0.5 * params.discrete_turn
-    half_move = 0.5 * params.discrete_move
-    return jnp.where(
-        jnp.abs(turn_deg) > half_turn,
-        jnp.where(turn_deg > 0, 3, 1),
-        jnp.where(move_units > half_move, 2, jnp.where(move_units < -half_move, 4, 0)),
-    ).astype(jnp.int32)
+    """A twist (v, w) in the env's action format (:meth:`ActionFormat.from_twist`:
+    continuous as is, discrete as the closest of its actions)."""
+    return action_format(params).from_twist(v, w, params)
 
 
 class RandomPolicy(Policy):
@@ -112,9 +76,7 @@ class RandomPolicy(Policy):
     name = "random"
 
     def act(self, key, obs, carry, state, params):
-        if params.action == "discrete":
-            return jax.random.randint(key, (), 0, 5, dtype=jnp.int32), carry
-        return jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0), carry
+        return action_format(params).sample(key, params), carry
 
 
 class CallablePolicy(Policy):

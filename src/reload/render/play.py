@@ -37,6 +37,7 @@ import numpy as np
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
+from reload.sim.formats import action_format  # noqa: E402
 from reload.sim.params import SimParams  # noqa: E402
 
 KEY_NAMES: dict[str, int] = {
@@ -59,12 +60,9 @@ def keys_to_action(keys: set[int], params: SimParams):
     """The action for a set of pressed keys (arrows and/or space)."""
     v = (pygame.K_UP in keys) - (pygame.K_DOWN in keys)
     w = (pygame.K_LEFT in keys) - (pygame.K_RIGHT in keys)
-    if params.action == "discrete":
-        if w > 0:
-            return 3
-        if w < 0:
-            return 1
-        return {1: 2, -1: 4}.get(v, 0)
+    fmt = action_format(params)
+    if fmt.discrete:  # the closest discrete action: turning first, as the format maps twists
+        return int(fmt.from_twist(np.float32(v), np.float32(w), params))
     return np.array([v, w], dtype=np.float32)
 
 

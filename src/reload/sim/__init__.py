@@ -1,4 +1,7 @@
-"""The SimpleSim core: pure JAX functions over explicit state (see :mod:`reload.sim.core`)."""
+"""The SimpleSim core: pure JAX functions over explicit state (see :mod:`reload.sim.core`),
+and its parts by name: observation and action formats (:mod:`reload.sim.formats`),
+detectors (:mod:`reload.sim.detectors`), world generators
+(:mod:`reload.sim.generators`), and the one rollout (:mod:`reload.sim.rollout`)."""
 
 from reload.sim.core import (
     SimState,

@@ -36,10 +36,10 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from reload.sim import registry as _parts
 from reload.sim.params import SimParams
 
 Array = jax.Array
-_SPAWN_TRIES = 16
 
 #: Version of the simulator's semantics (what a return means). 1: reload 0.1
 #: (turn, then drive; a target under the robot in view at any heading).
@@ -128,7 +128,7 @@ def sight_blocked(robot_pos: Array, target_pos: Array, walls: Array) -> Array:
     return jnp.any(crosses, axis=-1)
 
 
-def _inside_walls(points: Array, walls: Array, margin: float) -> Array:
+def inside_walls(points: Array, walls: Array, margin: float) -> Array:
     """(...,) bool: whether points lie within ``margin`` of any wall rectangle."""
     if walls.shape[0] == 0:
         return jnp.zeros(points.shape[:-1], dtype=bool)
@@ -164,34 +164,6 @@ def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
 # ---------------------------------------------------------------------------
 # reset
 # ---------------------------------------------------------------------------
-def _draw_count(u: Array, maximum: int) -> Array:
-    """1 + round((maximum - 1) * U), U ~ Uniform(0, 1) (semantics §1)."""
-    return (1 + jnp.round((maximum - 1) * u)).astype(jnp.int32)
-
-
-def _spawn_points(u: Array, walls: Array, params: SimParams) -> Array:
-    """Points uniform in [lo, hi]^2 from uniforms ``u`` of shape (n, tries, 2):
-    each point takes its first try that lands clear of the walls (the first try
-    when there are no walls, or when every try fails)."""
-    pts = params.lo + (params.hi - params.lo) * u
-    if walls.shape[0] == 0:
-        return pts[:, 0]
-    bad = _inside_walls(pts, walls, params.robot_radius)  # (n, tries)
-    first_ok = jnp.argmin(bad, axis=1)  # first False
-    return jnp.take_along_axis(pts, first_ok[:, None, None], axis=1)[:, 0]
-
-
-def _reset_draws(params: SimParams) -> dict[str, tuple[int, ...]]:
-    """The uniform draws a reset needs, by name and shape (one RNG call in all)."""
-    t, w = params.max_targets, params.num_walls
-    tries = _SPAWN_TRIES if w else 1
-    return {
-        "wall_size": (w, 2), "wall_corner": (w, 2), "robot_pos": (1, tries, 2),
-        "robot_heading": (), "target_pos": (t, tries, 2), "target_heading": (t,),
-        "target_class": (t,), "num_targets": (), "budget": (),
-    }
-
-
 def bits_to_uniform(bits: Array) -> Array:
     """uint32 random bits -> float32 uniforms in the open interval (0, 1)
     (23 mantissa bits, offset by half a step so that 0 and 1 never occur, which
@@ -213,13 +185,13 @@ def _uniform_draws(key: Array, n: int, with_key: bool) -> tuple[Array | None, Ar
 def _named(flat: Array, shapes: dict[str, tuple[int, ...]]) -> dict[str, Array]:
     out, i = {}, 0
     for name, shape in shapes.items():
-        n = _prod(shape)
+        n = prod(shape)
         out[name] = flat[i : i + n].reshape(shape)
         i += n
     return out
 
 
-def _prod(shape: tuple[int, ...]) -> int:
+def prod(shape: tuple[int, ...]) -> int:
     n = 1
     for d in shape:
         n *= d
@@ -227,11 +199,13 @@ def _prod(shape: tuple[int, ...]) -> int:
 
 
 def num_reset_draws(params: SimParams) -> int:
-    return sum(_prod(s) for s in _reset_draws(params).values())
+    """Uniforms one reset consumes: those of ``params.generator``."""
+    return _parts.generator_of(params).num_draws(params)
 
 
 def num_step_draws(params: SimParams) -> int:
-    return params.max_targets * (params.num_classes + 1)
+    """Uniforms one step consumes: those of ``params.detector``."""
+    return _parts.detector_of(params).num_draws(params)
 
 
 def reset(key: Array, params: SimParams = SimParams()) -> tuple[Array, SimState]:
@@ -241,34 +215,10 @@ def reset(key: Array, params: SimParams = SimParams()) -> tuple[Array, SimState]
 
 
 def reset_from_uniforms(u: Array, params: SimParams) -> tuple[Array, SimState]:
-    """:func:`reset` given its ``num_reset_draws(params)`` uniforms in (0, 1)."""
-    u = _named(u, _reset_draws(params))
-    t = params.max_targets
-    if params.num_walls:
-        size = params.wall_min_size + (params.wall_max_size - params.wall_min_size) * u["wall_size"]
-        corner = u["wall_corner"] * (params.world_size - size)
-        walls = jnp.concatenate([corner, corner + size], axis=-1)
-    else:
-        walls = jnp.zeros((0, 4), jnp.float32)
-    budget = _draw_count(u["budget"], params.max_budget)
-    state = SimState(
-        robot_pos=_spawn_points(u["robot_pos"], walls, params)[0],
-        robot_heading=360.0 * u["robot_heading"],
-        target_pos=_spawn_points(u["target_pos"], walls, params),
-        target_heading=360.0 * u["target_heading"],
-        target_class=jnp.minimum(
-            jnp.floor(u["target_class"] * params.num_classes), params.num_classes - 1
-        ).astype(jnp.int32),
-        num_targets=_draw_count(u["num_targets"], params.max_targets),
-        budget=budget,
-        initial_budget=budget,
-        entropy_sum=jnp.zeros((t,), jnp.float32),
-        obs_count=jnp.zeros((t,), jnp.int32),
-        prob_sum=jnp.zeros((t, params.num_classes), jnp.float32),
-        walls=walls,
-        time=jnp.zeros((), jnp.int32),
-        episode_return=jnp.zeros((), jnp.float32),
-    )
+    """:func:`reset` given its ``num_reset_draws(params)`` uniforms in (0, 1): the
+    world of ``params.generator`` (:mod:`reload.sim.generators`)."""
+    gen = _parts.generator_of(params)
+    state = gen.generate(_named(u, gen.draws(params)), params)
     return observe(state, params), state
 
 
@@ -315,15 +265,9 @@ def make_state(
 # motion
 # ---------------------------------------------------------------------------
 def action_to_twist(action: Array, params: SimParams) -> tuple[Array, Array]:
-    """(linear units, angular degrees) of one step, from either action format."""
-    if params.action == "discrete":
-        a = jnp.clip(jnp.asarray(action).astype(jnp.int32).reshape(()), 0, 4)
-        move = jnp.array([0.0, 0.0, params.discrete_move, 0.0, -params.discrete_move])
-        turn = jnp.array([0.0, -params.discrete_turn, 0.0, params.discrete_turn, 0.0])
-        return move[a], turn[a]
-    a = jnp.asarray(action, jnp.float32).reshape(2)
-    a = jnp.clip(jnp.where(jnp.isfinite(a), a, 0.0), -1.0, 1.0)
-    return params.linear_step * a[0], params.angular_step * a[1]
+    """(linear units, angular degrees) of one step, from the action format of
+    ``params.action`` (:mod:`reload.sim.formats`)."""
+    return _parts.action_format(params).to_twist(action, params)
 
 
 def move(state: SimState, action: Array, params: SimParams) -> SimState:
@@ -389,24 +333,13 @@ def entropy(p: Array, num_classes: int) -> Array:
 
 
 def detect(u: Array, state: SimState, params: SimParams) -> tuple[Array, Array, Geometry]:
-    """Simulated detections of every target slot: ((T, N) probability vectors,
-    (T,) noisy true-class confidence, geometry), from ``num_step_draws(params)``
-    uniforms ``u`` in (0, 1). Rows of targets out of view are still computed;
-    callers mask them with ``geometry.in_fov``."""
+    """Detections of every target slot by ``params.detector``
+    (:mod:`reload.sim.detectors`): ((T, N) probability vectors, (T,) noisy
+    true-class confidence, geometry), from ``num_step_draws(params)`` uniforms
+    ``u`` in (0, 1). Rows of targets out of view are still computed; callers
+    mask them with ``geometry.in_fov``."""
     g = geometry(state, params)
-    t, n = params.max_targets, params.num_classes
-    # column 0 becomes the Gaussian noise (inverse CDF), the others the
-    # Uniform(0, 1) split of the false classes
-    u = u.reshape(t, n + 1)
-    c = true_class_confidence(g.distance, g.alpha, params)
-    noise = jax.scipy.special.ndtri(u[:, 0])
-    c = jnp.clip(c + params.noise_std * noise, 0.0, 1.0)
-    # the other N - 1 classes share 1 - c_noisy in proportion to Uniform(0, 1) draws
-    s = u[:, 1:]
-    onehot = jax.nn.one_hot(state.target_class, n, dtype=jnp.float32)
-    s = s * (1.0 - onehot)
-    share = s / jnp.maximum(jnp.sum(s, axis=-1, keepdims=True), 1e-12)
-    probs = onehot * c[:, None] + share * (1.0 - c)[:, None]
+    probs, c = _parts.detector_of(params).detect(u, state, g, params)
     return probs, c, g
 
 
@@ -424,23 +357,9 @@ def body_frame_offsets(state: SimState) -> Array:
 
 
 def observe(state: SimState, params: SimParams) -> Array:
-    """The observation vector (semantics §5), float32.
-
-    relative: [budget, M, dx_0..dx_{T-1}, dy_0..dy_{T-1}, H_0..H_{T-1}]
-    absolute: [budget, M, x, y, heading, tx_0.., ty_0.., H_0..]
-    Slots beyond M are zeros; raw units, as in the thesis.
-    """
-    mask = target_mask(state, params).astype(jnp.float32)
-    hbar = mean_entropy(state) * mask
-    head = jnp.stack([state.budget, state.num_targets]).astype(jnp.float32)
-    if params.observation == "relative":
-        off = body_frame_offsets(state) * mask[:, None]
-        parts = [head, off[:, 0], off[:, 1], hbar]
-    else:
-        pos = state.target_pos * mask[:, None]
-        robot = jnp.concatenate([state.robot_pos, state.robot_heading[None]])
-        parts = [head, robot, pos[:, 0], pos[:, 1], hbar]
-    return jnp.concatenate(parts).astype(jnp.float32)
+    """The observation vector (semantics §5), float32, in the observation format of
+    ``params.observation`` (:mod:`reload.sim.formats`: "relative" or "absolute")."""
+    return _parts.observation_format(params).observe(state, params)
 
 
 def max_available(initial_budget: Array, params: SimParams) -> Array:

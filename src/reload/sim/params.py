@@ -14,6 +14,8 @@ from typing import Any
 
 import jax
 
+from reload.sim import registry
+
 DEFAULT_CLASS_NAMES: tuple[str, ...] = (
     "apple",
     "carrot",
@@ -26,9 +28,6 @@ DEFAULT_CLASS_NAMES: tuple[str, ...] = (
     "book",
     "coffee-mug",
 )
-
-OBSERVATION_TYPES = ("relative", "absolute")
-ACTION_TYPES = ("continuous", "discrete")
 
 # Upper bounds that keep the float32 core finite and the shapes sane.
 MAX_WORLD_SIZE = 1e6
@@ -58,7 +57,12 @@ class SimParams:
     Information and reward (semantics §4): ``reward_scale``,
     ``reference_min_entropy`` (the thesis's 0.1717, used for "max available").
     Interface (semantics §5): ``observation`` ("relative" or "absolute") and
-    ``action`` ("continuous" or "discrete").
+    ``action`` ("continuous" or "discrete"), the names of formats
+    (:mod:`reload.sim.formats`).
+    Parts: ``detector`` ("formula", the thesis's simulated detector,
+    :mod:`reload.sim.detectors`) and ``generator`` ("uniform", the thesis's
+    worlds, :mod:`reload.sim.generators`); any registered name
+    (:mod:`reload.sim.registry`).
 
     Allowed ranges (checked on construction; a :class:`ParamError` names the
     field and its range). Every float must be finite; the bounds keep the
@@ -77,7 +81,8 @@ class SimParams:
       ``distance_falloff``: in [0, 50]; ``noise_std``: in [0, 10];
       ``under_robot_eps``: in (0, robot_radius).
     - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
-    - ``observation``: "relative" or "absolute"; ``action``: "continuous" or "discrete".
+    - ``observation``, ``action``, ``detector``, ``generator``: a registered name
+      (built in: "relative"/"absolute", "continuous"/"discrete", "formula", "uniform").
     """
 
     world_size: float = 500.0
@@ -104,6 +109,8 @@ class SimParams:
     under_robot_eps: float = 1e-3
     observation: str = "relative"
     action: str = "continuous"
+    detector: str = "formula"
+    generator: str = "uniform"
 
     def __post_init__(self) -> None:
         def fail(field: str, allowed: str) -> None:
@@ -180,10 +187,10 @@ class SimParams:
         within("reward_scale", 0.0, MAX_REWARD_SCALE, lo_open=True)
         within("reference_min_entropy", 0.0, 1.0, hi_open=True)
         within("under_robot_eps", 0.0, self.robot_radius, lo_open=True, hi_open=True)
-        if not isinstance(self.observation, str) or self.observation not in OBSERVATION_TYPES:
-            fail("observation", f"one of {OBSERVATION_TYPES}")
-        if not isinstance(self.action, str) or self.action not in ACTION_TYPES:
-            fail("action", f"one of {ACTION_TYPES}")
+        for kind in registry.KINDS:
+            value = getattr(self, kind)
+            if not isinstance(value, str) or value not in registry.names(kind):
+                fail(kind, f"one of {registry.names(kind)} (the registered {kind}s)")
         if self.class_names is not None:
             cn = self.class_names
             if isinstance(cn, (str, bytes)) or not isinstance(cn, (tuple, list)):
@@ -223,9 +230,8 @@ class SimParams:
 
     @property
     def obs_size(self) -> int:
-        if self.observation == "relative":
-            return 2 + 3 * self.max_targets
-        return 5 + 3 * self.max_targets
+        """Length of the observation vector (its format's ``size``)."""
+        return registry.observation_format(self).size(self)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict of every field (``from_dict`` reads it back)."""

@@ -1,0 +1,84 @@
+"""The simulator's parts, by name: observation and action formats, detectors and
+world generators.
+
+``SimParams.observation``, ``.action``, ``.detector`` and ``.generator`` each name
+a part registered here. The built-in parts are listed as ``"module:attribute"``
+strings and imported the first time they are looked up (as
+:func:`reload.policies.get_policy` does with policies), so that this module
+imports nothing, the core can look parts up, and the parts' modules can build on
+the core. Register your own with :func:`register` (or the ``register_*``
+helpers of :mod:`reload.sim.formats`, :mod:`reload.sim.detectors` and
+:mod:`reload.sim.generators`); a part is an instance of the kind's base class,
+stateless, with a ``name``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+KINDS = ("observation", "action", "detector", "generator")
+
+_PARTS: dict[str, dict[str, Any]] = {
+    "observation": {"relative": "reload.sim.formats:RelativeObservation",
+                    "absolute": "reload.sim.formats:AbsoluteObservation"},
+    "action": {"continuous": "reload.sim.formats:ContinuousAction",
+               "discrete": "reload.sim.formats:DiscreteAction"},
+    "detector": {"formula": "reload.sim.detectors:FormulaDetector"},
+    "generator": {"uniform": "reload.sim.generators:UniformGenerator"},
+}
+
+
+class UnknownPart(KeyError):
+    """No part of that kind is registered under that name."""
+
+    def __str__(self) -> str:  # KeyError would quote the whole message
+        return str(self.args[0])
+
+
+def names(kind: str) -> tuple[str, ...]:
+    """The registered names of ``kind`` ("observation", "action", "detector", "generator")."""
+    return tuple(_PARTS[kind])
+
+
+def register(kind: str, part: Any) -> Any:
+    """Register ``part`` (an instance with a ``name``) as a ``kind``."""
+    if kind not in _PARTS:
+        raise ValueError(f"register: kind {kind!r} must be one of {KINDS}")
+    name = getattr(part, "name", None)
+    if not isinstance(name, str) or not name:
+        raise TypeError(f"register: a {kind} part needs a non-empty string `name`")
+    _PARTS[kind][name] = part
+    return part
+
+
+def get(kind: str, name: str) -> Any:
+    """The ``kind`` part registered as ``name`` (built-ins are imported on first use)."""
+    table = _PARTS[kind]
+    if name not in table:
+        raise UnknownPart(f"unknown {kind} {name!r}: registered {kind}s are {sorted(table)}")
+    part = table[name]
+    if isinstance(part, str):
+        mod, attr = part.split(":")
+        part = table[name] = getattr(importlib.import_module(mod), attr)()
+    return part
+
+
+def observation_format(params: Any) -> Any:
+    """The :class:`~reload.sim.formats.ObservationFormat` of ``params`` (or of a name)."""
+    return get("observation", params if isinstance(params, str) else params.observation)
+
+
+def action_format(params: Any) -> Any:
+    """The :class:`~reload.sim.formats.ActionFormat` of ``params`` (or of a name)."""
+    return get("action", params if isinstance(params, str) else params.action)
+
+
+def detector_of(params: Any) -> Any:
+    """The :class:`~reload.sim.detectors.Detector` of ``params``."""
+    return get("detector", params.detector)
+
+
+def generator_of(params: Any) -> Any:
+    """The :class:`~reload.sim.generators.Generator` of ``params``."""
+    return get("generator", params.generator)
