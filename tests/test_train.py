@@ -211,7 +211,7 @@ def test_progress_says_what_is_trained_and_never_exceeds_100_percent(tmp_path):
     is against the steps actually trained."""
     import re
 
-    from reload.train.trainer import Progress, planned_message, planned_steps
+    from reload.train.run import Progress, planned_message, planned_steps
 
     lines: list[str] = []
     res = train("ppo", 100, seeds=1, config=TINY["ppo"], out_dir=tmp_path / "p",
@@ -341,13 +341,14 @@ def test_sb3_short_run_leaves_loadable_checkpoint(algo, tmp_path):
     # the layer list copied out of torch acts as the SB3 model does (deterministic)
     from stable_baselines3 import DQN, PPO, SAC
 
+    from reload.train.config import EnvConfig
     from reload.train.sb3_backend import make_env
 
     model = {"ppo": PPO, "sac": SAC, "dqn": DQN}[algo].load(
         tmp_path / algo / "seed0" / "sb3_model.zip")
     last = load_policy(res.checkpoints[0])
     raw, _ = core.reset(jax.random.PRNGKey(0), pol.sim)
-    env = make_env(algo, pol.sim, True, pol.features)
+    env = make_env(algo, pol.sim, EnvConfig(normalize=True, features=pol.features))
     sb3_action, _ = model.predict(np.asarray(obs_features(raw, pol.sim, pol.features)),
                                   deterministic=True)
     ours, _ = last.act(None, raw, (), None, pol.sim)
@@ -527,6 +528,19 @@ def test_config_errors(tmp_path):
         load_config("ppo", overrides={"train": {"chunk_steps": 0}})
     for algo in ("sac", "ppo", "dqn"):
         assert load_config(algo)["version"] >= 1
+
+
+def test_env_config_is_read_once_checked_and_typed():
+    from reload.train.config import EnvConfig
+
+    assert EnvConfig.from_config({}) == EnvConfig(normalize=True, features="raw", reward="thesis")
+    cfg = load_config("ppo")
+    assert EnvConfig.from_config(cfg) == EnvConfig(True, cfg["env"]["features"],
+                                                   cfg["env"]["reward"])
+    with pytest.raises(ConfigError, match="config env.featurs: unknown key"):
+        load_config("ppo", overrides={"env": {"featurs": "polar"}})
+    with pytest.raises(ConfigError, match="config env.features='pol'"):
+        EnvConfig.from_config({"env": {"features": "pol"}})
 
 
 def test_pretrained_policy_loads_and_beats_random():

@@ -7,9 +7,11 @@
 See docs/training.md.
 """
 
-from reload.train.checkpoint import CheckpointError, load_policy, pretrained_policy
+from reload.ckpt import CheckpointError
+from reload.policies.trained import load_policy, pretrained_policy
 from reload.train.config import ConfigError, load_config
-from reload.train.trainer import TrainResult, train
+from reload.train.run import TrainResult
+from reload.train.trainer import train
 
 __all__ = ["CheckpointError", "ConfigError", "TrainResult", "load_config", "load_policy",
            "pretrained_policy", "train"]

@@ -3,12 +3,14 @@
 ``load_config(algo, path=None, overrides=None)`` returns the packaged defaults for
 ``algo``, deep-merged with a user's YAML file (any subset of the same keys) and
 then with ``overrides`` (a dict). Unknown top-level sections are an error, so a
-typo does not silently train with the defaults.
+typo does not silently train with the defaults. Its ``env`` section is read once
+per run into an :class:`EnvConfig`.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -18,10 +20,54 @@ import yaml
 ALGOS = ("sac", "ppo", "dqn")
 SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3")
 ACTION_OF = {"sac": "continuous", "ppo": "continuous", "dqn": "discrete"}
+DEFAULT_ACTIVATION = {"ppo": "swish", "sac": "relu", "dqn": "swish"}
 
 
 class ConfigError(ValueError):
     """A training config file or value is invalid."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """The config's ``env`` section: what the network sees and what it is paid.
+
+    ``normalize`` scales the observation by fixed constants, ``features`` picks
+    the network input (:data:`reload.envs.gymnax_env.FEATURES`) and ``reward``
+    the reward (:data:`reload.envs.reward.REWARDS`). A key the section leaves out
+    takes the default here.
+    """
+
+    normalize: bool = True
+    features: str = "raw"
+    reward: str = "thesis"
+
+    @classmethod
+    def from_config(cls, cfg: dict[str, Any]) -> EnvConfig:
+        """The ``env`` section of a config (:func:`load_config`), checked: an
+        unknown key or value raises :class:`ConfigError` naming ``config env.<key>``."""
+        from reload.envs.gymnax_env import FEATURES
+        from reload.envs.reward import REWARDS
+
+        section = cfg.get("env") or {}
+        if not isinstance(section, dict):
+            raise ConfigError("config section 'env' must be a mapping")
+        known = [f.name for f in dataclasses.fields(cls)]
+        for key in section:
+            if key not in known:
+                raise ConfigError(f"config env.{key}: unknown key; valid keys: {known}")
+        for key, allowed in (("features", FEATURES), ("reward", REWARDS)):
+            v = section.get(key)
+            if v is not None and v not in allowed:
+                raise ConfigError(f"config env.{key}={v!r}: must be one of {list(allowed)}")
+        return cls(normalize=bool(section.get("normalize", True)),
+                   features=section.get("features", "raw"),
+                   reward=section.get("reward", "thesis"))
+
+
+def activation_of(algo: str, cfg: dict[str, Any]) -> str:
+    """The hidden-layer activation of ``algo``'s network under ``cfg`` (rejax's
+    ``agent_kwargs.activation``, else the algorithm's default)."""
+    return cfg["rejax"].get("agent_kwargs", {}).get("activation", DEFAULT_ACTIVATION[algo])
 
 
 def default_config_path(algo: str) -> Path:
@@ -85,13 +131,7 @@ def load_config(algo: str, path: str | Path | None = None,
         v = tr.get(key)
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ConfigError(f"config train.{key}={v!r}: must be an integer >= 1")
-    from reload.envs.gymnax_env import FEATURES
-    from reload.envs.reward import REWARDS
-
-    for key, allowed in (("features", FEATURES), ("reward", REWARDS)):
-        v = cfg["env"].get(key)
-        if v is not None and v not in allowed:
-            raise ConfigError(f"config env.{key}={v!r}: must be one of {list(allowed)}")
+    EnvConfig.from_config(cfg)  # the env section's keys and values
     if cfg["rejax"].get("normalize_observations"):
         raise ConfigError("config rejax.normalize_observations: not supported (a trained "
                           "policy must be a pure function of the observation); use "

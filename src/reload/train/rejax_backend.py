@@ -4,28 +4,41 @@ The whole loop runs under ``jit`` and K seeds run in one process with ``vmap``.
 We drive rejax's own ``train_iteration`` (the body of ``algo.train``) in chunks
 of ``train.chunk_steps`` env steps per seed, so that progress, evaluation and
 checkpoints happen between chunks while rejax's schedules still see the full
-``total_timesteps``.
+``total_timesteps``. :func:`train_rejax` is that loop (``reload train``'s default
+backend); :class:`RejaxRunner` holds its jitted pieces.
 """
 
 from __future__ import annotations
 
 import math
+import sys
+import time
+from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import rejax
+from flax import serialization
 from rejax.buffers import ReplayBuffer
 
+from reload.ckpt import CheckpointError, read_file, write_file
 from reload.envs.gymnax_env import SimpleSimGymnax
-from reload.sim import core
+from reload.policies.trained import HEAD_OF
 from reload.sim.params import SimParams
-from reload.train.checkpoint import net_action
-from reload.train.config import ConfigError
-
-HEAD_OF = {"ppo": "gaussian_mean", "sac": "tanh_mean", "dqn": "argmax"}
-DEFAULT_ACTIVATION = {"ppo": "swish", "sac": "relu", "dqn": "swish"}
-EVAL_SEED = 1_000_003  # training evaluations use their own episodes, not the harness's
+from reload.train.config import ConfigError, EnvConfig, activation_of
+from reload.train.run import (
+    Progress,
+    RunFiles,
+    TrainResult,
+    finish,
+    make_evaluator,
+    planned_message,
+    planned_steps,
+    policy_meta,
+    save_policies,
+)
 
 
 def _tuples(x: Any) -> Any:
@@ -36,16 +49,12 @@ def _tuples(x: Any) -> Any:
     return x
 
 
-def activation_of(algo: str, cfg: dict[str, Any]) -> str:
-    return cfg["rejax"].get("agent_kwargs", {}).get("activation", DEFAULT_ACTIVATION[algo])
-
-
-def make_algo(algo: str, cfg: dict[str, Any], sim: SimParams, total_timesteps: int):
+def make_algo(algo: str, cfg: dict[str, Any], env_cfg: EnvConfig, sim: SimParams,
+              total_timesteps: int):
     """The rejax algorithm object for ``algo`` on SimpleSim."""
     try:
-        env = SimpleSimGymnax(sim, normalize=cfg["env"].get("normalize", True),
-                              features=cfg["env"].get("features", "raw"),
-                              reward=cfg["env"].get("reward", "thesis"))
+        env = SimpleSimGymnax(sim, normalize=env_cfg.normalize, features=env_cfg.features,
+                              reward=env_cfg.reward)
     except ValueError as e:
         raise ConfigError(f"config section 'env': {e}") from None
     kw = _tuples(dict(cfg["rejax"]))
@@ -82,34 +91,6 @@ def extract_net(algo: str, ts: Any) -> dict[str, Any]:
                        for i, lay in enumerate(layers)}}
 
 
-def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams):
-    """``eval(net) -> (E,) returns`` on fixed episodes (one seed, jittable)."""
-    n = int(cfg["train"]["eval_episodes"])
-    act_kw = dict(activation=activation_of(algo, cfg), head=HEAD_OF[algo],
-                  normalize=cfg["env"].get("normalize", True),
-                  features=cfg["env"].get("features", "raw"))
-    keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), n)
-
-    def one(net, key):
-        key, obs, state = core.reset_stream(key, sim)
-
-        def body(c, _):
-            key, obs, state = c
-            a = net_action(net, obs, sim, **act_kw)
-            nkey, nobs, nstate, _, _, _ = core.step_stream(key, state, a, sim)
-            alive = state.budget > 0
-            pick = lambda x, y: jnp.where(alive, x, y)  # noqa: E731
-            return (pick(nkey, key), pick(nobs, obs), jax.tree.map(pick, nstate, state)), None
-
-        (_, _, final), _ = jax.lax.scan(body, (key, obs, state), None, sim.max_budget)
-        return final.episode_return
-
-    def evaluate(net):
-        return jax.vmap(one, in_axes=(None, 0))(net, keys)
-
-    return evaluate
-
-
 class UniformReplayBuffer(ReplayBuffer):
     """rejax's replay buffer, sampling minibatches uniformly *with* replacement.
 
@@ -137,13 +118,14 @@ def _uniform_sampling(ts: Any) -> Any:
 class RejaxRunner:
     """Jitted, seed-vmapped pieces of one rejax training run."""
 
-    def __init__(self, algo: str, cfg: dict[str, Any], sim: SimParams, total_timesteps: int):
+    def __init__(self, algo: str, cfg: dict[str, Any], env: EnvConfig, sim: SimParams,
+                 total_timesteps: int):
         self.algo_name = algo
-        self.agent = make_algo(algo, cfg, sim, total_timesteps)
+        self.agent = make_algo(algo, cfg, env, sim, total_timesteps)
         self.iters = iterations_per_chunk(algo, self.agent, cfg)
         self.chunk_steps = self.iters * steps_per_iteration(algo, self.agent)
         agent, iters = self.agent, self.iters
-        evaluate = make_evaluator(algo, cfg, sim)
+        evaluate = make_evaluator(algo, cfg, sim, env)
 
         def chunk(ts):
             return jax.lax.fori_loop(0, iters, lambda _, s: agent.train_iteration(s), ts)
@@ -163,3 +145,92 @@ class RejaxRunner:
     @staticmethod
     def global_step(ts) -> int:
         return int(jnp.asarray(ts.global_step).reshape(-1)[0])
+
+
+def train_rejax(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
+                env: EnvConfig, sim: SimParams, run_dir: Path, observation: str, resume: bool,
+                progress, run_args: dict[str, Any]) -> TrainResult:
+    """The rejax training loop of :func:`reload.train.train` (in ``run_dir``, locked)."""
+    t_start = time.perf_counter()
+    runner = RejaxRunner(algo, cfg, env, sim, timesteps)
+    ts = runner.init_state(seed_list)
+    state_file = run_dir / "state.ckpt"
+    start_step = 0
+    if resume and state_file.exists():
+        meta, arrays = read_file(state_file)
+        where = f"checkpoint {str(state_file)!r}"
+        if meta.get("kind") != "train_state":
+            raise CheckpointError(f"{where}: not a training state")
+        theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
+                                                   "env_options")}
+        mine = {k: run_args[k] for k in theirs}
+        if theirs != mine or meta.get("config") != cfg:
+            diff = [k for k in theirs if theirs[k] != mine[k]]
+            if meta.get("config") != cfg:
+                diff.append("config")
+            raise CheckpointError(f"{where}: incompatible with this run: {diff} differ "
+                                  "from the saved run's (resume with the same arguments)")
+        try:
+            ts = serialization.from_state_dict(ts, arrays)
+        except Exception as e:
+            raise CheckpointError(f"{where}: incompatible training state ({e})") from None
+        start_step = runner.global_step(ts)
+    elif resume:
+        print(f"[{algo}] no {state_file} to resume from; starting a new run", file=sys.stderr)
+    files = RunFiles(run_dir, algo, "rejax", observation, seed_list,
+                     keep_rows_upto=start_step if start_step else None)
+    activation, head = activation_of(algo, cfg), HEAD_OF[algo]
+
+    def meta_of(**kw):
+        return policy_meta(algo, "rejax", cfg, env, sim, activation=activation, head=head, **kw)
+
+    def evaluate_and_save(ts, step):
+        rets = np.asarray(jax.device_get(runner.evaluate(ts))).mean(axis=-1)
+        returns = {s: float(r) for s, r in zip(seed_list, rets, strict=True)}
+        files.log_eval(step, returns)
+        nets = jax.device_get(runner.nets(ts))
+        per_seed = {s: jax.tree.map(lambda a, i=i: np.asarray(a[i]), nets)
+                    for i, s in enumerate(seed_list)}
+        save_policies(files, per_seed, returns, step, meta_of)
+        return returns
+
+    def save_state(ts, step):
+        meta = {"kind": "train_state", "run": run_args, "config": cfg, "step": step,
+                "best": {str(s): b for s, b in files.best.items()}}
+        write_file(state_file, meta, serialization.to_state_dict(jax.device_get(ts)))
+
+    planned = planned_steps(timesteps, runner.chunk_steps, start_step)
+    prog = Progress(progress, algo, planned, len(seed_list))
+    if prog.out is not None and planned != timesteps:
+        prog.out(f"[{algo}] " + planned_message(timesteps, runner.chunk_steps, start_step))
+    step = start_step
+    returns: dict[int, float] = dict(files.last_returns)
+    if step == 0:
+        returns = evaluate_and_save(ts, 0)
+    prog(step, 0.0, float(np.mean(list(returns.values()))) if returns else None)
+    n_chunks = 0
+    train_time, train_steps = 0.0, 0
+    while step < timesteps:
+        t0 = time.perf_counter()
+        ts = jax.block_until_ready(runner.chunk(ts))
+        dt = time.perf_counter() - t0
+        step = runner.global_step(ts)
+        n_chunks += 1
+        if n_chunks > 1:  # the first call includes compilation
+            train_time += dt
+            train_steps += runner.chunk_steps * len(seed_list)
+        rate = (train_steps / train_time if train_time > 0
+                else runner.chunk_steps * len(seed_list) / dt)
+        last = n_chunks % cfg["train"]["eval_every"] == 0 or step >= timesteps
+        if last:
+            returns = evaluate_and_save(ts, step)
+            save_state(ts, step)
+        prog(step, rate, float(np.mean(list(returns.values()))) if returns else None)
+    prog.close()
+    if not returns:
+        returns = evaluate_and_save(ts, step)
+    wall = time.perf_counter() - t_start
+    if train_time == 0:
+        train_time, train_steps = wall, max(step - start_step, 1) * len(seed_list)
+    return finish(files, algo, "rejax", observation, seed_list, step, returns, wall,
+                  train_steps / train_time)

@@ -5,7 +5,7 @@ as the thesis trained. Seeds run one after another.
 The observation is scaled by the same fixed constants as the rejax backend
 (a ``TransformObservation`` wrapper), and after each evaluation the SB3 policy's
 acting network is copied into the checkpoint's plain layer list, so its
-checkpoints load as the same jittable :class:`~reload.train.checkpoint.TrainedPolicy`.
+checkpoints load as the same jittable :class:`~reload.policies.trained.TrainedPolicy`.
 ``--resume`` reloads each seed's SB3 model zip (``seed<S>/sb3_model.zip``) and
 continues its step count; the replay buffer of SAC/DQN is not saved, so an
 off-policy run resumes with an empty buffer.
@@ -28,12 +28,21 @@ from typing import Any
 
 import numpy as np
 
+from reload.ckpt import CheckpointError
 from reload.fileio import atomic_write
+from reload.policies.trained import HEAD_OF
 from reload.sim.params import SimParams
-from reload.train import checkpoint as ckpt
-from reload.train.config import ConfigError
+from reload.train.config import ConfigError, EnvConfig
+from reload.train.run import (
+    Progress,
+    RunFiles,
+    TrainResult,
+    finish,
+    make_evaluator,
+    policy_meta,
+    save_policies,
+)
 
-HEAD_OF = {"ppo": "gaussian_mean", "sac": "tanh_mean", "dqn": "argmax"}
 TORCH_THREADS_ENV = "RELOAD_TORCH_THREADS"
 
 
@@ -74,11 +83,11 @@ def _env_id(algo: str, observation: str) -> str:
     return "reload/SimpleSimAbsolute-v0" if observation == "absolute" else "reload/SimpleSim-v0"
 
 
-def make_env(algo: str, sim: SimParams, normalize: bool, features: str = "raw",
-             reward: str = "thesis"):
+def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
     """The Gymnasium env, its observation mapped to the network input exactly as
-    :func:`reload.envs.gymnax_env.obs_features` does for the rejax backend, and
-    its reward redistributed if ``reward="redistributed"`` (:mod:`reload.envs.reward`)."""
+    :func:`reload.envs.gymnax_env.obs_features` does for the rejax backend (if
+    ``env_cfg.normalize``), and its reward redistributed if ``env_cfg.reward`` is
+    ``"redistributed"`` (:mod:`reload.envs.reward`)."""
     import gymnasium as gym
     import jax
 
@@ -88,9 +97,10 @@ def make_env(algo: str, sim: SimParams, normalize: bool, features: str = "raw",
 
     # a TimeLimit of the run's own max_budget (the id's is the default budget's)
     env = gym.make(_env_id(algo, sim.observation), params=sim, max_episode_steps=sim.max_budget)
-    if reward == "redistributed":
+    features = env_cfg.features
+    if env_cfg.reward == "redistributed":
         env = RedistributedReward(env)
-    if normalize:
+    if env_cfg.normalize:
         fn = jax.jit(lambda o: obs_features(o, sim, features))
         space = gym.spaces.Box(-2.0, 2.0, (feature_size(sim, features),), np.float32)
         env = gym.wrappers.TransformObservation(
@@ -130,28 +140,25 @@ def extract_net(algo: str, model) -> tuple[dict[str, Any], str]:
     return net, _activation_name(pol)
 
 
-def train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, resume,
-              progress, run_args):
+def train_sb3(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
+              env: EnvConfig, sim: SimParams, run_dir: Path, observation: str, resume: bool,
+              progress, run_args: dict[str, Any]) -> TrainResult:
+    """The stable-baselines3 training loop of :func:`reload.train.train` (in ``run_dir``,
+    locked), with :func:`torch_threads` torch threads."""
     threads = torch_threads(cfg["sb3"].get("torch_threads"))
     with _torch_thread_count(threads):
-        return _train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir, observation, resume,
-                          progress, run_args)
+        return _train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
+                          resume, progress, run_args)
 
 
-def _train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation, resume,
-               progress, run_args):
+def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir: Path,
+               observation, resume, progress, run_args):
     import jax
     import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
-    from reload.train.rejax_backend import make_evaluator
-    from reload.train.trainer import Progress, RunFiles, _finish, _policy_meta, _save_policies
-
     sbcfg = cfg["sb3"]
-    normalize = bool(cfg["env"].get("normalize", True))
-    features = cfg["env"].get("features", "raw")
-    reward = cfg["env"].get("reward", "thesis")
     cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "dqn": sb3.DQN}[algo]
     eval_every = int(cfg["train"]["chunk_steps"]) * int(cfg["train"]["eval_every"])
     eval_every = int(sbcfg.get("eval_freq", eval_every))
@@ -171,13 +178,12 @@ def _train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation,
     def evaluate(model, seed, step):
         net, act = extract_net(algo, model)
         if act not in evaluators:
-            fake = dict(cfg, rejax={"agent_kwargs": {"activation": act}})
-            evaluators[act] = jax.jit(make_evaluator(algo, fake, sim))
+            evaluators[act] = jax.jit(make_evaluator(algo, cfg, sim, env_cfg, activation=act))
         r = float(np.mean(jax.device_get(evaluators[act](net))))
         files.log_eval(step, {seed: r})
-        meta_of = lambda **kw: _policy_meta(algo, "sb3", cfg, sim, activation=act,  # noqa
-                                            head=HEAD_OF[algo], **kw)
-        _save_policies(files, {seed: net}, {seed: r}, step, meta_of)
+        meta_of = lambda **kw: policy_meta(algo, "sb3", cfg, env_cfg, sim,  # noqa: E731
+                                           activation=act, head=HEAD_OF[algo], **kw)
+        save_policies(files, {seed: net}, {seed: r}, step, meta_of)
         last_returns[seed] = r
         return r
 
@@ -213,15 +219,15 @@ def _train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation,
     for s in seed_list:
         zip_path = run_dir / f"seed{s}" / "sb3_model.zip"
         zip_path.parent.mkdir(parents=True, exist_ok=True)
-        env = make_vec_env(lambda: make_env(algo, sim, normalize, features, reward),
+        env = make_vec_env(lambda: make_env(algo, sim, env_cfg),
                            n_envs=int(sbcfg.get("n_envs", 1)), seed=s)
         kwargs = dict(sbcfg.get("kwargs", {}))
         if resume and zip_path.is_file():
             try:
                 model = cls.load(zip_path, env=env, seed=s)
             except Exception as e:
-                raise ckpt.CheckpointError(f"checkpoint {str(zip_path)!r}: cannot be loaded "
-                                           f"by stable-baselines3 ({e})") from None
+                raise CheckpointError(f"checkpoint {str(zip_path)!r}: cannot be loaded "
+                                      f"by stable-baselines3 ({e})") from None
         else:
             model = cls(sbcfg.get("policy", "MlpPolicy"), env, seed=s, verbose=0, **kwargs)
             evaluate(model, s, 0)
@@ -240,5 +246,5 @@ def _train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir: Path, observation,
         env.close()
     prog.close()
     wall = time.perf_counter() - t_start
-    return _finish(files, algo, "sb3", observation, seed_list, timesteps, last_returns, wall,
-                   total_steps / max(train_time, 1e-9))
+    return finish(files, algo, "sb3", observation, seed_list, timesteps, last_returns, wall,
+                  total_steps / max(train_time, 1e-9))

@@ -29,9 +29,9 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
          episodes: int = 1000) -> Path:
     from reload.evaluate import run_evaluation
     from reload.evaluate.metrics import paired_comparison
-    from reload.train import checkpoint as ckpt
+    from reload.policies import trained
 
-    pol = ckpt.load_policy(checkpoint)
+    pol = trained.load_policy(checkpoint)
     data = Path(checkpoint).read_bytes()
     if len(data) >= MAX_BYTES:
         raise ValueError(f"{checkpoint}: {len(data)} bytes; a shipped policy must be < 5 MB")
@@ -42,7 +42,7 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
     result_json = run_dir / "result.json"
     if wall_time_s is None and result_json.is_file():
         wall_time_s = json.loads(result_json.read_text()).get("wall_time_s")
-    dest = ckpt.pretrained_dir() / f"{meta['algo']}-mlp.ckpt"
+    dest = trained.pretrained_dir() / f"{meta['algo']}-mlp.ckpt"
     summary = ev["pretrained"].summary
     prov = {
         "file": dest.name, "bytes": len(data), "what": f"{meta['algo'].upper()} (MLP policy, "
@@ -56,7 +56,7 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         "vs_handcrafted": paired_comparison(ev["pretrained"].results,
                                             ev["handcrafted"].results),
     }
-    for old in ckpt.pretrained_dir().glob("*.ckpt"):
+    for old in trained.pretrained_dir().glob("*.ckpt"):
         if old.name != dest.name:
             old.unlink()
             old.with_suffix(".json").unlink(missing_ok=True)

@@ -9,210 +9,29 @@ A run writes, in ``out_dir``::
     best.ckpt              the best policy over seeds and evaluations
     state.ckpt             the full training state, for --resume (rejax backend)
     result.json            the summary (also returned as TrainResult)
+
+This module checks the arguments, merges the config, locks the run directory
+and hands over to a backend: :func:`reload.train.rejax_backend.train_rejax` or
+:func:`reload.train.sb3_backend.train_sb3` (imported when used: torch is heavy).
+The plumbing they share is :mod:`reload.train.run`.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
-import math
-import sys
-import threading
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
-from reload.fileio import atomic_write, atomic_write_bytes, lock_run_dir
+from reload.fileio import atomic_write_bytes, lock_run_dir
 from reload.sim.params import SimParams
-from reload.train import checkpoint as ckpt
-from reload.train.config import ACTION_OF, ConfigError, check_algo, load_config
+from reload.train.config import ACTION_OF, ConfigError, EnvConfig, check_algo, load_config
+from reload.train.run import TrainResult
 
 BACKENDS = ("rejax", "sb3")
 OBSERVATIONS = ("relative", "absolute")
-CURVE_COLUMNS = ["algo", "seed", "step", "eval_return", "observation", "backend"]
-
-
-@dataclasses.dataclass
-class TrainResult:
-    """What a training run produced."""
-
-    algo: str
-    backend: str
-    observation: str
-    run_dir: Path
-    best_checkpoint: Path
-    checkpoints: dict[int, Path]  # seed -> its last checkpoint
-    best_checkpoints: dict[int, Path]  # seed -> its best checkpoint
-    curves_csv: Path
-    tensorboard_dir: Path
-    steps: int  # env steps per seed
-    seeds: list[int]
-    best_eval_return: float
-    best_seed: int
-    final_eval_returns: dict[int, float]
-    wall_time_s: float
-    env_steps_per_s: float  # all seeds together, compile time excluded
-
-    def to_json(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        return json.loads(json.dumps(d, default=str))
-
-
-class Progress:
-    """Prints one line per chunk, and, should a chunk take longer than
-    ``every`` seconds, an estimated line from a watchdog thread in between."""
-
-    def __init__(self, enabled: bool | Callable[[str], None], algo: str, total: int, k: int,
-                 every: float = 25.0):
-        if callable(enabled):
-            self.out = enabled
-        elif enabled:
-            self.out = lambda s: print(s, file=sys.stderr, flush=True)
-        else:
-            self.out = None
-        self.algo, self.total, self.k, self.every = algo, total, k, every
-        self._last = (time.perf_counter(), 0, 0.0, None)
-        self._stop = threading.Event()
-        if self.out is not None:
-            threading.Thread(target=self._watch, daemon=True).start()
-
-    def _watch(self) -> None:
-        while not self._stop.wait(1.0):
-            t, step, rate, ev = self._last
-            now = time.perf_counter()
-            if now - t >= self.every and rate > 0:
-                est = min(self.total, int(step + rate / self.k * (now - t)))
-                self._line(est, rate, ev, "~")
-                self._last = (now, est, rate, ev)
-
-    def close(self) -> None:
-        self._stop.set()
-
-    def __call__(self, step: int, rate: float, eval_mean: float | None) -> None:
-        self._last = (time.perf_counter(), step, rate, eval_mean)
-        if self.out is None:
-            return
-        self._line(step, rate, eval_mean, "")
-
-    def _line(self, step: int, rate: float, eval_mean: float | None, approx: str) -> None:
-        self.total = max(self.total, step)  # never more than 100%, whatever the backend did
-        left = max(self.total - step, 0)
-        eta = left * self.k / rate if rate > 0 else float("nan")
-        ev = "-" if eval_mean is None else f"{eval_mean:.1f}"
-        eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
-        self.out(f"[{self.algo}] step {approx}{step:,}/{self.total:,} per seed "
-                 f"({100 * step / max(self.total, 1):.1f}%) | {rate:,.0f} env-steps/s "
-                 f"({self.k} seeds) | ETA {eta_s} | eval return {ev} (mean over seeds)")
-
-
-class RunFiles:
-    """Curves CSV, TensorBoard writer and checkpoints of one run directory."""
-
-    def __init__(self, run_dir: Path, algo: str, backend: str, observation: str,
-                 seeds: list[int], keep_rows_upto: int | None):
-        self.dir = run_dir
-        self.algo, self.backend, self.observation = algo, backend, observation
-        self.curves = run_dir / "curves.csv"
-        rows = []
-        if keep_rows_upto is not None and self.curves.is_file():
-            with open(self.curves, newline="") as f:
-                rows = [r for r in csv.DictReader(f) if int(r["step"]) <= keep_rows_upto]
-        self._write_rows(rows, "w")
-        self.best = {s: -math.inf for s in seeds}
-        last = max((int(r["step"]) for r in rows), default=None)
-        self.last_returns = {int(r["seed"]): float(r["eval_return"]) for r in rows
-                             if int(r["step"]) == last}
-        for r in rows:
-            s = int(r["seed"])
-            if s in self.best:
-                self.best[s] = max(self.best[s], float(r["eval_return"]))
-        self.tb_dir = run_dir / "tb"
-        try:
-            from tensorboardX import SummaryWriter
-
-            self.tb = SummaryWriter(str(self.tb_dir))
-        except ImportError:  # tensorboardX is a dependency; be lenient anyway
-            self.tb = None
-
-    def _write_rows(self, rows: list[dict[str, Any]], mode: str) -> None:
-        # the whole file is small; rewrite atomically so it is never half-written
-        old = []
-        if mode == "a" and self.curves.is_file():
-            with open(self.curves, newline="") as f:
-                old = list(csv.DictReader(f))
-
-        def write(tmp: str) -> None:
-            with open(tmp, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
-                w.writeheader()
-                w.writerows(old + rows)
-
-        atomic_write(self.curves, write)
-
-    def log_eval(self, step: int, returns: dict[int, float]) -> None:
-        rows = [dict(algo=self.algo, seed=s, step=step, eval_return=f"{r:.4f}",
-                     observation=self.observation, backend=self.backend)
-                for s, r in returns.items()]
-        self._write_rows(rows, "a")
-        if self.tb is not None:
-            for s, r in returns.items():
-                self.tb.add_scalar(f"eval_return/seed{s}", r, step)
-            self.tb.add_scalar("eval_return/mean", float(np.mean(list(returns.values()))), step)
-            self.tb.flush()
-
-    def close(self) -> None:
-        if self.tb is not None:
-            self.tb.close()
-
-
-def _policy_meta(algo: str, backend: str, cfg: dict[str, Any], sim: SimParams, seed: int,
-                 step: int, eval_return: float, best_return: float, activation: str,
-                 head: str) -> dict[str, Any]:
-    return {
-        "algo": algo, "backend": backend, "config": cfg, "sim": sim.to_dict(),
-        "seed": seed, "step": step, "eval_return": eval_return, "best_eval_return": best_return,
-        "eval_episodes": cfg["train"]["eval_episodes"], "activation": activation, "head": head,
-        "normalize": bool(cfg["env"].get("normalize", True)),
-        "features": cfg["env"].get("features", "raw"),
-    }
-
-
-def _save_policies(files: RunFiles, nets: dict[int, Any], returns: dict[int, float],
-                   step: int, meta_of: Callable[..., dict[str, Any]]) -> None:
-    for s, net in nets.items():
-        r = returns[s]
-        improved = r > files.best[s]
-        files.best[s] = max(files.best[s], r)
-        meta = meta_of(seed=s, step=step, eval_return=r, best_return=files.best[s])
-        d = files.dir / f"seed{s}"
-        ckpt.save_policy(d / "last.ckpt", net, meta)
-        if improved or not (d / "best.ckpt").is_file():
-            ckpt.save_policy(d / "best.ckpt", net, meta)
-
-
-def _finish(files: RunFiles, algo: str, backend: str, observation: str, seeds: list[int],
-            steps: int, last_returns: dict[int, float], wall: float, rate: float) -> TrainResult:
-    # the run's best policy: the best evaluation over seeds (each seed's best.ckpt)
-    best_seed = max(seeds, key=lambda s: files.best[s])
-    src = files.dir / f"seed{best_seed}" / "best.ckpt"
-    atomic_write_bytes(files.dir / "best.ckpt", src.read_bytes())
-    files.close()
-    res = TrainResult(
-        algo=algo, backend=backend, observation=observation, run_dir=files.dir,
-        best_checkpoint=files.dir / "best.ckpt",
-        checkpoints={s: files.dir / f"seed{s}" / "last.ckpt" for s in seeds},
-        best_checkpoints={s: files.dir / f"seed{s}" / "best.ckpt" for s in seeds},
-        curves_csv=files.curves, tensorboard_dir=files.tb_dir, steps=steps, seeds=seeds,
-        best_eval_return=float(files.best[best_seed]), best_seed=best_seed,
-        final_eval_returns=last_returns, wall_time_s=wall, env_steps_per_s=rate)
-    atomic_write_bytes(files.dir / "result.json",
-                            json.dumps(res.to_json(), indent=2).encode())
-    return res
 
 
 def train(
@@ -252,10 +71,12 @@ def train(
         cfg = load_config(algo, overrides=config)
     else:
         cfg = load_config(algo, config)
-    if observation == "absolute" and cfg["env"].get("features", "raw") != "raw":
+    env = EnvConfig.from_config(cfg)  # the env section, read once for the whole run
+    if observation == "absolute" and env.features != "raw":
         # polar features are body-frame quantities: the absolute-observation ablation
         # (thesis fig. 5.9) must see only its own observation, scaled
         cfg["env"]["features"] = "raw"
+        env = dataclasses.replace(env, features="raw")
     sim_kw = dict(env_options or {})
     sim_kw.update(observation=observation, action=ACTION_OF[algo])
     sim = SimParams().replace(**sim_kw)
@@ -263,11 +84,11 @@ def train(
     run_dir.mkdir(parents=True, exist_ok=True)
     # one writer per run directory: a second live train() into it raises RunDirBusy
     with lock_run_dir(run_dir):
-        return _train_locked(algo, timesteps, cfg, sim, run_dir, observation, backend,
+        return _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
                              resume, progress, seed, seeds, env_options)
 
 
-def _train_locked(algo, timesteps, cfg, sim, run_dir, observation, backend, resume,
+def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend, resume,
                   progress, seed, seeds, env_options) -> TrainResult:
     seed_list = [seed + i for i in range(seeds)]
     run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
@@ -285,116 +106,9 @@ def _train_locked(algo, timesteps, cfg, sim, run_dir, observation, backend, resu
     if backend == "sb3":
         from reload.train.sb3_backend import train_sb3
 
-        return train_sb3(algo, timesteps, seed_list, cfg, sim, run_dir, observation,
+        return train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
                          resume, progress, run_args)
-    return _train_rejax(algo, timesteps, seed_list, cfg, sim, run_dir, observation, resume,
-                        progress, run_args)
+    from reload.train.rejax_backend import train_rejax
 
-
-def planned_steps(timesteps: int, chunk_steps: int, start_step: int = 0) -> int:
-    """The env steps per seed the rejax loop will have trained at its end: whole chunks
-    from ``start_step`` until ``timesteps`` is reached (``start_step`` if already)."""
-    left = max(timesteps - start_step, 0)
-    return start_step + -(-left // chunk_steps) * chunk_steps
-
-
-def planned_message(timesteps: int, chunk_steps: int, start_step: int = 0) -> str:
-    planned = planned_steps(timesteps, chunk_steps, start_step)
-    if planned <= start_step:
-        return (f"nothing to train: the run is at step {start_step:,} per seed, "
-                f"--timesteps is {timesteps:,}")
-    since = f" from step {start_step:,}" if start_step else ""
-    return (f"training {planned:,} steps per seed: --timesteps {timesteps:,} rounded up to "
-            f"whole chunks of {chunk_steps:,} (train.chunk_steps){since}")
-
-
-def _train_rejax(algo, timesteps, seed_list, cfg, sim, run_dir, observation, resume, progress,
-                 run_args) -> TrainResult:
-    import jax
-    from flax import serialization
-
-    from reload.train.rejax_backend import HEAD_OF, RejaxRunner, activation_of
-
-    t_start = time.perf_counter()
-    runner = RejaxRunner(algo, cfg, sim, timesteps)
-    ts = runner.init_state(seed_list)
-    state_file = run_dir / "state.ckpt"
-    start_step = 0
-    if resume and state_file.exists():
-        meta, arrays = ckpt.read_file(state_file)
-        where = f"checkpoint {str(state_file)!r}"
-        if meta.get("kind") != "train_state":
-            raise ckpt.CheckpointError(f"{where}: not a training state")
-        theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
-                                                   "env_options")}
-        mine = {k: run_args[k] for k in theirs}
-        if theirs != mine or meta.get("config") != cfg:
-            diff = [k for k in theirs if theirs[k] != mine[k]]
-            if meta.get("config") != cfg:
-                diff.append("config")
-            raise ckpt.CheckpointError(f"{where}: incompatible with this run: {diff} differ "
-                                       "from the saved run's (resume with the same arguments)")
-        try:
-            ts = serialization.from_state_dict(ts, arrays)
-        except Exception as e:
-            raise ckpt.CheckpointError(f"{where}: incompatible training state ({e})") from None
-        start_step = runner.global_step(ts)
-    elif resume:
-        print(f"[{algo}] no {state_file} to resume from; starting a new run", file=sys.stderr)
-    files = RunFiles(run_dir, algo, "rejax", observation, seed_list,
-                     keep_rows_upto=start_step if start_step else None)
-    activation, head = activation_of(algo, cfg), HEAD_OF[algo]
-
-    def meta_of(**kw):
-        return _policy_meta(algo, "rejax", cfg, sim, activation=activation, head=head, **kw)
-
-    def evaluate_and_save(ts, step):
-        rets = np.asarray(jax.device_get(runner.evaluate(ts))).mean(axis=-1)
-        returns = {s: float(r) for s, r in zip(seed_list, rets, strict=True)}
-        files.log_eval(step, returns)
-        nets = jax.device_get(runner.nets(ts))
-        per_seed = {s: jax.tree.map(lambda a, i=i: np.asarray(a[i]), nets)
-                    for i, s in enumerate(seed_list)}
-        _save_policies(files, per_seed, returns, step, meta_of)
-        return returns
-
-    def save_state(ts, step):
-        meta = {"kind": "train_state", "run": run_args, "config": cfg, "step": step,
-                "best": {str(s): b for s, b in files.best.items()}}
-        ckpt.write_file(state_file, meta, serialization.to_state_dict(jax.device_get(ts)))
-
-    planned = planned_steps(timesteps, runner.chunk_steps, start_step)
-    prog = Progress(progress, algo, planned, len(seed_list))
-    if prog.out is not None and planned != timesteps:
-        prog.out(f"[{algo}] " + planned_message(timesteps, runner.chunk_steps, start_step))
-    step = start_step
-    returns: dict[int, float] = dict(files.last_returns)
-    if step == 0:
-        returns = evaluate_and_save(ts, 0)
-    prog(step, 0.0, float(np.mean(list(returns.values()))) if returns else None)
-    n_chunks = 0
-    train_time, train_steps = 0.0, 0
-    while step < timesteps:
-        t0 = time.perf_counter()
-        ts = jax.block_until_ready(runner.chunk(ts))
-        dt = time.perf_counter() - t0
-        step = runner.global_step(ts)
-        n_chunks += 1
-        if n_chunks > 1:  # the first call includes compilation
-            train_time += dt
-            train_steps += runner.chunk_steps * len(seed_list)
-        rate = (train_steps / train_time if train_time > 0
-                else runner.chunk_steps * len(seed_list) / dt)
-        last = n_chunks % cfg["train"]["eval_every"] == 0 or step >= timesteps
-        if last:
-            returns = evaluate_and_save(ts, step)
-            save_state(ts, step)
-        prog(step, rate, float(np.mean(list(returns.values()))) if returns else None)
-    prog.close()
-    if not returns:
-        returns = evaluate_and_save(ts, step)
-    wall = time.perf_counter() - t_start
-    if train_time == 0:
-        train_time, train_steps = wall, max(step - start_step, 1) * len(seed_list)
-    return _finish(files, algo, "rejax", observation, seed_list, step, returns, wall,
-                   train_steps / train_time)
+    return train_rejax(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation, resume,
+                       progress, run_args)

@@ -1,0 +1,268 @@
+"""The plumbing of one training run, shared by every backend.
+
+:class:`TrainResult` (what a run returns), :class:`Progress` (the progress
+lines), :class:`RunFiles` (curves CSV, TensorBoard events, the best returns so
+far), :func:`save_policies` and :func:`finish` (the policy checkpoints and
+``result.json``), :func:`policy_meta` (what a policy checkpoint records), the
+chunk arithmetic (:func:`planned_steps`) and the training evaluator
+(:func:`make_evaluator`, on episodes of its own, seed :data:`EVAL_SEED`).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from reload.fileio import atomic_write, atomic_write_bytes
+from reload.policies.trained import HEAD_OF, net_action
+from reload.sim import core
+from reload.sim.params import SimParams
+from reload.train.checkpoint import save_policy
+from reload.train.config import EnvConfig, activation_of
+
+CURVE_COLUMNS = ["algo", "seed", "step", "eval_return", "observation", "backend"]
+EVAL_SEED = 1_000_003  # training evaluations use their own episodes, not the harness's
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """What a training run produced."""
+
+    algo: str
+    backend: str
+    observation: str
+    run_dir: Path
+    best_checkpoint: Path
+    checkpoints: dict[int, Path]  # seed -> its last checkpoint
+    best_checkpoints: dict[int, Path]  # seed -> its best checkpoint
+    curves_csv: Path
+    tensorboard_dir: Path
+    steps: int  # env steps per seed
+    seeds: list[int]
+    best_eval_return: float
+    best_seed: int
+    final_eval_returns: dict[int, float]
+    wall_time_s: float
+    env_steps_per_s: float  # all seeds together, compile time excluded
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        return json.loads(json.dumps(d, default=str))
+
+
+class Progress:
+    """Prints one line per chunk, and, should a chunk take longer than
+    ``every`` seconds, an estimated line from a watchdog thread in between."""
+
+    def __init__(self, enabled: bool | Callable[[str], None], algo: str, total: int, k: int,
+                 every: float = 25.0):
+        if callable(enabled):
+            self.out = enabled
+        elif enabled:
+            self.out = lambda s: print(s, file=sys.stderr, flush=True)
+        else:
+            self.out = None
+        self.algo, self.total, self.k, self.every = algo, total, k, every
+        self._last = (time.perf_counter(), 0, 0.0, None)
+        self._stop = threading.Event()
+        if self.out is not None:
+            threading.Thread(target=self._watch, daemon=True).start()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(1.0):
+            t, step, rate, ev = self._last
+            now = time.perf_counter()
+            if now - t >= self.every and rate > 0:
+                est = min(self.total, int(step + rate / self.k * (now - t)))
+                self._line(est, rate, ev, "~")
+                self._last = (now, est, rate, ev)
+
+    def close(self) -> None:
+        self._stop.set()
+
+    def __call__(self, step: int, rate: float, eval_mean: float | None) -> None:
+        self._last = (time.perf_counter(), step, rate, eval_mean)
+        if self.out is None:
+            return
+        self._line(step, rate, eval_mean, "")
+
+    def _line(self, step: int, rate: float, eval_mean: float | None, approx: str) -> None:
+        self.total = max(self.total, step)  # never more than 100%, whatever the backend did
+        left = max(self.total - step, 0)
+        eta = left * self.k / rate if rate > 0 else float("nan")
+        ev = "-" if eval_mean is None else f"{eval_mean:.1f}"
+        eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
+        self.out(f"[{self.algo}] step {approx}{step:,}/{self.total:,} per seed "
+                 f"({100 * step / max(self.total, 1):.1f}%) | {rate:,.0f} env-steps/s "
+                 f"({self.k} seeds) | ETA {eta_s} | eval return {ev} (mean over seeds)")
+
+
+class RunFiles:
+    """Curves CSV, TensorBoard writer and checkpoints of one run directory."""
+
+    def __init__(self, run_dir: Path, algo: str, backend: str, observation: str,
+                 seeds: list[int], keep_rows_upto: int | None):
+        self.dir = run_dir
+        self.algo, self.backend, self.observation = algo, backend, observation
+        self.curves = run_dir / "curves.csv"
+        rows = []
+        if keep_rows_upto is not None and self.curves.is_file():
+            with open(self.curves, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["step"]) <= keep_rows_upto]
+        self._write_rows(rows, "w")
+        self.best = {s: -math.inf for s in seeds}
+        last = max((int(r["step"]) for r in rows), default=None)
+        self.last_returns = {int(r["seed"]): float(r["eval_return"]) for r in rows
+                             if int(r["step"]) == last}
+        for r in rows:
+            s = int(r["seed"])
+            if s in self.best:
+                self.best[s] = max(self.best[s], float(r["eval_return"]))
+        self.tb_dir = run_dir / "tb"
+        try:
+            from tensorboardX import SummaryWriter
+
+            self.tb = SummaryWriter(str(self.tb_dir))
+        except ImportError:  # tensorboardX is a dependency; be lenient anyway
+            self.tb = None
+
+    def _write_rows(self, rows: list[dict[str, Any]], mode: str) -> None:
+        # the whole file is small; rewrite atomically so it is never half-written
+        old = []
+        if mode == "a" and self.curves.is_file():
+            with open(self.curves, newline="") as f:
+                old = list(csv.DictReader(f))
+
+        def write(tmp: str) -> None:
+            with open(tmp, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
+                w.writeheader()
+                w.writerows(old + rows)
+
+        atomic_write(self.curves, write)
+
+    def log_eval(self, step: int, returns: dict[int, float]) -> None:
+        rows = [dict(algo=self.algo, seed=s, step=step, eval_return=f"{r:.4f}",
+                     observation=self.observation, backend=self.backend)
+                for s, r in returns.items()]
+        self._write_rows(rows, "a")
+        if self.tb is not None:
+            for s, r in returns.items():
+                self.tb.add_scalar(f"eval_return/seed{s}", r, step)
+            self.tb.add_scalar("eval_return/mean", float(np.mean(list(returns.values()))), step)
+            self.tb.flush()
+
+    def close(self) -> None:
+        if self.tb is not None:
+            self.tb.close()
+
+
+def policy_meta(algo: str, backend: str, cfg: dict[str, Any], env: EnvConfig, sim: SimParams,
+                seed: int, step: int, eval_return: float, best_return: float, activation: str,
+                head: str) -> dict[str, Any]:
+    """The meta of a policy checkpoint written during training (see
+    :mod:`reload.policies.trained` for how it is read)."""
+    return {
+        "algo": algo, "backend": backend, "config": cfg, "sim": sim.to_dict(),
+        "seed": seed, "step": step, "eval_return": eval_return, "best_eval_return": best_return,
+        "eval_episodes": cfg["train"]["eval_episodes"], "activation": activation, "head": head,
+        "normalize": env.normalize, "features": env.features,
+    }
+
+
+def save_policies(files: RunFiles, nets: dict[int, Any], returns: dict[int, float],
+                  step: int, meta_of: Callable[..., dict[str, Any]]) -> None:
+    """Each seed's ``last.ckpt``, and its ``best.ckpt`` when its return improved."""
+    for s, net in nets.items():
+        r = returns[s]
+        improved = r > files.best[s]
+        files.best[s] = max(files.best[s], r)
+        meta = meta_of(seed=s, step=step, eval_return=r, best_return=files.best[s])
+        d = files.dir / f"seed{s}"
+        save_policy(d / "last.ckpt", net, meta)
+        if improved or not (d / "best.ckpt").is_file():
+            save_policy(d / "best.ckpt", net, meta)
+
+
+def finish(files: RunFiles, algo: str, backend: str, observation: str, seeds: list[int],
+           steps: int, last_returns: dict[int, float], wall: float, rate: float) -> TrainResult:
+    """The run's ``best.ckpt`` (the best evaluation over seeds) and ``result.json``."""
+    best_seed = max(seeds, key=lambda s: files.best[s])
+    src = files.dir / f"seed{best_seed}" / "best.ckpt"
+    atomic_write_bytes(files.dir / "best.ckpt", src.read_bytes())
+    files.close()
+    res = TrainResult(
+        algo=algo, backend=backend, observation=observation, run_dir=files.dir,
+        best_checkpoint=files.dir / "best.ckpt",
+        checkpoints={s: files.dir / f"seed{s}" / "last.ckpt" for s in seeds},
+        best_checkpoints={s: files.dir / f"seed{s}" / "best.ckpt" for s in seeds},
+        curves_csv=files.curves, tensorboard_dir=files.tb_dir, steps=steps, seeds=seeds,
+        best_eval_return=float(files.best[best_seed]), best_seed=best_seed,
+        final_eval_returns=last_returns, wall_time_s=wall, env_steps_per_s=rate)
+    atomic_write_bytes(files.dir / "result.json",
+                       json.dumps(res.to_json(), indent=2).encode())
+    return res
+
+
+def planned_steps(timesteps: int, chunk_steps: int, start_step: int = 0) -> int:
+    """The env steps per seed the rejax loop will have trained at its end: whole chunks
+    from ``start_step`` until ``timesteps`` is reached (``start_step`` if already)."""
+    left = max(timesteps - start_step, 0)
+    return start_step + -(-left // chunk_steps) * chunk_steps
+
+
+def planned_message(timesteps: int, chunk_steps: int, start_step: int = 0) -> str:
+    """The line saying what :func:`planned_steps` rounded ``timesteps`` up to."""
+    planned = planned_steps(timesteps, chunk_steps, start_step)
+    if planned <= start_step:
+        return (f"nothing to train: the run is at step {start_step:,} per seed, "
+                f"--timesteps is {timesteps:,}")
+    since = f" from step {start_step:,}" if start_step else ""
+    return (f"training {planned:,} steps per seed: --timesteps {timesteps:,} rounded up to "
+            f"whole chunks of {chunk_steps:,} (train.chunk_steps){since}")
+
+
+def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams, env: EnvConfig | None = None,
+                   *, activation: str | None = None):
+    """``eval(net) -> (E,) returns`` on fixed episodes (one seed, jittable).
+
+    ``E`` is ``cfg``'s ``train.eval_episodes``; the network acts as its checkpoint
+    will (``env``, by default read from ``cfg``; ``activation``, by default
+    :func:`~reload.train.config.activation_of`)."""
+    if env is None:
+        env = EnvConfig.from_config(cfg)
+    n = int(cfg["train"]["eval_episodes"])
+    act_kw = dict(activation=activation or activation_of(algo, cfg), head=HEAD_OF[algo],
+                  normalize=env.normalize, features=env.features)
+    keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), n)
+
+    def one(net, key):
+        key, obs, state = core.reset_stream(key, sim)
+
+        def body(c, _):
+            key, obs, state = c
+            a = net_action(net, obs, sim, **act_kw)
+            nkey, nobs, nstate, _, _, _ = core.step_stream(key, state, a, sim)
+            alive = state.budget > 0
+            pick = lambda x, y: jnp.where(alive, x, y)  # noqa: E731
+            return (pick(nkey, key), pick(nobs, obs), jax.tree.map(pick, nstate, state)), None
+
+        (_, _, final), _ = jax.lax.scan(body, (key, obs, state), None, sim.max_budget)
+        return final.episode_return
+
+    def evaluate(net):
+        return jax.vmap(one, in_axes=(None, 0))(net, keys)
+
+    return evaluate
