@@ -115,7 +115,7 @@ def test_concurrent_train_is_refused(tmp_path, other_process):
 
 
 def test_concurrent_reproduce_is_refused(tmp_path, other_process):
-    from reload.reproduce import Pipeline
+    from reload.reproduce.pipeline import Pipeline
 
     foreign_lock(tmp_path, other_process, "reload reproduce")
     with pytest.raises(RunDirBusy, match="reload reproduce"):

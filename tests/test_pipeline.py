@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from reload.reproduce import Pipeline, Stage
+from reload.reproduce.pipeline import Pipeline, Stage
 
 
 def make_stages(calls, fail_on=None, cfg_a=1):

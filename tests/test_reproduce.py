@@ -13,7 +13,8 @@ import pytest
 from typer.testing import CliRunner
 
 from reload.cli import _register_all, app
-from reload.reproduce import BASELINES, REPORT_SECTIONS, TRAIN_RUNS, _eval, _training_story
+from reload.reproduce.report import REPORT_SECTIONS, _training_story
+from reload.reproduce.stages import BASELINES, TRAIN_RUNS, _eval
 
 FIGURES = ["fig4_3", "fig5_1", "fig5_2", "fig5_3", "fig5_4", "fig5_5", "fig5_6", "fig5_7",
            "fig5_8", "fig5_9"]

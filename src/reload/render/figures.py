@@ -20,10 +20,10 @@ figure   what                                         input
 5.9      relative vs absolute observation ablation      curves.csv (both kinds)
 =======  ===========================================  ==============================
 
-:func:`plot_all` finds every ``episodes.csv``, ``paths.npz`` and ``curves.csv``
-below a results directory, draws every figure its inputs allow and says which it
-skipped and why. The object-oriented Matplotlib API (``Figure``) is used, not
-pyplot, so nothing depends on a display or global state.
+:func:`plot_all` draws every figure the results below a directory allow (found by
+:func:`reload.render.results.find_results`) and says which it skipped and why.
+The object-oriented Matplotlib API (``Figure``) is used, not pyplot, so nothing
+depends on a display or global state.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from matplotlib.patches import Circle, FancyArrow, Polygon, Rectangle
 from matplotlib.ticker import EngFormatter
 
 from reload.fileio import atomic_write
+from reload.render.results import _pick_path_set, _require, find_results
 from reload.sim.params import SimParams
 
 FIGURES = {
@@ -123,14 +124,6 @@ def _save(fig: Figure, out: str | os.PathLike) -> Path:
         atomic_write(out.with_suffix(ext), lambda tmp, ext=ext: fig.savefig(tmp, format=ext[1:]),
                      suffix=ext)
     return out.with_suffix(".png")
-
-
-def _require(df: pd.DataFrame, cols: Sequence[str], what: str) -> None:
-    missing = [c for c in cols if c not in df.columns]
-    if missing:
-        raise ValueError(f"{what}: missing column(s) {missing}; have {list(df.columns)}")
-    if len(df) == 0:
-        raise ValueError(f"{what}: no rows")
 
 
 def _obs_cols(df: pd.DataFrame) -> list[str]:
@@ -645,92 +638,6 @@ def fig_confidence_histogram(mean_confidence: np.ndarray, true_class: Sequence[i
 # ---------------------------------------------------------------------------
 # plot_all
 # ---------------------------------------------------------------------------
-def _rel(p: Path, root: Path) -> str:
-    r = str(p.parent.relative_to(root))
-    return "" if r == "." else r
-
-
-def load_results(results_dir) -> tuple[pd.DataFrame | None, pd.DataFrame | None, list[dict]]:
-    """Every ``episodes.csv``, ``curves.csv`` and ``paths.npz`` below ``results_dir``
-    (outside hidden directories): (episodes or None, curves or None, list of path
-    sets). A policy that appears in several directories is labelled ``policy (dir)``."""
-    root = Path(results_dir)
-    if not root.is_dir():
-        raise FileNotFoundError(f"plot: results directory {str(root)!r} does not exist")
-
-    def find(name):
-        # hidden directories (".stage.tmp", ".git") hold unfinished or foreign files
-        return [f for f in sorted(root.rglob(name))
-                if not any(part.startswith(".") for part in f.relative_to(root).parts)]
-
-    eps = []
-    for f in find("episodes.csv"):
-        d = pd.read_csv(f)
-        _require(d, ["policy", "num_targets", "budget", "return", "max_available"], str(f))
-        d["source"] = _rel(f, root)
-        eps.append(d)
-    episodes = None
-    if eps:
-        episodes = pd.concat(eps, ignore_index=True)
-        dup = episodes.groupby("policy")["source"].nunique()
-        for pol in dup[dup > 1].index:
-            sel = episodes["policy"] == pol
-            episodes.loc[sel, "policy"] = pol + " (" + episodes.loc[sel, "source"] + ")"
-    cur = []
-    for f in find("curves.csv"):
-        d = pd.read_csv(f)
-        _require(d, ["algo", "seed", "step", "eval_return"], str(f))
-        d["run"] = _rel(f, root)
-        cur.append(d)
-    curves = pd.concat(cur, ignore_index=True) if cur else None
-    path_sets = []
-    for f in find("paths.npz"):
-        with np.load(f) as z:
-            item = {k: z[k] for k in z.files}
-        src = _rel(f, root)
-        item["source"] = src
-        pol = Path(src).name or "policy"
-        table = None
-        if episodes is not None:
-            rows = episodes[episodes["source"] == src]
-            if len(rows):
-                pol = str(rows["policy"].iloc[0])
-                if "episode" in rows.columns:
-                    table = rows.set_index("episode")
-        item["policy"] = pol
-        item["rows"] = table  # the directory's episodes.csv rows, by episode index
-        item["params"] = _summary_params(f.parent / "summary.json")
-        path_sets.append(item)
-    return episodes, curves, path_sets
-
-
-def _summary_params(path: Path) -> SimParams | None:
-    """The env params recorded in an evaluation's summary.json, if readable."""
-    import json
-
-    try:
-        d = dict(json.loads(path.read_text())["params"])
-        if d.get("class_names") is not None:
-            d["class_names"] = tuple(d["class_names"])
-        return SimParams(**d)
-    except (OSError, KeyError, TypeError, ValueError):
-        return None
-
-
-def _pick_path_set(path_sets: list[dict]) -> list[dict]:
-    """Path sets in order of preference: the thesis's policy (SAC / pretrained), other
-    SAC variants, other learned policies, then planner, oracle, hand-crafted, random."""
-    def rank(item):
-        base = str(item["policy"]).lower().split(" ")[0]
-        order = {"sac": 0, "pretrained": 0, "reload": 0, "planner": 3, "oracle": 4,
-                 "handcrafted": 5, "random": 6}
-        if base in order:
-            return order[base]
-        return 1 if base.startswith("sac") and "abs" not in base else 2
-
-    return sorted(path_sets, key=rank)
-
-
 def plot_all(results_dir, out_dir=None, *, params: SimParams | None = None,
              confidence_seed: int = 0) -> dict[str, Path | str]:
     """Draw every figure the results below ``results_dir`` allow, into ``out_dir``
@@ -740,7 +647,7 @@ def plot_all(results_dir, out_dir=None, *, params: SimParams | None = None,
     comes from a simulated hand-crafted episode of seed ``confidence_seed``."""
     p = params or SimParams()
     out = Path(out_dir) if out_dir is not None else Path(results_dir) / "figures"
-    episodes, curves, path_sets = load_results(results_dir)
+    episodes, curves, path_sets = find_results(results_dir)
     res: dict[str, Path | str] = {}
 
     def attempt(name, fn):
