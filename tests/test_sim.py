@@ -239,7 +239,7 @@ def test_reset_with_walls_spawns_outside_them():
     assert w.shape == (200, 3, 4)
     size = w[..., 2:] - w[..., :2]
     assert size.min() >= 50 - 1e-3 and size.max() <= 200 + 1e-3
-    inside = jax.vmap(lambda p, ww: core._inside_walls(p, ww, 0.0))(s.target_pos, s.walls)
+    inside = jax.vmap(lambda p, ww: core.inside_walls(p, ww, 0.0))(s.target_pos, s.walls)
     assert float(jnp.mean(inside)) < 0.01
 
 

@@ -18,7 +18,7 @@ from reload.evaluate.harness import BATCH_SIZE, EpisodeResults, PolicyError, eva
 from reload.evaluate.io import load_results, save_results
 from reload.evaluate.metrics import paired_comparison, summarize
 from reload.fileio import atomic_write_json, lock_run_dir
-from reload.sim.params import SimParams, coerce_option
+from reload.sim.params import SimParams, parse_options
 
 
 @dataclasses.dataclass
@@ -29,18 +29,9 @@ class Evaluation:
 
 
 def parse_env_options(options: Sequence[str] | dict[str, Any] | None) -> dict[str, Any]:
-    """``["fov=45", "max_targets=3"]`` -> typed SimParams fields (clear errors)."""
-    if options is None:
-        return {}
-    if isinstance(options, dict):
-        return dict(options)
-    out = {}
-    for item in options:
-        if "=" not in item:
-            raise ValueError(f"env option {item!r}: expected KEY=VALUE")
-        k, v = item.split("=", 1)
-        out[k.strip()] = coerce_option(k.strip(), v.strip())
-    return out
+    """``["fov=45", "max_targets=3"]`` -> typed SimParams fields
+    (:func:`reload.sim.params.parse_options`)."""
+    return parse_options(options)
 
 
 class OutDirMismatch(ValueError):
@@ -68,6 +59,15 @@ def _existing_identity(out: Path) -> dict | None:
     return None
 
 
+def _same_params(recorded: Any, params: SimParams) -> bool:
+    """Whether recorded params (a dict; fields added since take their defaults) are
+    ``params``."""
+    try:
+        return SimParams.from_dict(recorded) == params
+    except (TypeError, ValueError):
+        return False
+
+
 def claim_out_dir(out_dir: str | os.PathLike, seed: int, episodes: int,
                   params: SimParams) -> None:
     """Refuse (:class:`OutDirMismatch`) an ``out_dir`` that holds the results of an
@@ -79,11 +79,11 @@ def claim_out_dir(out_dir: str | os.PathLike, seed: int, episodes: int,
     mine = _identity(seed, episodes, params)
     old = _existing_identity(out)
     if old is not None:
-        same = (old["seed"] == mine["seed"] and old["episodes"] == mine["episodes"]
-                and old["params"] in (None, mine["params"]))
+        same_env = old["params"] is None or _same_params(old["params"], params)
+        same = old["seed"] == mine["seed"] and old["episodes"] == mine["episodes"] and same_env
         if not same:
             what = f"seed {old['seed']}, {old['episodes']} episodes"
-            if old["params"] not in (None, mine["params"]):
+            if not same_env:
                 what += ", other environment options"
             raise OutDirMismatch(
                 f"--out '{out}' already holds the results of another evaluation ({what}); "

@@ -101,7 +101,7 @@ def _run_callable(policy: CallablePolicy, params: SimParams, env_k: jax.Array,
         except ActionError as e:
             raise PolicyError(str(e)) from None
 
-    out = rollout_callable(env_k, act_batch, params, record_poses=record_paths)
+    out = rollout_callable(env_k, act_batch, params, "pose" if record_paths else None)
     out["bad_step"] = np.full(n, -1)
     if record_paths:
         out["paths"] = out.pop("poses")

@@ -12,21 +12,12 @@ _ENV_HELP = "A SimParams field for the simulator, KEY=VALUE (repeatable), e.g. -
 
 
 def _params(env: list[str] | None):
-    from reload.sim.params import ParamError, SimParams, coerce_option
+    from reload.sim.params import ParamError, SimParams, parse_options
 
-    opts = {}
-    for item in env or []:
-        if "=" not in item:
-            fail(f"--env-option {item!r}: expected KEY=VALUE")
-        k, v = item.split("=", 1)
-        try:
-            opts[k.strip()] = coerce_option(k.strip(), v.strip())
-        except ParamError as e:
-            fail(f"--env-option: {e}")
     try:
-        return SimParams().replace(**opts)
+        return SimParams().replace(**parse_options(env, where="--env-option"))
     except ParamError as e:
-        fail(f"--env-option: {e}")
+        fail(f"--env-option: {e}" if not str(e).startswith("--env-option") else str(e))
 
 
 def register(app: typer.Typer) -> None:

@@ -1,11 +1,8 @@
 """Videos of any policy: ``record(policy, "out.mp4" | "out.gif", episodes=K, seed=S)``.
 
-Episodes are drawn exactly as the evaluation harness draws them
-(:mod:`reload.evaluate.harness`): episode ``e`` of seed ``s`` uses
-``k = fold_in(PRNGKey(s), e)``, the environment stream ``fold_in(k, 0)`` (through
-:func:`reload.sim.core.reset_stream` / :func:`~reload.sim.core.step_stream`) and the
-policy keys ``fold_in(fold_in(k, 1), t)`` at step ``t``. So the video of episode
-``e`` shows the same episode, with the same return, as row ``e`` of
+Episodes are keyed and run by the one rollout the evaluation harness runs
+(:mod:`reload.sim.rollout`), recording every step, so the video of episode ``e``
+of seed ``s`` shows the same episode, with the same return, as row ``e`` of
 ``reload evaluate`` with that seed.
 
 Each episode gives ``B + 1`` frames (the start and one per step, B its budget),
@@ -28,21 +25,34 @@ import numpy as np
 from reload.fileio import atomic_write
 from reload.sim import core
 from reload.sim.params import SimParams
+from reload.sim.rollout import episode_key, rollout, rollout_callable
 
 FORMATS = (".mp4", ".gif")
 
 
 @functools.lru_cache(maxsize=8)
-def _env_fns(params: SimParams):
-    """Jitted reset and step for ``params`` (cached: SimParams is hashable)."""
-    reset = jax.jit(lambda k: core.reset_stream(k, params))
-    step = jax.jit(lambda k, s, a: core.step_stream(k, s, a, params))
-    return reset, step
+def _episode_fn(policy, params: SimParams):
+    """A jitted ``(env_key, policy_key) -> Rollout`` recording every step of a
+    jittable policy (cached per policy and params)."""
+
+    def act(key, obs, carry, state):
+        return policy.act(key, obs, carry, state, params)
+
+    return jax.jit(lambda ek, pk: rollout(ek, pk, act, policy.init(params), params, "steps"))
 
 
-def _episode_keys(seed: int, episode: int) -> tuple[jax.Array, jax.Array]:
-    k = jax.random.fold_in(jax.random.PRNGKey(seed), episode)
-    return jax.random.fold_in(k, 0), jax.random.fold_in(k, 1)
+def episode_steps(policy, params: SimParams, seed: int, episode: int):
+    """``(first state, steps)`` of episode ``episode`` of seed ``seed``: the one rollout
+    (:mod:`reload.sim.rollout`) recording every step's state, reward and info, as
+    NumPy. ``steps`` has one entry per step of ``max_budget``; those past the
+    episode's budget repeat its end."""
+    env_key, pol_key = episode_key(seed, episode)
+    if policy.jittable:
+        r = jax.device_get(_episode_fn(policy, params)(env_key, pol_key))
+        return r.first, r.steps
+    out = rollout_callable(env_key[None], lambda obs, t: policy.act_batch(obs), params, "steps")
+    first = jax.tree.map(lambda x: x[0], out["first"])
+    return first, jax.tree.map(lambda x: x[0], out["steps"])
 
 
 def rollout_frames(policy, params: SimParams | None = None, *, episodes: int = 1, seed: int = 0,
@@ -57,39 +67,28 @@ def rollout_frames(policy, params: SimParams | None = None, *, episodes: int = 1
 
     params = params or SimParams()
     pol = get_policy(policy)
-    if getattr(pol, "params_override", None) is not None:
-        params = pol.params_override(params)
+    params = pol.params_override(params)
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"record: episodes={episodes!r} must be an integer >= 1")
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"record: max_steps={max_steps!r} must be >= 1")
 
-    reset, step = _env_fns(params)
-    if pol.jittable:
-        act = jax.jit(lambda k, o, c, s: pol.act(k, o, c, s, params))
     renderer = SimRenderer(params, mode="rgb_array")
     try:
         for e in range(episodes):
-            env_key, pol_key = _episode_keys(seed, e)
-            key, obs, state = reset(env_key)
-            carry = pol.init(params)
+            first, steps = episode_steps(pol, params, seed, e)
+            state = first
             trail = [tuple(np.asarray(state.robot_pos).tolist())]
-            info: dict = {}
-            reward = 0.0
             renderer.title = f"policy {pol.name}   episode {e} (seed {seed})"
-            yield _scaled(renderer.draw(state, info=info, reward=reward, trail=trail), scale)
-            horizon = int(state.budget) if max_steps is None else min(int(state.budget),
-                                                                       max_steps)
+            yield _scaled(renderer.draw(state, info={}, reward=0.0, trail=trail), scale)
+            budget = int(first.budget)
+            horizon = budget if max_steps is None else min(budget, max_steps)
             for t in range(horizon):
-                if pol.jittable:
-                    action, carry = act(jax.random.fold_in(pol_key, t), obs, carry, state)
-                else:
-                    action = np.asarray(pol.act_batch(np.asarray(obs)[None]))[0]
-                key, obs, state, r, _, info = step(key, state, action)
-                reward = float(r)
+                state = jax.tree.map(lambda x, t=t: x[t], steps["state"])
+                info = jax.tree.map(lambda x, t=t: x[t], steps["info"])
                 trail.append(tuple(np.asarray(state.robot_pos).tolist()))
-                info = jax.device_get(info)
-                yield _scaled(renderer.draw(state, info=info, reward=reward, trail=trail), scale)
+                yield _scaled(renderer.draw(state, info=info, reward=float(steps["reward"][t]),
+                                            trail=trail), scale)
             if summaries is not None:
                 summaries.append({
                     "episode": e, "steps": int(state.time), "budget": int(state.initial_budget),

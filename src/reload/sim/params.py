@@ -282,5 +282,22 @@ def coerce_option(name: str, value: str) -> Any:
     return value
 
 
+def parse_options(items: Any, where: str = "env option") -> dict[str, Any]:
+    """``["fov=45", "max_targets=3"]`` (``KEY=VALUE`` strings, as the command line
+    gives them) -> typed SimParams fields, or a :class:`ParamError` naming the
+    item. A dict is taken as already parsed; None gives ``{}``."""
+    if items is None:
+        return {}
+    if isinstance(items, dict):
+        return dict(items)
+    out = {}
+    for item in items:
+        if not isinstance(item, str) or "=" not in item:
+            raise ParamError(f"{where} {item!r}: expected KEY=VALUE")
+        k, v = item.split("=", 1)
+        out[k.strip()] = coerce_option(k.strip(), v.strip())
+    return out
+
+
 # A pytree with no leaves: params are static under jit and vmap.
 jax.tree_util.register_pytree_node(SimParams, lambda p: ((), p), lambda p, _: p)

@@ -140,13 +140,17 @@ def episode_outcome(first: core.SimState, final: core.SimState, params: SimParam
 
 
 def rollout_callable(env_keys: Array, act_batch: Callable[[np.ndarray, int], Any],
-                     params: SimParams, record_poses: bool = False) -> dict[str, np.ndarray]:
+                     params: SimParams, record: str | None = None) -> dict[str, Any]:
     """Run a batch of episodes (``env_keys`` ``(n, 2)``) of a NumPy policy:
     ``act_batch(obs (n, obs_size), t) -> actions`` (already checked, in the action
     format) is called between jitted steps, which are :func:`step_alive` under
     ``vmap``; stops when every episode has ended. Returns :func:`episode_outcome`
-    as NumPy arrays, plus ``poses`` ``(n, max_budget + 1, 3)`` if asked (the last
-    pose repeated after an episode's end)."""
+    as NumPy arrays, plus ``poses`` ``(n, max_budget + 1, 3)`` for
+    ``record="pose"`` (the last pose repeated after an episode's end) or ``steps``
+    for ``record="steps"`` (as :func:`rollout`'s, with a leading batch axis, for the
+    steps taken)."""
+    if record not in RECORD:
+        raise ValueError(f"rollout_callable: record={record!r} must be one of {RECORD}")
     reset_b, step_b = _batched_fns(params)
     keys, obs, states = reset_b(env_keys)
     first = states
@@ -155,19 +159,26 @@ def rollout_callable(env_keys: Array, act_batch: Callable[[np.ndarray, int], Any
         return np.concatenate([np.asarray(st.robot_pos), np.asarray(st.robot_heading)[:, None]],
                               1)
 
-    poses = [pose(states)]
+    poses, steps = [pose(states)], []
     for t in range(params.max_budget):
         if not np.any(np.asarray(states.budget) > 0):
             break
         a = act_batch(np.asarray(obs), t)
-        keys, obs, states = step_b(keys, obs, states, jnp.asarray(a))
-        if record_poses:
+        keys, obs, states, reward, info, alive = step_b(keys, obs, states, jnp.asarray(a))
+        if record == "pose":
             poses.append(pose(states))
+        elif record == "steps":
+            steps.append(jax.device_get({"state": states, "reward": reward, "alive": alive,
+                                         "info": {k: info[k] for k in
+                                                  ("mean_entropy", "in_view", "confidence")}}))
     out = jax.device_get(jax.vmap(lambda f, s: episode_outcome(f, s, params))(first, states))
-    if record_poses:
+    if record == "pose":
         p = np.stack(poses, axis=1)
         pad = params.max_budget + 1 - p.shape[1]
         out["poses"] = np.concatenate([p, np.repeat(p[:, -1:], pad, axis=1)], axis=1)
+    elif record == "steps":
+        out["first"] = jax.device_get(first)
+        out["steps"] = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *steps)
     return out
 
 
@@ -178,12 +189,6 @@ def _batched_fns(params: SimParams) -> tuple[Callable, Callable]:
     """Jitted batched reset and :func:`step_alive` for ``params`` (cached)."""
     if params not in _BATCHED:
         reset_b = jax.jit(jax.vmap(lambda k: core.reset_stream(k, params)))
-
-        @jax.jit
-        def step_b(keys, obs, states, actions):
-            nk, no, ns, _, _, _ = jax.vmap(
-                lambda k, o, s, a: step_alive(k, o, s, a, params))(keys, obs, states, actions)
-            return nk, no, ns
-
+        step_b = jax.jit(jax.vmap(lambda k, o, s, a: step_alive(k, o, s, a, params)))
         _BATCHED[params] = (reset_b, step_b)
     return _BATCHED[params]
