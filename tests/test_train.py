@@ -23,10 +23,11 @@ jax.config.update("jax_compilation_cache_dir", os.path.join(
     os.environ.get("TMPDIR", "/tmp"), "reload-test-jax-cache"))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
-from reload.envs.gymnax_env import SimpleSimGymnax, feature_size, obs_features  # noqa: E402
+from reload.envs.gymnax_env import SimpleSimGymnax  # noqa: E402
 from reload.evaluate.harness import evaluate  # noqa: E402
 from reload.policies import get_policy  # noqa: E402
 from reload.sim import core  # noqa: E402
+from reload.sim.formats import feature_size, obs_features  # noqa: E402
 from reload.sim.params import SimParams  # noqa: E402
 from reload.train import CheckpointError, ConfigError, load_config, load_policy, train  # noqa
 from reload.train import checkpoint as ckpt  # noqa: E402
@@ -88,9 +89,9 @@ def test_gymnax_env_matches_core_and_autoresets():
 
 
 def ckpt_scale(sim):
-    from reload.envs.gymnax_env import obs_scale
+    from reload.sim.formats import observation_format
 
-    return obs_scale(sim)
+    return observation_format(sim).scale(sim)
 
 
 def test_discrete_env_space_and_polar_features():

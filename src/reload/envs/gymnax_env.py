@@ -34,11 +34,16 @@ from gymnax.environments import environment, spaces
 
 from reload.envs.reward import REWARDS, redistribute
 from reload.sim import core
-from reload.sim.formats import FEATURES, action_format, observation_format
+from reload.sim.formats import (
+    FEATURES,
+    action_format,
+    feature_size,
+    obs_features,
+    observation_format,
+)
 from reload.sim.params import SimParams
 
-__all__ = ["FEATURES", "EnvParams", "SimpleSimGymnax", "feature_size", "normalize_obs",
-           "obs_features", "obs_scale"]
+__all__ = ["EnvParams", "SimpleSimGymnax"]
 
 
 @struct.dataclass
@@ -48,26 +53,6 @@ class EnvParams:
 
     sim: SimParams = struct.field(pytree_node=False, default=SimParams())
     max_steps_in_episode: int = struct.field(pytree_node=False, default=400)
-
-
-def obs_scale(params: SimParams) -> jax.Array:
-    """The fixed per-component divisor of the network input (its format's ``scale``)."""
-    return observation_format(params).scale(params)
-
-
-def normalize_obs(obs: jax.Array, params: SimParams) -> jax.Array:
-    """Raw observation(s) (..., obs_size) -> the scaled network input."""
-    return observation_format(params).normalize(obs, params)
-
-
-def feature_size(params: SimParams, features: str = "raw") -> int:
-    """Width of :func:`obs_features` (its format's ``feature_size``)."""
-    return observation_format(params).feature_size(params, features)
-
-
-def obs_features(obs: jax.Array, params: SimParams, features: str = "raw") -> jax.Array:
-    """The network input for one raw observation (its format's ``features``)."""
-    return observation_format(params).features(obs, params, features)
 
 
 class SimpleSimGymnax(environment.Environment):

@@ -6,7 +6,7 @@ A policy checkpoint's arrays are the acting network as a plain layer list
 whichever library trained it; its meta says how to act with it: ``activation``,
 ``head`` (how the network's output becomes an action, see :data:`HEAD_OF`),
 ``normalize`` and ``features`` (the network's input, see
-:func:`reload.envs.gymnax_env.obs_features`) and the ``sim`` (SimParams) it was
+:func:`reload.sim.formats.obs_features`) and the ``sim`` (SimParams) it was
 trained on. :func:`load_policy` checks all of it before acting, naming the file
 and the reason in a :class:`~reload.ckpt.CheckpointError`.
 """
@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from reload.ckpt import CheckpointError, read_file
-from reload.envs.gymnax_env import FEATURES, feature_size, obs_features
 from reload.policies.base import Policy
+from reload.sim.formats import FEATURES, feature_size, obs_features
 from reload.sim.params import SimParams
 
 HEADS = ("gaussian_mean", "tanh_mean", "argmax")

@@ -28,7 +28,6 @@ depends on a display or global state.
 
 from __future__ import annotations
 
-import functools
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -548,58 +547,6 @@ def fig_episode_path(path: np.ndarray, targets: np.ndarray, num_targets: int, bu
 # ---------------------------------------------------------------------------
 # 4.3: confidence histogram
 # ---------------------------------------------------------------------------
-def confidence_example(params: SimParams | None = None, seed: int = 0,
-                       policy: str = "handcrafted", min_targets: int = 3) -> dict:
-    """Run one episode of ``policy`` (the first of seed ``seed`` with at least
-    ``min_targets`` targets, trying up to 50) and return its per-target mean
-    confidence per class (``prob_sum / obs_count``), true classes and counts."""
-    import jax
-
-    p = params or SimParams()
-    run, name = _episode_runner(p, policy)
-    for e in range(50):
-        st = jax.device_get(run(jax.random.fold_in(jax.random.PRNGKey(seed), e)))
-        if int(st.num_targets) >= min(min_targets, p.max_targets):
-            break
-    m = int(st.num_targets)
-    count = np.asarray(st.obs_count)[:m]
-    prob = np.asarray(st.prob_sum)[:m]
-    mean = np.where(count[:, None] > 0, prob / np.maximum(count, 1)[:, None], np.nan)
-    return {"mean_confidence": mean, "true_class": np.asarray(st.target_class)[:m],
-            "obs_count": count, "episode": e, "policy": name}
-
-
-@functools.lru_cache(maxsize=4)
-def _episode_runner(p: SimParams, policy: str):
-    """A jitted ``key -> final state`` of one episode (cached per params and name)."""
-    import jax
-
-    from reload.policies import get_policy
-    from reload.sim import core
-
-    pol = get_policy(policy)
-
-    def episode(key):
-        env_key, pol_key = jax.random.fold_in(key, 0), jax.random.fold_in(key, 1)
-        k, obs, state = core.reset_stream(env_key, p)
-        carry = pol.init(p)
-
-        def body(c, t):
-            k, obs, state, carry = c
-            a, ncarry = pol.act(jax.random.fold_in(pol_key, t), obs, carry, state, p)
-            nk, nobs, nstate, _, _, _ = core.step_stream(k, state, a, p)
-            alive = state.budget > 0
-            pick = lambda x, y: jax.numpy.where(alive, x, y)  # noqa: E731
-            return (pick(nk, k), pick(nobs, obs), jax.tree.map(pick, nstate, state),
-                    jax.tree.map(pick, ncarry, carry)), None
-
-        (_, _, final, _), _ = jax.lax.scan(body, (k, obs, state, carry), jax.numpy.arange(
-            p.max_budget))
-        return final
-
-    return jax.jit(episode), pol.name
-
-
 def fig_confidence_histogram(mean_confidence: np.ndarray, true_class: Sequence[int], out, *,
                              class_names: Sequence[str] | None = None,
                              obs_count: Sequence[int] | None = None,
@@ -655,6 +602,8 @@ def plot_all(results_dir, out_dir=None, *, params: SimParams | None = None,
             res[name] = fn(out / FIGURES[name])
         except (ValueError, KeyError) as e:  # inputs that do not allow this figure
             res[name] = f"skipped: {e}"
+
+    from reload.render.episodes import confidence_example
 
     ex = confidence_example(p, seed=confidence_seed)
     attempt("fig4_3", lambda o: fig_confidence_histogram(

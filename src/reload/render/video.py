@@ -13,7 +13,6 @@ written to a temporary name beside the target and renamed when complete.
 
 from __future__ import annotations
 
-import functools
 import os
 import warnings
 from collections.abc import Callable, Iterator
@@ -23,36 +22,11 @@ import jax
 import numpy as np
 
 from reload.fileio import atomic_write
+from reload.render.episodes import episode_steps
 from reload.sim import core
 from reload.sim.params import SimParams
-from reload.sim.rollout import episode_key, rollout, rollout_callable
 
 FORMATS = (".mp4", ".gif")
-
-
-@functools.lru_cache(maxsize=8)
-def _episode_fn(policy, params: SimParams):
-    """A jitted ``(env_key, policy_key) -> Rollout`` recording every step of a
-    jittable policy (cached per policy and params)."""
-
-    def act(key, obs, carry, state):
-        return policy.act(key, obs, carry, state, params)
-
-    return jax.jit(lambda ek, pk: rollout(ek, pk, act, policy.init(params), params, "steps"))
-
-
-def episode_steps(policy, params: SimParams, seed: int, episode: int):
-    """``(first state, steps)`` of episode ``episode`` of seed ``seed``: the one rollout
-    (:mod:`reload.sim.rollout`) recording every step's state, reward and info, as
-    NumPy. ``steps`` has one entry per step of ``max_budget``; those past the
-    episode's budget repeat its end."""
-    env_key, pol_key = episode_key(seed, episode)
-    if policy.jittable:
-        r = jax.device_get(_episode_fn(policy, params)(env_key, pol_key))
-        return r.first, r.steps
-    out = rollout_callable(env_key[None], lambda obs, t: policy.act_batch(obs), params, "steps")
-    first = jax.tree.map(lambda x: x[0], out["first"])
-    return first, jax.tree.map(lambda x: x[0], out["steps"])
 
 
 def rollout_frames(policy, params: SimParams | None = None, *, episodes: int = 1, seed: int = 0,

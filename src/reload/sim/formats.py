@@ -425,3 +425,13 @@ def register_action_format(fmt: ActionFormat) -> ActionFormat:
 
 observation_format = registry.observation_format
 action_format = registry.action_format
+
+
+def feature_size(params: SimParams, features: str = "raw") -> int:
+    """Width of the network input (:meth:`ObservationFormat.feature_size` of ``params``)."""
+    return observation_format(params).feature_size(params, features)
+
+
+def obs_features(obs: Array, params: SimParams, features: str = "raw") -> Array:
+    """The network input for one raw observation (:meth:`ObservationFormat.features`)."""
+    return observation_format(params).features(obs, params, features)

@@ -45,8 +45,8 @@ class EnvConfig:
     def from_config(cls, cfg: dict[str, Any]) -> EnvConfig:
         """The ``env`` section of a config (:func:`load_config`), checked: an
         unknown key or value raises :class:`ConfigError` naming ``config env.<key>``."""
-        from reload.envs.gymnax_env import FEATURES
         from reload.envs.reward import REWARDS
+        from reload.sim.formats import FEATURES
 
         section = cfg.get("env") or {}
         if not isinstance(section, dict):

@@ -22,13 +22,12 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from reload.fileio import atomic_write, atomic_write_bytes
 from reload.policies.trained import HEAD_OF, net_action
-from reload.sim import core
 from reload.sim.params import SimParams
+from reload.sim.rollout import rollout
 from reload.train.checkpoint import save_policy
 from reload.train.config import EnvConfig, activation_of
 
@@ -246,21 +245,16 @@ def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams, env: EnvConfi
     n = int(cfg["train"]["eval_episodes"])
     act_kw = dict(activation=activation or activation_of(algo, cfg), head=HEAD_OF[algo],
                   normalize=env.normalize, features=env.features)
+    # the training evaluation's own episodes (not the harness's seeds), keyed as
+    # they always were; the policy is deterministic, so its key is unused
     keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), n)
+    unused = jax.random.PRNGKey(0)
 
     def one(net, key):
-        key, obs, state = core.reset_stream(key, sim)
+        def act(k, obs, carry, state):
+            return net_action(net, obs, sim, **act_kw), carry
 
-        def body(c, _):
-            key, obs, state = c
-            a = net_action(net, obs, sim, **act_kw)
-            nkey, nobs, nstate, _, _, _ = core.step_stream(key, state, a, sim)
-            alive = state.budget > 0
-            pick = lambda x, y: jnp.where(alive, x, y)  # noqa: E731
-            return (pick(nkey, key), pick(nobs, obs), jax.tree.map(pick, nstate, state)), None
-
-        (_, _, final), _ = jax.lax.scan(body, (key, obs, state), None, sim.max_budget)
-        return final.episode_return
+        return rollout(key, unused, act, (), sim).final.episode_return
 
     def evaluate(net):
         return jax.vmap(one, in_axes=(None, 0))(net, keys)
