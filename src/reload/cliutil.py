@@ -25,7 +25,7 @@ def expected_errors() -> tuple[type[BaseException], ...]:
     traceback: bad input, not bugs. Imported lazily (some pull in JAX)."""
     from reload.evaluate.harness import PolicyError
     from reload.sim.params import ParamError
-    from reload.train.checkpoint import CheckpointError
+    from reload.ckpt import CheckpointError
     from reload.train.config import ConfigError
 
     return (CheckpointError, ConfigError, ParamError, PolicyError, ValueError, OSError)

@@ -24,7 +24,7 @@ import numpy as np
 
 from reload.ckpt import CheckpointError, read_file
 from reload.policies.base import Policy
-from reload.sim.formats import FEATURES, feature_size, obs_features
+from reload.sim.formats import FEATURES, action_format, feature_size, obs_features
 from reload.sim.params import SimParams
 
 HEADS = ("gaussian_mean", "tanh_mean", "argmax")
@@ -140,7 +140,7 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
                 f"{where}: incompatible: layer {i} has kernel {k} and bias {b}, expected "
                 f"input width {width}")
         width = k[1]
-    want = 5 if sim.action == "discrete" else 2
+    want = action_format(sim).output_size
     if width != want:
         raise CheckpointError(f"{where}: incompatible: the network outputs {width} numbers; "
                               f"the {sim.action} action needs {want}")
