@@ -12,6 +12,7 @@ nav:
   - Home: index.md
   - Guides:
       - Simulator semantics: semantics.md
+      - Architecture: architecture.md
       - Training: training.md
       - Planner: planner.md
       - Rendering, play, videos, figures: rendering.md

@@ -45,10 +45,6 @@ def to_frame(r: EpisodeResults) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
-def versions() -> dict[str, str]:
-    return provenance.versions()
-
-
 def save_results(r: EpisodeResults, out_dir: str | os.PathLike,
                  summary: dict | None = None) -> Path:
     """Write ``episodes.csv``, ``summary.json`` (and ``paths.npz``) into ``out_dir``."""
@@ -66,7 +62,7 @@ def save_results(r: EpisodeResults, out_dir: str | os.PathLike,
                                     budget=r.budget[: len(r.paths)])
         atomic_write(out / "paths.npz", write_npz)
     summary = summary if summary is not None else summarize(r)
-    meta = {"params": r.params.to_dict(), "versions": versions(),
+    meta = {"params": r.params.to_dict(), "versions": provenance.versions(),
             "num_episodes": r.num_episodes}
     atomic_write_json(out / "summary.json", {**summary, **meta})
     return out

@@ -265,7 +265,7 @@ def approach_table(params: SimParams, look_weight: float, known_facing: bool = T
     """:func:`solve_approach_table`, cached in memory and on disk (under
     ``$RELOAD_CACHE_DIR``, else ``~/.cache/reload``; the file name hashes the
     fields in ``TABLE_FIELDS`` and ``TABLE_VERSION``). A missing, unreadable or
-    unwritable cache only means solving again (about 10 s)."""
+    unwritable cache only means solving again (seconds)."""
     canon = SimParams(**{f: getattr(params, f) for f in TABLE_FIELDS})
     return _approach_table(canon, float(look_weight), bool(known_facing))
 
