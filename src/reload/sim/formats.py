@@ -133,6 +133,15 @@ class ObservationFormat:
         return self.normalize(obs, params)
 
 
+def _head_mask_entropy(state: SimState, params: SimParams) -> tuple[Array, Array, Array]:
+    """What both built-in layouts share: ``[budget, M]``, the slot mask (float) and
+    the mean entropies (0 in unused slots)."""
+    mask = core.target_mask(state, params).astype(jnp.float32)
+    hbar = core.mean_entropy(state) * mask
+    head = jnp.stack([state.budget, state.num_targets]).astype(jnp.float32)
+    return head, mask, hbar
+
+
 class RelativeObservation(ObservationFormat):
     """``[budget, M, dx_0..dx_{T-1}, dy_0..dy_{T-1}, H_0..H_{T-1}]``: body-frame target
     offsets (x to the right, y forward) and mean entropies; slots beyond M are
@@ -151,9 +160,7 @@ class RelativeObservation(ObservationFormat):
         return 2 + 3 * params.max_targets
 
     def observe(self, state, params):
-        mask = core.target_mask(state, params).astype(jnp.float32)
-        hbar = core.mean_entropy(state) * mask
-        head = jnp.stack([state.budget, state.num_targets]).astype(jnp.float32)
+        head, mask, hbar = _head_mask_entropy(state, params)
         off = core.body_frame_offsets(state) * mask[:, None]
         return jnp.concatenate([head, off[:, 0], off[:, 1], hbar]).astype(jnp.float32)
 
@@ -212,9 +219,7 @@ class AbsoluteObservation(ObservationFormat):
         return 5 + 3 * params.max_targets
 
     def observe(self, state, params):
-        mask = core.target_mask(state, params).astype(jnp.float32)
-        hbar = core.mean_entropy(state) * mask
-        head = jnp.stack([state.budget, state.num_targets]).astype(jnp.float32)
+        head, mask, hbar = _head_mask_entropy(state, params)
         pos = state.target_pos * mask[:, None]
         robot = jnp.concatenate([state.robot_pos, state.robot_heading[None]])
         return jnp.concatenate([head, robot, pos[:, 0], pos[:, 1], hbar]).astype(jnp.float32)
