@@ -36,6 +36,7 @@ _COMMAND_MODULES = [
     "reload.reproduce",
     "reload.render.cli",
     "reload.train.cli",
+    "reload.train.sweep_cli",
 ]
 
 

@@ -149,7 +149,7 @@ class RejaxRunner:
 
 def train_rejax(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
                 env: EnvConfig, sim: SimParams, run_dir: Path, observation: str, resume: bool,
-                progress, run_args: dict[str, Any]) -> TrainResult:
+                progress, run_args: dict[str, Any], on_eval=None) -> TrainResult:
     """The rejax training loop of :func:`reload.train.train` (in ``run_dir``, locked)."""
     t_start = time.perf_counter()
     runner = RejaxRunner(algo, cfg, env, sim, timesteps)
@@ -192,6 +192,8 @@ def train_rejax(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, 
         per_seed = {s: jax.tree.map(lambda a, i=i: np.asarray(a[i]), nets)
                     for i, s in enumerate(seed_list)}
         save_policies(files, per_seed, returns, step, meta_of)
+        if on_eval is not None:
+            on_eval(step, float(np.mean(list(returns.values()))))
         return returns
 
     def save_state(ts, step):

@@ -141,17 +141,17 @@ def extract_net(algo: str, model) -> tuple[dict[str, Any], str]:
 
 def train_sb3(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
               env: EnvConfig, sim: SimParams, run_dir: Path, observation: str, resume: bool,
-              progress, run_args: dict[str, Any]) -> TrainResult:
+              progress, run_args: dict[str, Any], on_eval=None) -> TrainResult:
     """The stable-baselines3 training loop of :func:`reload.train.train` (in ``run_dir``,
     locked), with :func:`torch_threads` torch threads."""
     threads = torch_threads(cfg["sb3"].get("torch_threads"))
     with _torch_thread_count(threads):
         return _train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                          resume, progress, run_args)
+                          resume, progress, run_args, on_eval)
 
 
 def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir: Path,
-               observation, resume, progress, run_args):
+               observation, resume, progress, run_args, on_eval=None):
     import jax
     import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import BaseCallback
@@ -173,6 +173,7 @@ def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir
     t_start = time.perf_counter()
     total_steps, train_time = 0, 0.0
     last_returns: dict[int, float] = {}
+    by_step: dict[int, dict[int, float]] = {}
 
     def evaluate(model, seed, step):
         net, act = extract_net(algo, model)
@@ -184,6 +185,10 @@ def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir
                                            activation=act, head=HEAD_OF[algo], **kw)
         save_policies(files, {seed: net}, {seed: r}, step, meta_of)
         last_returns[seed] = r
+        at_step = by_step.setdefault(step, {})  # seeds train one after the other
+        at_step[seed] = r
+        if on_eval is not None and len(at_step) == len(seed_list):
+            on_eval(step, float(np.mean(list(at_step.values()))))
         return r
 
     class EvalProgress(BaseCallback):

@@ -46,6 +46,7 @@ def train(
     progress: bool | Callable[[str], None] = True,
     seed: int = 0,
     env_options: dict[str, Any] | None = None,
+    on_eval: Callable[[int, float], None] | None = None,
 ) -> TrainResult:
     """Train ``algo`` ("sac", "ppo" or "dqn") for ``timesteps`` env steps per seed.
 
@@ -54,7 +55,9 @@ def train(
     a dict of overrides on the packaged defaults. ``observation`` picks the
     observation format; SAC and PPO act on the continuous twist, DQN on the
     discrete variant. ``env_options`` sets other SimParams fields. ``resume``
-    continues the run in ``out_dir`` from its ``state.ckpt``. Returns a
+    continues the run in ``out_dir`` from its ``state.ckpt``. ``on_eval(step, mean)``, if
+    given, is called after each training evaluation with the env steps per seed and the
+    mean evaluation return over seeds (sb3: once every seed has that step). Returns a
     :class:`TrainResult` (paths to ``best.ckpt``, curves, TensorBoard events).
     """
     check_algo(algo)
@@ -85,11 +88,11 @@ def train(
     # one writer per run directory: a second live train() into it raises RunDirBusy
     with lock_run_dir(run_dir):
         return _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
-                             resume, progress, seed, seeds, env_options)
+                             resume, progress, seed, seeds, env_options, on_eval)
 
 
 def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend, resume,
-                  progress, seed, seeds, env_options) -> TrainResult:
+                  progress, seed, seeds, env_options, on_eval=None) -> TrainResult:
     seed_list = [seed + i for i in range(seeds)]
     run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
                 "observation": observation, "backend": backend,
@@ -107,8 +110,8 @@ def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
         from reload.train.sb3_backend import train_sb3
 
         return train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                         resume, progress, run_args)
+                         resume, progress, run_args, on_eval=on_eval)
     from reload.train.rejax_backend import train_rejax
 
     return train_rejax(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation, resume,
-                       progress, run_args)
+                       progress, run_args, on_eval=on_eval)

@@ -1,0 +1,198 @@
+"""``reload sweep`` (reload.train.sweep): search-space checks, the ``on_eval`` hook of
+``train``, a 4-trial Ray Tune sweep on a loopback Ray, kill and ``--resume``, and the
+best-checkpoint export. The Ray tests need the ``reload[sweep]`` extra."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from reload.train import ConfigError, train
+from reload.train.sweep import SweepSpaceError, load_space, parse_space
+
+TINY = {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
+        "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
+                  "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}}
+SPACE = {"rejax.learning_rate": {"type": "loguniform", "low": 1.0e-4, "high": 1.0e-3},
+         "rejax.clip_eps": {"type": "uniform", "low": 0.1, "high": 0.3},
+         "rejax.num_epochs": {"type": "int", "low": 1, "high": 2},
+         "rejax.agent_kwargs.hidden_layer_sizes": {"type": "choice",
+                                                   "values": [[16, 16], [8, 8]]}}
+STEPS = 2048  # 4 chunks of 512: evaluations at 0, 512, ..., 2048
+
+
+def _need_ray():
+    pytest.importorskip("ray.tune", reason="the sweep tests need Ray Tune: pip install "
+                        "'.[sweep]'")
+    pytest.importorskip("optuna", reason="the sweep tests need Optuna: pip install '.[sweep]'")
+
+
+# ----------------------------------------------------------------- the search space
+
+
+def test_packaged_space_is_valid():
+    space = load_space("ppo")
+    assert "rejax.learning_rate" in space and space["rejax.learning_rate"].type == "loguniform"
+
+
+@pytest.mark.parametrize("key, spec, words", [
+    ("rejax.learnin_rate", {"type": "uniform", "low": 0.1, "high": 0.2}, "unknown parameter"),
+    ("rejax.clip_eps", {"type": "uniform", "low": 0.3, "high": 0.1}, "empty range"),
+    ("rejax.clip_eps", {"type": "uniform", "low": 0.2, "high": 0.2}, "empty range"),
+    ("rejax.clip_eps", {"type": "gaussian", "low": 0.1, "high": 0.2}, "type='gaussian'"),
+    ("rejax.clip_eps", {"type": "uniform", "low": "small", "high": 0.2}, "not a number"),
+    ("rejax.num_epochs", {"type": "uniform", "low": 1, "high": 8}, "wrong type"),
+    ("rejax.normalize_rewards", {"type": "uniform", "low": 0, "high": 1}, "wrong type"),
+    ("rejax.gamma", {"type": "choice", "values": []}, "empty choice list"),
+    ("rejax.gamma", {"type": "choice", "values": ["high"]}, "wrong type"),
+    ("rejax.learning_rate", {"type": "loguniform", "low": 0, "high": 1}, "low > 0"),
+    ("rejax", {"type": "choice", "values": [1]}, "config section"),
+    ("rejax.clip_eps", {"type": "uniform", "low": 0.1}, "missing 'high'"),
+    ("train.chunk_steps", {"type": "int", "low": 0, "high": 4}, "must be an integer >= 1"),
+])
+def test_bad_space_names_the_key(key, spec, words):
+    with pytest.raises(SweepSpaceError) as e:
+        parse_space("ppo", {"rejax.gamma": {"type": "choice", "values": [0.99]}, key: spec})
+    assert key in str(e.value) and words in str(e.value)
+    assert isinstance(e.value, ConfigError)
+
+
+def test_bad_space_cli_error_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("rejax.clip_eps: {type: uniform, low: 0.3, high: 0.1}\n")
+    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space",
+                        str(bad), "--trials", "2", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "rejax.clip_eps" in lines[0]
+    assert "empty range" in lines[0]
+    assert not (tmp_path / "o" / "tune").exists()  # checked before Ray started
+
+
+# ----------------------------------------------------------------- train(on_eval=...)
+
+
+def test_on_eval_reports_every_evaluation_and_changes_nothing(tmp_path):
+    calls = []
+    a = train("ppo", 1024, seeds=2, config=TINY, out_dir=tmp_path / "a", progress=False,
+              on_eval=lambda step, mean: calls.append((step, mean)))
+    b = train("ppo", 1024, seeds=2, config=TINY, out_dir=tmp_path / "b", progress=False)
+    with open(a.curves_csv) as f:
+        rows = list(csv.DictReader(f))
+    by_step: dict[int, list[float]] = {}
+    for r in rows:
+        by_step.setdefault(int(r["step"]), []).append(float(r["eval_return"]))
+    assert [s for s, _ in calls] == sorted(by_step) == [0, 512, 1024]
+    for step, mean in calls:
+        assert mean == pytest.approx(sum(by_step[step]) / 2, abs=1e-3)
+    assert (a.curves_csv.read_text() == b.curves_csv.read_text())
+    assert a.best_eval_return == b.best_eval_return
+
+
+# ----------------------------------------------------------------- Ray Tune
+
+
+@pytest.fixture
+def local_ray():
+    _need_ray()
+    import ray
+
+    ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False,
+             num_cpus=2, object_store_memory=100 * 1024**2, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def _write(tmp_path: Path) -> tuple[Path, Path]:
+    space, cfg = tmp_path / "space.yaml", tmp_path / "tiny.yaml"
+    space.write_text(yaml.safe_dump(SPACE))
+    cfg.write_text(yaml.safe_dump(TINY))
+    return space, cfg
+
+
+def _trials(out: Path) -> list[dict[str, str]]:
+    with open(out / "trials.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_sweep_four_trials_exports_best(local_ray, tmp_path):
+    from reload.policies import get_policy
+    from reload.train.sweep import sweep
+
+    space, cfg = _write(tmp_path)
+    out = tmp_path / "sweep"
+    t0 = time.perf_counter()
+    res = sweep("ppo", space, 4, out, timesteps=STEPS, seeds=2, config=cfg, progress=False)
+    wall = time.perf_counter() - t0
+    print(f"4-trial sweep: {wall:.1f} s, load {open('/proc/loadavg').read().split()[:3]}")
+    rows = _trials(out)
+    assert len(rows) == 4 and len(res.trials) == 4
+    assert {r["status"] for r in rows} <= {"completed", "stopped early (ASHA)"}
+    assert rows[0]["baseline"] == "True"  # the first trial is the base config's values
+    assert all(float(r["best_return"]) > 0 for r in rows)
+    for name in ("trials.md", "report.md", "returns.png", "importance.png", "best.ckpt"):
+        assert (out / name).is_file(), name
+    # every trial's reload run lies under DIR, and DIR/best.ckpt is the best trial's
+    runs = {p.name for p in (out / "runs").iterdir()}
+    assert runs == {r["trial"] for r in rows}
+    best = max(rows, key=lambda r: float(r["best_return"]))
+    assert res.best_trial["trial"] == best["trial"]
+    pol = get_policy(str(out / "best.ckpt"))
+    assert pol.sim.action == "continuous"
+    report = (out / "report.md").read_text()
+    assert best["trial"] in report and "Parameter importances" in report
+    # an ordinary reload checkpoint: `reload evaluate -p DIR/best.ckpt` takes it
+    p = subprocess.run([sys.executable, "-m", "reload", "evaluate", "-p", str(out / "best.ckpt"),
+                        "--episodes", "4", "--out", str(tmp_path / "ev")],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+
+
+def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
+    _need_ray()
+    space, cfg = _write(tmp_path)
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
+           "--config", str(cfg), "--trials", "3", "--timesteps", str(STEPS), "--seeds", "1",
+           "--out", str(out)]
+    log = open(tmp_path / "first.log", "w")
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    first = None
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None:
+            done = list((out / "runs").glob("*/result.json")) if (out / "runs").is_dir() else []
+            if done:
+                first = done[0]
+                break
+            time.sleep(0.5)
+        assert first is not None, (tmp_path / "first.log").read_text()[-3000:]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the sweep's own process group
+        proc.wait()
+        log.close()
+    assert not (out / "report.md").exists()  # it did not get to the end
+    saved = first.read_text()
+    first_ckpt = (first.parent / "best.ckpt").read_bytes()
+    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume"],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = _trials(out)
+    assert len(rows) == 3
+    assert all(r["status"] in ("completed", "stopped early (ASHA)") for r in rows), rows
+    assert first.read_text() == saved  # the finished trial was not run again
+    assert (first.parent / "best.ckpt").read_bytes() == first_ckpt
+    assert first.parent.name in {r["trial"] for r in rows}
+    assert (out / "best.ckpt").is_file() and (out / "report.md").is_file()
+    assert json.loads((out / "sweep.json").read_text())["trials"] == 3
