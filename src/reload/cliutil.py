@@ -23,9 +23,9 @@ def fail(message: str, code: int = 2) -> NoReturn:
 def expected_errors() -> tuple[type[BaseException], ...]:
     """The errors a command reports as one ``error:`` line (exit 2) rather than a
     traceback: bad input, not bugs. Imported lazily (some pull in JAX)."""
+    from reload.ckpt import CheckpointError
     from reload.evaluate.harness import PolicyError
     from reload.sim.params import ParamError
-    from reload.ckpt import CheckpointError
     from reload.train.config import ConfigError
 
     return (CheckpointError, ConfigError, ParamError, PolicyError, ValueError, OSError)

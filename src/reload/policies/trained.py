@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from reload.ckpt import CheckpointError, read_file
+from reload.policies import networks
 from reload.policies.base import Policy
 from reload.sim.formats import FEATURES, action_format, feature_size, obs_features
 from reload.sim.params import SimParams
@@ -87,14 +88,29 @@ class TrainedPolicy(Policy):
         self.normalize = bool(meta.get("normalize", True))
         self.features = meta.get("features", "raw")
         self.name = name or f"{meta.get('algo', 'trained')}"
+        # a set network (reload.policies.networks) reads any number of target slots;
+        # an MLP reads the flat layout it was trained on
+        self.network = meta.get("network")
+        self.module = networks.network_from_config(self.network) if self.network else None
+
+    @property
+    def recurrent(self) -> bool:
+        return bool(self.network and self.network.get("recurrent"))
 
     def params_override(self, params: SimParams) -> SimParams:
         return params.replace(observation=self.sim.observation, action=self.sim.action)
 
+    def init(self, params: SimParams) -> Any:
+        return networks.initial_carry(self.network) if self.recurrent else ()
+
     def act(self, key, obs, carry, state, params):
-        a = net_action(self.net, obs, self.sim, activation=self.activation, head=self.head,
-                       normalize=self.normalize, features=self.features)
-        return a, carry
+        if self.module is None:
+            a = net_action(self.net, obs, self.sim, activation=self.activation, head=self.head,
+                           normalize=self.normalize, features=self.features)
+            return a, carry
+        h = carry if self.recurrent else networks.initial_carry(self.network)
+        a, h = networks.act(self.module, self.net, self.recurrent, h, obs, params)
+        return a, (h if self.recurrent else carry)
 
     @property
     def step(self) -> int:
@@ -121,6 +137,9 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
         sim = SimParams.from_dict(meta["sim"])
     except Exception as e:
         raise CheckpointError(f"{where}: incompatible simulator parameters ({e})") from None
+    if meta.get("network"):
+        _check_set_network(where, meta["network"], net, sim)
+        return
     layers = net.get("layers") if isinstance(net, dict) else None
     if not layers:
         raise CheckpointError(f"{where}: incompatible: no network layers stored")
@@ -148,6 +167,30 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
 
 
 _MAX_WEIGHT = 1e30  # far above any trained weight; beyond it float32 products overflow
+
+
+def _check_set_network(where: str, cfg: Any, net: Any, sim: SimParams) -> None:
+    """A set network's stored parameters must have exactly the tree and shapes the
+    module its meta describes initialises, and usable weights."""
+    try:
+        want = networks.init_params(cfg, jax.random.PRNGKey(0), sim)
+    except Exception as e:  # unknown kind, missing or bad fields
+        raise CheckpointError(f"{where}: incompatible network description {cfg!r} ({e})") \
+            from None
+    flat_want = {jax.tree_util.keystr(k): np.shape(v)
+                 for k, v in jax.tree_util.tree_leaves_with_path(want)}
+    try:
+        flat_have = {jax.tree_util.keystr(k): np.shape(v)
+                     for k, v in jax.tree_util.tree_leaves_with_path(net)}
+    except Exception:
+        raise CheckpointError(f"{where}: incompatible: the network is not an array tree") from None
+    if flat_have != flat_want:
+        diff = sorted(set(flat_have.items()) ^ set(flat_want.items()))[:3]
+        raise CheckpointError(f"{where}: incompatible: the stored network does not match its "
+                              f"description (first differences: {diff})")
+    layers = {str(i): {"kernel": v, "bias": np.zeros(0)}
+              for i, v in enumerate(jax.tree.leaves(net))}
+    _check_weights(where, layers, len(layers))
 
 
 def _check_weights(where: str, layers: dict, n: int) -> None:

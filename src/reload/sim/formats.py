@@ -56,6 +56,7 @@ class ObsView(NamedTuple):
     dy: Array  # (T,) body-frame offset, forward
     entropy: Array  # (T,) Hbar_m (0 in unused slots)
     mask: Array  # (T,) bool, slot in use
+    count: Array | None = None  # (T,) looks n_m so far, where the format holds them
 
     @property
     def distance(self) -> Array:
@@ -248,6 +249,52 @@ class AbsoluteObservation(ObservationFormat):
         scale = ([float(params.max_budget), float(params.max_targets), w, w, 360.0]
                  + [w] * t + [w] * t + [1.0] * t)
         return jnp.asarray(scale, jnp.float32)
+
+
+class RelativeCountsObservation(RelativeObservation):
+    """The relative observation plus each target's number of looks so far:
+    ``[budget, M, dx.., dy.., H.., n_0..n_{T-1}]`` (0 in unused slots).
+
+    With the counts the reward's dynamics are known from the observation: a look
+    of entropy h moves Hbar_m to (n_m Hbar_m + h) / (n_m + 1), so what a look is
+    worth no longer depends on a history the observation forgets. (The targets'
+    facings stay hidden; the looks' entropies reveal them only over time.)
+    Network features as the relative format's, the counts scaled by max_budget."""
+
+    name = "relative+counts"
+
+    def size(self, params):
+        return super().size(params) + params.max_targets
+
+    def observe(self, state, params):
+        mask = core.target_mask(state, params)
+        counts = jnp.where(mask, state.obs_count, 0).astype(jnp.float32)
+        return jnp.concatenate([super().observe(state, params), counts])
+
+    def decode(self, obs, params):
+        t = params.max_targets
+        return super().decode(obs, params)._replace(count=obs[2 + 3 * t : 2 + 4 * t])
+
+    def bounds(self, params):
+        low, high = super().bounds(params)
+        t = params.max_targets
+        return (np.concatenate([low, np.zeros(t, np.float32)]),
+                np.concatenate([high, np.full(t, params.max_budget, np.float32)]))
+
+    def scale(self, params):
+        return jnp.concatenate([super().scale(params),
+                                jnp.full((params.max_targets,), float(params.max_budget))])
+
+    def feature_size(self, params, features="raw"):
+        return _RELATIVE.feature_size(params, features) + params.max_targets
+
+    def features(self, obs, params, features="raw"):
+        base = _RELATIVE.features(obs[: _RELATIVE.size(params)], params, features)
+        t = params.max_targets
+        return jnp.concatenate([base, obs[2 + 3 * t :] / float(params.max_budget)])
+
+
+_RELATIVE = RelativeObservation()
 
 
 # ---------------------------------------------------------------------------

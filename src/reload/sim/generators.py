@@ -40,9 +40,10 @@ class Generator:
         raise NotImplementedError
 
 
-def draw_count(u: Array, maximum: int) -> Array:
-    """1 + round((maximum - 1) * U), U ~ Uniform(0, 1) (semantics §1)."""
-    return (1 + jnp.round((maximum - 1) * u)).astype(jnp.int32)
+def draw_count(u: Array, maximum: int, minimum: int = 1) -> Array:
+    """minimum + round((maximum - minimum) * U), U ~ Uniform(0, 1) (semantics §1: the
+    thesis's minimum is 1)."""
+    return (minimum + jnp.round((maximum - minimum) * u)).astype(jnp.int32)
 
 
 def spawn_points(u: Array, walls: Array, params: SimParams) -> Array:
@@ -58,11 +59,11 @@ def spawn_points(u: Array, walls: Array, params: SimParams) -> Array:
 
 
 class UniformGenerator(Generator):
-    """The thesis's worlds (semantics §1): M and B uniform in 1..max_targets and
-    1..max_budget, targets and the robot uniform in the world with uniform
-    headings and classes; with ``num_walls`` walls of uniform size and place,
-    targets and robot drawn clear of them (up to 16 tries each; the last try is
-    kept if all fail)."""
+    """The thesis's worlds (semantics §1): M and B uniform in min_targets..max_targets and
+    min_budget..max_budget (1..5 and 1..400 by default), targets and the robot uniform
+    in the world with uniform headings and classes; with ``num_walls`` walls of uniform
+    size and place, targets and robot drawn clear of them (up to 16 tries each; the last
+    try is kept if all fail)."""
 
     name = "uniform"
 
@@ -84,7 +85,7 @@ class UniformGenerator(Generator):
             walls = jnp.concatenate([corner, corner + size], axis=-1)
         else:
             walls = jnp.zeros((0, 4), jnp.float32)
-        budget = draw_count(u["budget"], params.max_budget)
+        budget = draw_count(u["budget"], params.max_budget, params.min_budget)
         return core.SimState(
             robot_pos=spawn_points(u["robot_pos"], walls, params)[0],
             robot_heading=360.0 * u["robot_heading"],
@@ -93,7 +94,7 @@ class UniformGenerator(Generator):
             target_class=jnp.minimum(
                 jnp.floor(u["target_class"] * params.num_classes), params.num_classes - 1
             ).astype(jnp.int32),
-            num_targets=draw_count(u["num_targets"], params.max_targets),
+            num_targets=draw_count(u["num_targets"], params.max_targets, params.min_targets),
             budget=budget,
             initial_budget=budget,
             entropy_sum=jnp.zeros((t,), jnp.float32),

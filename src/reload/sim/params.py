@@ -47,7 +47,9 @@ class SimParams:
     """SimpleSim's constants. Units are world units and degrees.
 
     World (semantics §1): ``world_size``, ``robot_radius``, ``target_radius``.
-    Spawning (semantics §1): ``max_targets``, ``max_budget``, ``num_walls``,
+    Spawning (semantics §1): ``max_targets``, ``max_budget`` (M and B are drawn
+    from ``min_targets..max_targets`` and ``min_budget..max_budget``; the thesis's
+    minimum is 1), ``num_walls``,
     ``wall_min_size``, ``wall_max_size``.
     Motion (semantics §2): ``linear_step`` (units per unit of v), ``angular_step``
     (degrees per unit of w), ``discrete_move``, ``discrete_turn``.
@@ -71,6 +73,7 @@ class SimParams:
     - ``robot_radius``, ``target_radius``: > 0;
       ``world_size``: in (2 * max(robot_radius, target_radius), 1e6].
     - ``max_targets``: int in [1, 64]; ``max_budget``: int in [1, 100000];
+      ``min_targets``: int in [1, max_targets]; ``min_budget``: int in [1, max_budget];
       ``num_walls``: int in [0, 64]; with walls, ``wall_min_size`` > 0 and
       ``wall_min_size`` <= ``wall_max_size`` <= world_size - 4 * robot_radius.
     - ``linear_step``, ``discrete_move``: in [0, world_size];
@@ -93,6 +96,8 @@ class SimParams:
     class_names: tuple[str, ...] | None = None
     max_targets: int = 5
     max_budget: int = 400
+    min_targets: int = 1
+    min_budget: int = 1
     linear_step: float = 20.0
     angular_step: float = 20.0
     discrete_move: float = 6.0
@@ -135,7 +140,8 @@ class SimParams:
             "wall_max_size", "reward_scale", "reference_min_entropy", "under_robot_eps",
         ):
             finite(f)
-        for f in ("num_classes", "max_targets", "max_budget", "num_walls"):
+        for f in ("num_classes", "max_targets", "max_budget", "min_targets", "min_budget",
+                  "num_walls"):
             integer(f)
 
         def within(field: str, lo: float, hi: float, lo_open: bool = False,
@@ -149,6 +155,8 @@ class SimParams:
         within("max_targets", 1, MAX_TARGETS)
         within("max_budget", 1, MAX_BUDGET)
         within("num_walls", 0, MAX_WALLS)
+        within("min_targets", 1, self.max_targets)
+        within("min_budget", 1, self.max_budget)
         if self.robot_radius <= 0:
             fail("robot_radius", "> 0")
         if self.target_radius <= 0:

@@ -21,7 +21,8 @@ KINDS = ("observation", "action", "detector", "generator")
 
 _PARTS: dict[str, dict[str, Any]] = {
     "observation": {"relative": "reload.sim.formats:RelativeObservation",
-                    "absolute": "reload.sim.formats:AbsoluteObservation"},
+                    "absolute": "reload.sim.formats:AbsoluteObservation",
+                    "relative+counts": "reload.sim.formats:RelativeCountsObservation"},
     "action": {"continuous": "reload.sim.formats:ContinuousAction",
                "discrete": "reload.sim.formats:DiscreteAction"},
     "detector": {"formula": "reload.sim.detectors:FormulaDetector"},

@@ -1,4 +1,5 @@
-"""``reload train``: train SAC, PPO or DQN (see :func:`reload.train.train`)."""
+"""``reload train``: train SAC, PPO, DQN, or the set and recurrent PPO (see
+:func:`reload.train.train`)."""
 
 from __future__ import annotations
 
@@ -12,11 +13,14 @@ class Algo(StrEnum):
     sac = "sac"
     ppo = "ppo"
     dqn = "dqn"
+    ppo_set = "ppo-set"
+    ppo_rnn = "ppo-rnn"
 
 
 class Observation(StrEnum):
     relative = "relative"
     absolute = "absolute"
+    relative_counts = "relative+counts"
 
 
 class Backend(StrEnum):
@@ -28,7 +32,9 @@ def register(app: typer.Typer) -> None:
     @app.command("train")
     def train_cmd(
         algo: Algo = typer.Option(..., "--algo", help="sac and ppo act on the continuous "
-                                  "twist, dqn on the 5-action discrete variant"),
+                                  "twist, dqn on the 5-action discrete variant; ppo-set "
+                                  "and ppo-rnn are PPO over target sets, without and with "
+                                  "memory (reload's own JAX PPO)"),
         timesteps: int = typer.Option(..., "--timesteps", min=1,
                                       help="env steps per seed"),
         seeds: int = typer.Option(1, "--seeds", min=1,
@@ -38,7 +44,9 @@ def register(app: typer.Typer) -> None:
                                            "packaged hyperparameters (reload/configs/ALGO.yaml)"),
         out: Path | None = typer.Option(None, "--out", help="run directory "
                                         "[default: runs/ALGO-BACKEND-OBSERVATION]"),
-        observation: Observation = typer.Option(Observation.relative, "--observation"),
+        observation: Observation | None = typer.Option(
+            None, "--observation", help="the observation format [default: relative; "
+            "relative+counts for ppo-set]"),
         backend: Backend = typer.Option(Backend.rejax, "--backend"),
         resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
                                     "its last checkpoint"),
@@ -50,8 +58,8 @@ def register(app: typer.Typer) -> None:
 
         try:
             res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
-                        observation=observation.value, backend=backend.value, resume=resume,
-                        progress=not quiet, seed=seed)
+                        observation=observation.value if observation else None,
+                        backend=backend.value, resume=resume, progress=not quiet, seed=seed)
         except (ConfigError, CheckpointError) as e:
             fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "

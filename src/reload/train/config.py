@@ -17,9 +17,15 @@ from typing import Any
 
 import yaml
 
-ALGOS = ("sac", "ppo", "dqn")
-SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3")
-ACTION_OF = {"sac": "continuous", "ppo": "continuous", "dqn": "discrete"}
+ALGOS = ("sac", "ppo", "dqn", "ppo-set", "ppo-rnn")
+SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3", "ppo")
+ACTION_OF = {"sac": "continuous", "ppo": "continuous", "dqn": "discrete",
+             "ppo-set": "continuous", "ppo-rnn": "continuous"}
+#: the observation each algorithm trains on unless told otherwise
+DEFAULT_OBSERVATION = {"sac": "relative", "ppo": "relative", "dqn": "relative",
+                       "ppo-set": "relative+counts", "ppo-rnn": "relative"}
+#: algorithms trained by reload's own JAX PPO (reload.train.ppo_set), not rejax or sb3
+OWN_ALGOS = ("ppo-set", "ppo-rnn")
 DEFAULT_ACTIVATION = {"ppo": "swish", "sac": "relu", "dqn": "swish"}
 
 

@@ -23,7 +23,9 @@ from typing import Any
 
 import jax
 import numpy as np
+from flax import serialization
 
+from reload.ckpt import CheckpointError, read_file, write_file
 from reload.fileio import atomic_write, atomic_write_bytes
 from reload.policies.trained import HEAD_OF, net_action
 from reload.sim.params import SimParams
@@ -260,3 +262,97 @@ def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams, env: EnvConfi
         return jax.vmap(one, in_axes=(None, 0))(net, keys)
 
     return evaluate
+
+
+def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_list: list[int],
+                  cfg: dict[str, Any], run_dir: Path, observation: str, resume: bool, progress,
+                  run_args: dict[str, Any], meta_of: Callable[..., dict[str, Any]],
+                  on_eval: Callable[[int, float], None] | None = None) -> TrainResult:
+    """The training loop of every backend whose whole training runs under ``jit`` with
+    the seeds vmapped: chunks of ``runner.chunk_steps`` env steps per seed, an
+    evaluation (logged, policies saved, ``on_eval`` called) and the full training
+    state (``state.ckpt``, for resume) every ``train.eval_every`` chunks and at the
+    end. ``runner`` gives ``init_state(seeds)``, ``chunk(ts)``, ``evaluate(ts)`` ((K, E)
+    returns), ``nets(ts)`` (the acting networks, seed axis first),
+    ``global_step(ts)`` and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=,
+    best_return=)`` is a policy checkpoint's meta."""
+    t_start = time.perf_counter()
+    ts = runner.init_state(seed_list)
+    state_file = run_dir / "state.ckpt"
+    start_step = 0
+    if resume and state_file.exists():
+        meta, arrays = read_file(state_file)
+        where = f"checkpoint {str(state_file)!r}"
+        if meta.get("kind") != "train_state":
+            raise CheckpointError(f"{where}: not a training state")
+        theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
+                                                   "env_options")}
+        mine = {k: run_args[k] for k in theirs}
+        if theirs != mine or meta.get("config") != cfg:
+            diff = [k for k in theirs if theirs[k] != mine[k]]
+            if meta.get("config") != cfg:
+                diff.append("config")
+            raise CheckpointError(f"{where}: incompatible with this run: {diff} differ "
+                                  "from the saved run's (resume with the same arguments)")
+        try:
+            ts = serialization.from_state_dict(ts, arrays)
+        except Exception as e:
+            raise CheckpointError(f"{where}: incompatible training state ({e})") from None
+        start_step = runner.global_step(ts)
+    elif resume:
+        print(f"[{algo}] no {state_file} to resume from; starting a new run", file=sys.stderr)
+    files = RunFiles(run_dir, algo, backend, observation, seed_list,
+                     keep_rows_upto=start_step if start_step else None)
+
+    def evaluate_and_save(ts, step):
+        rets = np.asarray(jax.device_get(runner.evaluate(ts))).mean(axis=-1)
+        returns = {s: float(r) for s, r in zip(seed_list, rets, strict=True)}
+        files.log_eval(step, returns)
+        nets = jax.device_get(runner.nets(ts))
+        per_seed = {s: jax.tree.map(lambda a, i=i: np.asarray(a[i]), nets)
+                    for i, s in enumerate(seed_list)}
+        save_policies(files, per_seed, returns, step, meta_of)
+        if on_eval is not None:
+            on_eval(step, float(np.mean(list(returns.values()))))
+        return returns
+
+    def save_state(ts, step):
+        meta = {"kind": "train_state", "run": run_args, "config": cfg, "step": step,
+                "best": {str(s): b for s, b in files.best.items()}}
+        write_file(state_file, meta, serialization.to_state_dict(jax.device_get(ts)))
+
+    planned = planned_steps(timesteps, runner.chunk_steps, start_step)
+    prog = Progress(progress, algo, planned, len(seed_list))
+    if prog.out is not None and planned != timesteps:
+        prog.out(f"[{algo}] " + planned_message(timesteps, runner.chunk_steps, start_step))
+    step = start_step
+    returns: dict[int, float] = dict(files.last_returns)
+    if step == 0:
+        returns = evaluate_and_save(ts, 0)
+    prog(step, 0.0, float(np.mean(list(returns.values()))) if returns else None)
+    n_chunks = 0
+    train_time, train_steps = 0.0, 0
+    while step < timesteps:
+        t0 = time.perf_counter()
+        ts = jax.block_until_ready(runner.chunk(ts))
+        dt = time.perf_counter() - t0
+        step = runner.global_step(ts)
+        n_chunks += 1
+        if n_chunks > 1:  # the first call includes compilation
+            train_time += dt
+            train_steps += runner.chunk_steps * len(seed_list)
+        rate = (train_steps / train_time if train_time > 0
+                else runner.chunk_steps * len(seed_list) / dt)
+        last = n_chunks % cfg["train"]["eval_every"] == 0 or step >= timesteps
+        if last:
+            returns = evaluate_and_save(ts, step)
+            save_state(ts, step)
+        prog(step, rate, float(np.mean(list(returns.values()))) if returns else None)
+    prog.close()
+    if not returns:
+        returns = evaluate_and_save(ts, step)
+    wall = time.perf_counter() - t_start
+    if train_time == 0:
+        train_time, train_steps = wall, max(step - start_step, 1) * len(seed_list)
+    return finish(files, algo, backend, observation, seed_list, step, returns, wall,
+                  train_steps / train_time)

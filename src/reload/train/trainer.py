@@ -27,11 +27,19 @@ import yaml
 
 from reload.fileio import atomic_write_bytes, lock_run_dir
 from reload.sim.params import SimParams
-from reload.train.config import ACTION_OF, ConfigError, EnvConfig, check_algo, load_config
+from reload.train.config import (
+    ACTION_OF,
+    DEFAULT_OBSERVATION,
+    OWN_ALGOS,
+    ConfigError,
+    EnvConfig,
+    check_algo,
+    load_config,
+)
 from reload.train.run import TrainResult
 
 BACKENDS = ("rejax", "sb3")
-OBSERVATIONS = ("relative", "absolute")
+OBSERVATIONS = ("relative", "absolute", "relative+counts")
 
 
 def train(
@@ -40,7 +48,7 @@ def train(
     seeds: int = 1,
     config: str | Path | dict[str, Any] | None = None,
     out_dir: str | Path | None = None,
-    observation: str = "relative",
+    observation: str | None = None,
     backend: str = "rejax",
     resume: bool = False,
     progress: bool | Callable[[str], None] = True,
@@ -48,21 +56,31 @@ def train(
     env_options: dict[str, Any] | None = None,
     on_eval: Callable[[int, float], None] | None = None,
 ) -> TrainResult:
-    """Train ``algo`` ("sac", "ppo" or "dqn") for ``timesteps`` env steps per seed.
+    """Train ``algo`` ("sac", "ppo", "dqn", "ppo-set" or "ppo-rnn") for ``timesteps``
+    env steps per seed.
 
-    ``seeds`` runs K seeds (``seed, seed + 1, ...``) in parallel (vmapped) with
-    the rejax backend, one after the other with sb3. ``config`` is a YAML path or
-    a dict of overrides on the packaged defaults. ``observation`` picks the
-    observation format; SAC and PPO act on the continuous twist, DQN on the
-    discrete variant. ``env_options`` sets other SimParams fields. ``resume``
-    continues the run in ``out_dir`` from its ``state.ckpt``. ``on_eval(step, mean)``, if
-    given, is called after each training evaluation with the env steps per seed and the
-    mean evaluation return over seeds (sb3: once every seed has that step). Returns a
-    :class:`TrainResult` (paths to ``best.ckpt``, curves, TensorBoard events).
+    ``seeds`` runs K seeds (``seed, seed + 1, ...``) in parallel (vmapped) with the
+    rejax backend, one after the other with sb3. ``config`` is a YAML path or a dict of
+    overrides on the packaged defaults. ``observation`` picks the observation format
+    (default: "relative", "relative+counts" for ppo-set); SAC and PPO act on the
+    continuous twist, DQN on the discrete variant. "ppo-set" and "ppo-rnn" train
+    reload's own JAX PPO over target sets (without and with memory,
+    :mod:`reload.train.ppo_set`), whatever ``backend`` says but "sb3". ``env_options``
+    sets other SimParams fields. ``resume`` continues the run in ``out_dir`` from its
+    ``state.ckpt``. ``on_eval(step, mean)``, if given, is called after each training
+    evaluation with the env steps per seed and the mean evaluation return over seeds
+    (sb3: once every seed has that step). Returns a :class:`TrainResult` (paths to
+    ``best.ckpt``, curves, TensorBoard events).
     """
     check_algo(algo)
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}: choose one of {list(BACKENDS)}")
+    if algo in OWN_ALGOS:
+        if backend == "sb3":
+            raise ConfigError(f"{algo} trains with reload's own JAX PPO; --backend sb3 has "
+                              "no set or recurrent network")
+        backend = "jax"
+    observation = DEFAULT_OBSERVATION[algo] if observation is None else observation
     if observation not in OBSERVATIONS:
         raise ConfigError(f"unknown observation {observation!r}: choose one of "
                           f"{list(OBSERVATIONS)}")
@@ -106,6 +124,11 @@ def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
         text = yaml.safe_dump({"run": run_args, "config": cfg}, sort_keys=False)
         atomic_write_bytes(run_dir / "config.yaml", text.encode())
 
+    if backend == "jax":
+        from reload.train.ppo_set import train_set_ppo
+
+        return train_set_ppo(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
+                             resume, progress, run_args, on_eval=on_eval)
     if backend == "sb3":
         from reload.train.sb3_backend import train_sb3
 

@@ -1,0 +1,138 @@
+"""Permutation-invariant (and optionally recurrent) actor-critic networks over
+target slots, and how they act.
+
+A :class:`SetActorCritic` reads one observation as a *set* of targets: each
+target slot becomes a feature vector (:func:`set_inputs`), the same small MLP
+embeds every slot, and the embeddings are pooled over the slots in use (mean,
+max, and an attention read-out whose query comes from the global features), so
+the network is the same function whatever the order of the targets and however
+many there are: a network trained with up to 5 targets acts with 10. With
+``recurrent=True`` a GRU cell follows the pooling, so the policy keeps a memory
+(its carry) across the steps of an episode.
+
+Inputs (all fixed functions of the observation; the look counts come from the
+``relative+counts`` format, zeros for the plain ``relative`` format):
+
+* global: ``min(B_left, 400) / 400``, ``min(B_left / (M 80), 1)`` (time per
+  target, saturating), ``1 / M``;
+* per slot: offsets / 250, distance / 250, cosine and sine of the bearing, the
+  in-FOV flag, exp(-d / 25), tanh(dx / 25), tanh(dy / 25), the mean entropy,
+  log(1 + n) / log(401), 1 / (1 + n) and whether n > 0.
+
+Budgets above 400 saturate the budget features: a network trained on B <= 400
+treats a longer budget as plenty, which is what it is for 10 targets or fewer.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from reload.sim.formats import observation_format
+from reload.sim.params import SimParams
+
+ACTIVATIONS = {"tanh": jnp.tanh, "relu": jax.nn.relu, "swish": jax.nn.swish,
+               "gelu": jax.nn.gelu}
+NUM_GLOBAL = 3
+NUM_SLOT = 13
+BUDGET_SCALE = 400.0
+OFFSET_SCALE = 250.0
+NEAR = 25.0
+
+
+def set_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(global (3,), slots (T, 13), mask (T,))`` of one raw observation."""
+    o = observation_format(params).decode(obs, params)
+    m = jnp.maximum(o.num_targets, 1.0)
+    budget = o.budget
+    glob = jnp.stack([jnp.minimum(budget, BUDGET_SCALE) / BUDGET_SCALE,
+                      jnp.minimum(budget / (m * 80.0), 1.0), 1.0 / m])
+    dx, dy = o.dx, o.dy
+    dist = jnp.sqrt(dx**2 + dy**2)
+    safe = jnp.maximum(dist, 1e-6)
+    in_view = ((jnp.abs(jnp.arctan2(-dx, dy)) <= jnp.deg2rad(0.5 * params.fov))
+               & (dist >= params.under_robot_eps))
+    n = o.count if o.count is not None else jnp.zeros_like(dx)
+    slots = jnp.stack([
+        dx / OFFSET_SCALE, dy / OFFSET_SCALE, dist / OFFSET_SCALE, dy / safe, -dx / safe,
+        in_view.astype(jnp.float32), jnp.exp(-dist / NEAR), jnp.tanh(dx / NEAR),
+        jnp.tanh(dy / NEAR), o.entropy, jnp.log1p(n) / math.log(401.0), 1.0 / (1.0 + n),
+        (n > 0).astype(jnp.float32),
+    ], axis=-1)
+    mask = o.mask.astype(jnp.float32)
+    return glob, slots * mask[:, None], mask
+
+
+class SetActorCritic(nn.Module):
+    """Deep-sets encoder (mean, max and attention pooling over the slots in use),
+    an optional GRU, and Gaussian-actor and critic heads."""
+
+    hidden: int = 128
+    recurrent: bool = False
+    activation: str = "tanh"
+    action_dim: int = 2
+
+    @nn.compact
+    def __call__(self, h: jax.Array, glob: jax.Array, slots: jax.Array, mask: jax.Array):
+        act = ACTIVATIONS[self.activation]
+        x = act(nn.Dense(self.hidden, name="slot_0")(slots))
+        x = act(nn.Dense(self.hidden, name="slot_1")(x))  # (..., T, H)
+        g = act(nn.Dense(self.hidden, name="global")(glob))  # (..., H)
+        m = mask[..., None]
+        count = jnp.maximum(jnp.sum(mask, axis=-1, keepdims=True), 1.0)
+        mean = jnp.sum(x * m, axis=-2) / count
+        mx = jnp.max(jnp.where(m > 0, x, -1e9), axis=-2)
+        mx = jnp.where(jnp.sum(mask, axis=-1, keepdims=True) > 0, mx, 0.0)
+        q = nn.Dense(self.hidden, name="query")(g)
+        score = jnp.sum(nn.Dense(self.hidden, name="key")(x) * q[..., None, :], axis=-1)
+        score = jnp.where(mask > 0, score / math.sqrt(self.hidden), -1e9)
+        w = jax.nn.softmax(score, axis=-1) * mask
+        att = jnp.sum(w[..., None] * nn.Dense(self.hidden, name="value_proj")(x), axis=-2)
+        z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([g, mean, mx, att], -1)))
+        if self.recurrent:
+            h, z = nn.GRUCell(self.hidden, name="gru")(h, z)
+        pi = act(nn.Dense(self.hidden, name="actor_0")(z))
+        mu = nn.Dense(self.action_dim, name="actor_out",
+                      kernel_init=nn.initializers.orthogonal(0.01))(pi)
+        v = act(nn.Dense(self.hidden, name="critic_0")(z))
+        value = nn.Dense(1, name="critic_out")(v)[..., 0]
+        log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
+        return h, mu, log_std, value
+
+
+def network_from_config(cfg: dict[str, Any]) -> SetActorCritic:
+    """The module a checkpoint's ``network`` meta describes."""
+    kind = cfg.get("kind")
+    if kind != "set":
+        raise ValueError(f"network kind {kind!r}: this reload knows 'set'")
+    return SetActorCritic(hidden=int(cfg["hidden"]), recurrent=bool(cfg["recurrent"]),
+                          activation=str(cfg["activation"]))
+
+
+def initial_carry(cfg: dict[str, Any]) -> jax.Array:
+    """The recurrent state at an episode's start (zeros; shape ``(hidden,)``)."""
+    return jnp.zeros((int(cfg["hidden"]),), jnp.float32)
+
+
+def init_params(cfg: dict[str, Any], key: jax.Array, params: SimParams) -> Any:
+    """Fresh network parameters for observations of ``params``."""
+    module = network_from_config(cfg)
+    obs = jnp.zeros((params.obs_size,), jnp.float32)
+    return module.init(key, initial_carry(cfg), *set_inputs(obs, params))
+
+
+def apply(module: SetActorCritic, net: Any, h: jax.Array, obs: jax.Array, params: SimParams):
+    """``(h', mean, log_std, value)`` for one raw observation."""
+    return module.apply(net, h, *set_inputs(obs, params))
+
+
+def act(module: SetActorCritic, net: Any, recurrent: bool, h: jax.Array, obs: jax.Array,
+        params: SimParams) -> tuple[jax.Array, jax.Array]:
+    """The deterministic action (the mean, clipped to [-1, 1]) and the next carry: the
+    GRU's state for a recurrent network, ``h`` unchanged otherwise."""
+    h2, mu, _, _ = apply(module, net, h, obs, params)
+    return jnp.clip(mu, -1.0, 1.0), (h2 if recurrent else h)

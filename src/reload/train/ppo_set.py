@@ -1,0 +1,349 @@
+"""PPO over target sets, with or without memory: ``--algo ppo-set`` and ``--algo ppo-rnn``.
+
+Written with flax and optax in the PureJaxRL manner, because rejax's PPO takes
+only MLPs and has no recurrent variant: the whole training loop (rollouts on the
+JAX core, advantage estimation, minibatch updates) runs under ``jit``, the seeds
+under ``vmap``, and :func:`reload.train.run.train_chunked` drives it in chunks
+with the evaluation, checkpoints and resume every backend shares.
+
+The network is :class:`reload.policies.networks.SetActorCritic`: permutation
+invariant over the target slots, so one network acts with any number of
+targets; ``ppo-rnn`` adds a GRU after the pooling. The recurrent update runs the
+network over each env's whole rollout (backpropagation through time over
+``ppo.num_steps`` steps), its memory reset where an episode ended; minibatches are
+groups of envs. Without recurrence, minibatches are random transitions.
+
+Rewards: the config's ``env.reward`` (``redistributed`` by default, same returns
+as the thesis's, see :mod:`reload.envs.reward`), scaled by a running standard
+deviation of the discounted return (as rejax's and SB3's reward normalisation).
+Episodes end by their budget, which the observation holds, so the end is
+treated as terminal for bootstrapping (as the gymnax env does).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from reload.envs.reward import redistribute
+from reload.policies import networks
+from reload.sim import core
+from reload.sim.params import SimParams
+from reload.sim.rollout import rollout
+from reload.train.config import ConfigError, EnvConfig
+from reload.train.run import EVAL_SEED, TrainResult, policy_meta, train_chunked
+
+ALGOS = ("ppo-set", "ppo-rnn")
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """The config's ``ppo`` section (every key required; the packaged YAMLs hold
+    the defaults)."""
+
+    num_envs: int
+    num_steps: int
+    num_epochs: int
+    num_minibatches: int
+    learning_rate: float
+    anneal_lr: bool
+    max_grad_norm: float
+    gamma: float
+    gae_lambda: float
+    clip_eps: float
+    ent_coef: float
+    vf_coef: float
+    normalize_rewards: bool
+    hidden: int
+    activation: str
+
+    @classmethod
+    def from_config(cls, cfg: dict[str, Any]) -> PPOConfig:
+        sec = cfg.get("ppo")
+        if not isinstance(sec, dict):
+            raise ConfigError("config section 'ppo' must be a mapping")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for k in sec:
+            if k not in fields:
+                raise ConfigError(f"config ppo.{k}: unknown key; valid keys: {sorted(fields)}")
+        out = {}
+        for name, f in fields.items():
+            if name not in sec:
+                raise ConfigError(f"config ppo.{name}: missing")
+            v = sec[name]
+            want = {"int": int, "float": float, "bool": bool, "str": str}[f.type]
+            if want is float and isinstance(v, int) and not isinstance(v, bool):
+                v = float(v)
+            if not isinstance(v, want) or (want is int and isinstance(v, bool)):
+                raise ConfigError(f"config ppo.{name}={v!r}: must be a {f.type}")
+            out[name] = v
+        c = cls(**out)
+        for name in ("num_envs", "num_steps", "num_epochs", "num_minibatches", "hidden"):
+            if getattr(c, name) < 1:
+                raise ConfigError(f"config ppo.{name}={getattr(c, name)}: must be >= 1")
+        if c.num_envs % c.num_minibatches:
+            raise ConfigError(f"config ppo.num_minibatches={c.num_minibatches}: must divide "
+                              f"ppo.num_envs={c.num_envs}")
+        if c.activation not in networks.ACTIVATIONS:
+            raise ConfigError(f"config ppo.activation={c.activation!r}: one of "
+                              f"{sorted(networks.ACTIVATIONS)}")
+        return c
+
+
+def network_config(algo: str, ppo: PPOConfig) -> dict[str, Any]:
+    """The ``network`` meta of this run's checkpoints."""
+    return {"kind": "set", "hidden": ppo.hidden, "recurrent": algo == "ppo-rnn",
+            "activation": ppo.activation}
+
+
+class RunningStats(NamedTuple):
+    mean: jax.Array
+    var: jax.Array
+    count: jax.Array
+
+
+class TrainState(NamedTuple):
+    params: Any
+    opt_state: Any
+    env_state: core.SimState  # (N, ...)
+    env_key: jax.Array  # (N, 2) stream keys
+    obs: jax.Array  # (N, obs_size)
+    prev_done: jax.Array  # (N,) bool: the current obs starts an episode
+    h: jax.Array  # (N, hidden) recurrent state after the last step
+    disc_return: jax.Array  # (N,) discounted return, for the reward scale
+    stats: RunningStats
+    rng: jax.Array
+    global_step: jax.Array  # () env steps per seed
+    update: jax.Array  # () updates done
+
+
+class Transition(NamedTuple):
+    obs: jax.Array
+    h_in: jax.Array
+    action: jax.Array
+    logp: jax.Array
+    value: jax.Array
+    reward: jax.Array
+    done: jax.Array
+
+
+def _gauss_logp(a, mu, log_std):
+    return jnp.sum(-0.5 * ((a - mu) / jnp.exp(log_std)) ** 2 - log_std
+                   - 0.5 * math.log(2 * math.pi), axis=-1)
+
+
+def _update_stats(s: RunningStats, x: jax.Array) -> RunningStats:
+    """Welford's parallel update with a batch ``x``."""
+    b_mean, b_var, b_n = jnp.mean(x), jnp.var(x), x.size
+    delta = b_mean - s.mean
+    tot = s.count + b_n
+    mean = s.mean + delta * b_n / tot
+    m2 = s.var * s.count + b_var * b_n + delta**2 * s.count * b_n / tot
+    return RunningStats(mean, m2 / tot, tot)
+
+
+class SetPPO:
+    """The jittable pieces of one run (``init``, ``chunk``, ``evaluate``, ``nets``)."""
+
+    def __init__(self, algo: str, cfg: dict[str, Any], env: EnvConfig, sim: SimParams,
+                 total_timesteps: int):
+        if algo not in ALGOS:
+            raise ConfigError(f"SetPPO: algo {algo!r} must be one of {ALGOS}")
+        self.algo, self.sim, self.env = algo, sim, env
+        self.ppo = p = PPOConfig.from_config(cfg)
+        self.net_cfg = network_config(algo, p)
+        self.module = networks.network_from_config(self.net_cfg)
+        self.recurrent = self.net_cfg["recurrent"]
+        steps_per_update = p.num_envs * p.num_steps
+        self.updates_per_chunk = max(1, math.ceil(int(cfg["train"]["chunk_steps"])
+                                                  / steps_per_update))
+        self.chunk_steps = self.updates_per_chunk * steps_per_update
+        total_updates = max(1, math.ceil(total_timesteps / steps_per_update))
+        n_mb = p.num_minibatches
+        if p.anneal_lr:
+            lr = optax.linear_schedule(p.learning_rate, 0.0, total_updates * p.num_epochs * n_mb)
+        else:
+            lr = p.learning_rate
+        self.tx = optax.chain(optax.clip_by_global_norm(p.max_grad_norm),
+                              optax.adam(lr, eps=1e-5))
+        self.eval_episodes = int(cfg["train"]["eval_episodes"])
+        self.init = jax.jit(jax.vmap(self._init))
+        self.chunk = jax.jit(jax.vmap(self._chunk))
+        self.evaluate = jax.jit(jax.vmap(self._evaluate))
+        self.nets = jax.jit(jax.vmap(lambda ts: ts.params))
+
+    # ------------------------------------------------------------------ setup
+    def init_state(self, seeds: list[int]) -> TrainState:
+        return self.init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+
+    @staticmethod
+    def global_step(ts: TrainState) -> int:
+        return int(jnp.asarray(ts.global_step).reshape(-1)[0])
+
+    def _init(self, key: jax.Array) -> TrainState:
+        p, sim = self.ppo, self.sim
+        k_net, k_env, rng = jax.random.split(key, 3)
+        params = networks.init_params(self.net_cfg, k_net, sim)
+        env_keys = jax.random.split(k_env, p.num_envs)
+        env_key, obs, state = jax.vmap(lambda k: core.reset_stream(k, sim))(env_keys)
+        zeros = jnp.zeros((p.num_envs,), jnp.float32)
+        return TrainState(
+            params=params, opt_state=self.tx.init(params), env_state=state, env_key=env_key,
+            obs=obs, prev_done=jnp.ones((p.num_envs,), bool),
+            h=jnp.zeros((p.num_envs, p.hidden), jnp.float32), disc_return=zeros,
+            stats=RunningStats(jnp.zeros(()), jnp.ones(()), jnp.full((), 1e-4)),
+            rng=rng, global_step=jnp.zeros((), jnp.int32), update=jnp.zeros((), jnp.int32))
+
+    def _apply(self, params, h, obs):
+        """Batched network: ``(h', mu, log_std, value)`` for ``obs`` (N, obs_size)."""
+        return jax.vmap(lambda hh, o: networks.apply(self.module, params, hh, o, self.sim))(
+            h, obs)
+
+    # --------------------------------------------------------------- rollout
+    def _env_step(self, ts: TrainState, _):
+        p, sim = self.ppo, self.sim
+        rng, k_act = jax.random.split(ts.rng)
+        h_in = jnp.where(ts.prev_done[:, None], 0.0, ts.h)
+        h, mu, log_std, value = self._apply(ts.params, h_in, ts.obs)
+        action = mu + jnp.exp(log_std) * jax.random.normal(k_act, mu.shape)
+        logp = _gauss_logp(action, mu, log_std)
+        before = ts.env_state
+        env_key, obs, state, reward, done, _ = jax.vmap(
+            lambda k, s, a: core.step_autoreset(k, s, a, sim))(ts.env_key, before, action)
+        if self.env.reward == "redistributed":
+            level = jax.vmap(lambda s: core.reward_level(s, sim))(before)
+            reward = redistribute(reward, level, before.budget - 1)
+        disc = ts.disc_return * p.gamma * (1.0 - ts.prev_done) + reward
+        stats = _update_stats(ts.stats, disc) if p.normalize_rewards else ts.stats
+        scaled = reward / jnp.sqrt(stats.var + 1e-8) if p.normalize_rewards else reward
+        tr = Transition(ts.obs, h_in, action, logp, value, scaled, done)
+        ts = ts._replace(env_state=state, env_key=env_key, obs=obs, prev_done=done, h=h,
+                         disc_return=disc, stats=stats, rng=rng)
+        return ts, tr
+
+    def _gae(self, traj: Transition, last_value: jax.Array):
+        p = self.ppo
+
+        def back(carry, tr):
+            gae, next_value = carry
+            nonterm = 1.0 - tr.done
+            delta = tr.reward + p.gamma * next_value * nonterm - tr.value
+            gae = delta + p.gamma * p.gae_lambda * nonterm * gae
+            return (gae, tr.value), gae
+
+        _, adv = jax.lax.scan(back, (jnp.zeros_like(last_value), last_value), traj,
+                              reverse=True)
+        return adv, adv + traj.value
+
+    # ---------------------------------------------------------------- update
+    def _loss(self, params, batch: Transition, adv, targets, starts):
+        p = self.ppo
+        if self.recurrent:
+            # re-run the memory over each env's sequence (T, B): reset where an
+            # episode starts, from the hidden state stored at the rollout's start
+            def step(h, x):
+                obs, start = x
+                h = jnp.where(start[:, None], 0.0, h)
+                h, mu, log_std, v = self._apply(params, h, obs)
+                return h, (mu, log_std, v)
+
+            _, (mu, log_std, value) = jax.lax.scan(step, batch.h_in[0], (batch.obs, starts))
+        else:
+            t, b = batch.obs.shape[:2]
+            _, mu, log_std, value = self._apply(params, batch.h_in.reshape(t * b, -1),
+                                                batch.obs.reshape(t * b, -1))
+            mu, value = mu.reshape(t, b, -1), value.reshape(t, b)
+            log_std = log_std.reshape(t, b, -1)
+        logp = _gauss_logp(batch.action, mu, log_std)
+        ratio = jnp.exp(logp - batch.logp)
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        pg = -jnp.mean(jnp.minimum(ratio * adv,
+                                   jnp.clip(ratio, 1 - p.clip_eps, 1 + p.clip_eps) * adv))
+        v_clip = batch.value + jnp.clip(value - batch.value, -p.clip_eps, p.clip_eps)
+        vf = 0.5 * jnp.mean(jnp.maximum((value - targets) ** 2, (v_clip - targets) ** 2))
+        ent = jnp.mean(jnp.sum(log_std + 0.5 * math.log(2 * math.pi * math.e), axis=-1))
+        return pg + p.vf_coef * vf - p.ent_coef * ent
+
+    def _update(self, ts: TrainState, _):
+        p = self.ppo
+        ts, traj = jax.lax.scan(self._env_step, ts, None, p.num_steps)  # (T, N, ...)
+        h_last = jnp.where(ts.prev_done[:, None], 0.0, ts.h)
+        _, _, _, last_value = self._apply(ts.params, h_last, ts.obs)
+        adv, targets = self._gae(traj, last_value)
+        # starts[t] = an episode began at step t (reset the memory there)
+        first = jnp.zeros_like(traj.done[:1])
+        starts = jnp.concatenate([first, traj.done[:-1]], axis=0)
+        grad_fn = jax.grad(self._loss)
+
+        def epoch(carry, _):
+            params, opt_state, rng = carry
+            rng, k = jax.random.split(rng)
+            if self.recurrent:  # minibatches of whole env sequences
+                perm = jax.random.permutation(k, p.num_envs).reshape(p.num_minibatches, -1)
+
+                def take(x, idx):
+                    return jnp.take(x, idx, axis=1)
+            else:  # minibatches of transitions: shuffle the (T x N) grid, keep shape (T', B)
+                n = p.num_steps * p.num_envs
+                perm = jax.random.permutation(k, n).reshape(p.num_minibatches, -1)
+
+                def take(x, idx):
+                    flat = x.reshape((n,) + x.shape[2:])
+                    return flat[idx][None]
+
+            def minibatch(carry, idx):
+                params, opt_state = carry
+                sel = lambda x: take(x, idx)  # noqa: E731
+                batch = jax.tree.map(sel, traj)
+                g = grad_fn(params, batch, sel(adv), sel(targets), sel(starts))
+                upd, opt_state = self.tx.update(g, opt_state, params)
+                return (optax.apply_updates(params, upd), opt_state), None
+
+            (params, opt_state), _ = jax.lax.scan(minibatch, (params, opt_state), perm)
+            return (params, opt_state, rng), None
+
+        (params, opt_state, rng), _ = jax.lax.scan(
+            epoch, (ts.params, ts.opt_state, ts.rng), None, p.num_epochs)
+        return ts._replace(params=params, opt_state=opt_state, rng=rng,
+                           global_step=ts.global_step + p.num_envs * p.num_steps,
+                           update=ts.update + 1), None
+
+    def _chunk(self, ts: TrainState) -> TrainState:
+        ts, _ = jax.lax.scan(self._update, ts, None, self.updates_per_chunk)
+        return ts
+
+    # ------------------------------------------------------------ evaluation
+    def _evaluate(self, ts: TrainState) -> jax.Array:
+        """(E,) returns of the deterministic policy on the training evaluation's
+        fixed episodes (the same keys as every other backend's)."""
+        keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), self.eval_episodes)
+        unused = jax.random.PRNGKey(0)
+        h0 = networks.initial_carry(self.net_cfg)
+
+        def act(k, obs, h, state):
+            return networks.act(self.module, ts.params, self.recurrent, h, obs, self.sim)
+
+        return jax.vmap(lambda k: rollout(k, unused, act, h0, self.sim).final.episode_return)(
+            keys)
+
+
+def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
+                  env: EnvConfig, sim: SimParams, run_dir: Path, observation: str,
+                  resume: bool, progress, run_args: dict[str, Any],
+                  on_eval=None) -> TrainResult:
+    """The ``ppo-set`` / ``ppo-rnn`` training of :func:`reload.train.train`."""
+    runner = SetPPO(algo, cfg, env, sim, timesteps)
+
+    def meta_of(**kw):
+        meta = policy_meta(algo, "jax", cfg, env, sim, activation=runner.ppo.activation,
+                           head="gaussian_mean", **kw)
+        return dict(meta, network=runner.net_cfg)
+
+    return train_chunked(runner, algo, "jax", timesteps, seed_list, cfg, run_dir,
+                         observation, resume, progress, run_args, meta_of, on_eval)
