@@ -332,12 +332,18 @@ def _trial(searched: dict[str, Any], *, spec: dict[str, Any]) -> None:
         tune.report({TIME_ATTR: int(step), ASHA_METRIC: float(mean), METRIC: float(best),
                      "run_dir": str(run_dir), "trial_wall_s": time.time() - t0})
 
-    res = train(spec["algo"], spec["timesteps"], spec["seeds"], config=overrides,
-                out_dir=run_dir, resume=resume, progress=False, seed=spec["seed"],
-                on_eval=report)
+    done = run_dir / "result.json"
+    if done.is_file():  # it finished before the sweep was killed: report it, train nothing
+        res = json.loads(done.read_text())
+        steps, finals = res["steps"], res["final_eval_returns"]
+    else:
+        r = train(spec["algo"], spec["timesteps"], spec["seeds"], config=overrides,
+                  out_dir=run_dir, resume=resume, progress=False, seed=spec["seed"],
+                  on_eval=report)
+        steps, finals = r.steps, r.final_eval_returns
     best = max(best, _curve_best(run_dir)[0])
-    final = sum(res.final_eval_returns.values()) / max(len(res.final_eval_returns), 1)
-    tune.report({TIME_ATTR: int(res.steps), ASHA_METRIC: float(final), METRIC: float(best),
+    final = sum(finals.values()) / max(len(finals), 1)
+    tune.report({TIME_ATTR: int(steps), ASHA_METRIC: float(final), METRIC: float(best),
                  "run_dir": str(run_dir), "trial_wall_s": time.time() - t0, "done": True})
 
 
