@@ -314,10 +314,12 @@ def _curve_best(run_dir: Path) -> tuple[float, int]:
 def _trial(searched: dict[str, Any], *, spec: dict[str, Any]) -> None:
     """One Ray Tune trial: ``train(...)`` with ``searched``'s values, reporting after every
     evaluation. Resumes its own reload run directory when it is restarted."""
+    import ray
     from ray import tune
 
     from reload.train.trainer import train
 
+    node = ray.get_runtime_context().get_node_id()[:8]  # which Ray node ran it
     space = {k: Param(**{**v, "values": tuple(v["values"])}) for k, v in spec["space"].items()}
     trial_id = tune.get_context().get_trial_id()
     run_dir = Path(spec["runs_dir"]) / trial_id
@@ -330,7 +332,7 @@ def _trial(searched: dict[str, Any], *, spec: dict[str, Any]) -> None:
         nonlocal best
         best = max(best, mean)
         tune.report({TIME_ATTR: int(step), ASHA_METRIC: float(mean), METRIC: float(best),
-                     "run_dir": str(run_dir), "trial_wall_s": time.time() - t0})
+                     "run_dir": str(run_dir), "trial_wall_s": time.time() - t0, "node": node})
 
     done = run_dir / "result.json"
     if done.is_file():  # it finished before the sweep was killed: report it, train nothing
@@ -344,7 +346,8 @@ def _trial(searched: dict[str, Any], *, spec: dict[str, Any]) -> None:
     best = max(best, _curve_best(run_dir)[0])
     final = sum(finals.values()) / max(len(finals), 1)
     tune.report({TIME_ATTR: int(steps), ASHA_METRIC: float(final), METRIC: float(best),
-                 "run_dir": str(run_dir), "trial_wall_s": time.time() - t0, "done": True})
+                 "run_dir": str(run_dir), "trial_wall_s": time.time() - t0, "done": True,
+                 "node": node})
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -378,6 +381,7 @@ def _init_ray(address: str | None, quiet: bool) -> bool:
     if ray.is_initialized():
         return False
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no Tune tables
     kw: dict[str, Any] = dict(include_dashboard=False, log_to_driver=not quiet,
                               logging_level=logging.WARNING, configure_logging=True)
     if address:
@@ -459,7 +463,7 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
     params = parse_space(algo, space_data, "sweep space", base)  # before Ray starts
 
     try:
-        import optuna  # noqa: F401
+        import optuna
         from ray import tune
         from ray.tune.schedulers import ASHAScheduler
         from ray.tune.search.optuna import OptunaSearch
@@ -469,6 +473,7 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
 
     from reload.train.run import planned_steps
 
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
         atomic_write_text(out / "space.yaml", yaml.safe_dump(space_data, sort_keys=False))
@@ -524,6 +529,26 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
                         base=base, wall=time.perf_counter() - t0)
     say(f"[sweep] report: {res.report}; best checkpoint: {res.best_checkpoint}")
     return res
+
+
+def write_report(out_dir: str | Path) -> SweepResult:
+    """Rewrite a sweep directory's table, plots, ``report.md`` and ``best.ckpt`` from
+    the trial results Ray Tune stored there (no Ray cluster needed; trials still
+    running or killed count with what they reported)."""
+    from ray.tune import ExperimentAnalysis, ResultGrid
+
+    from reload.train.run import planned_steps
+
+    out = Path(out_dir).resolve()
+    if not (out / "sweep.json").is_file() or not (out / "tune").is_dir():
+        raise ConfigError(f"sweep directory {str(out)!r}: no sweep there (sweep.json, tune/)")
+    saved = json.loads((out / "sweep.json").read_text())
+    params = parse_space(saved["algo"], saved["space_data"], "sweep space", saved["base"])
+    max_t = planned_steps(saved["timesteps"], int(saved["base"]["train"]["chunk_steps"]))
+    grid = ResultGrid(ExperimentAnalysis(str(out / "tune")))
+    return write_results(out, trial_rows(grid, params, max_t), params, algo=saved["algo"],
+                         timesteps=saved["timesteps"], seeds=saved["seeds"],
+                         base=saved["base"], wall=0.0)
 
 
 def _baseline_point(params: dict[str, Param], base: dict[str, Any]) -> dict[str, Any] | None:
@@ -595,6 +620,7 @@ def trial_rows(grid, params: dict[str, Param], max_t: int) -> list[dict[str, Any
         row.update(best_return=None if best is None else float(best),
                    last_return=m.get(ASHA_METRIC), steps=steps,
                    wall_s=float(m.get("time_total_s") or 0.0), status=status,
+                   node=m.get("node", ""),
                    run_dir=str(run_dir) if run_dir else "")
         rows.append(row)
     rows.sort(key=lambda r: (r["_order"], r["trial"]))
@@ -634,7 +660,8 @@ def write_results(out: Path, rows: list[dict[str, Any]], params: dict[str, Param
     """``trials.csv``, ``trials.md``, ``returns.png``, ``importance.png``, ``report.md``
     and ``best.ckpt`` (atomically copied from the best trial's run)."""
     keys = list(params)
-    cols = ["index", "trial", *keys, "best_return", "last_return", "steps", "wall_s", "status"]
+    cols = ["index", "trial", *keys, "best_return", "last_return", "steps", "wall_s", "status",
+            "node"]
     point = _baseline_point(params, base)
     for row in rows:
         row["baseline"] = point is not None and all(
@@ -677,7 +704,7 @@ def write_results(out: Path, rows: list[dict[str, Any]], params: dict[str, Param
              f"{base['train']['eval_episodes']} episodes), ASHA early stopping on the latest "
              f"one. Statuses: " + ", ".join(
                  f"{n} {s}" for s, n in sorted(_count(r['status'] for r in rows).items()))
-             + f". Wall time of this invocation: {wall:.0f} s.", ""]
+             + (f". Wall time of this invocation: {wall:.0f} s." if wall else "."), ""]
     if best is not None:
         lines += [f"**Best trial** {best['trial']}: best return {best['best_return']:.1f} at "
                   f"{best['steps']:,} steps ({best['status']}); "
@@ -693,8 +720,9 @@ def write_results(out: Path, rows: list[dict[str, Any]], params: dict[str, Param
     lines += ["## Trials", "", table, "", "## Return per trial", "", "![returns](returns.png)",
               "", "## Parameter importances", ""]
     if importances:
-        lines += ["Optuna's `get_param_importances` (fANOVA) on a study rebuilt from the trials' "
-                  "best returns:", ""] + [f"- `{k}`: {v:.3f}" for k, v in importances.items()]
+        lines += [f"Optuna's `get_param_importances` ({why}) on a study rebuilt from the "
+                  "trials' best returns:", ""]
+        lines += [f"- `{k}`: {v:.3f}" for k, v in importances.items()]
     else:
         lines += [f"Not computed: {why}."]
     lines += ["", "![importance](importance.png)", ""]
@@ -712,8 +740,9 @@ def _count(items) -> dict[str, int]:
 
 def param_importances(rows: list[dict[str, Any]], params: dict[str, Param]
                       ) -> tuple[dict[str, float], str]:
-    """Optuna's parameter importances on a study rebuilt from the trials' best returns
-    (empty, with the reason, when too few trials finished)."""
+    """Optuna's parameter importances on a study rebuilt from the trials' best returns,
+    and the evaluator used (fANOVA with scikit-learn, else PED-ANOVA); empty, with the
+    reason, when too few trials were scored."""
     import optuna
 
     scored = [r for r in rows if r["best_return"] is not None and math.isfinite(r["best_return"])]
@@ -726,12 +755,17 @@ def param_importances(rows: list[dict[str, Any]], params: dict[str, Param]
         searched = {k: params[k].to_searched(r[k]) for k in params}
         study.add_trial(optuna.trial.create_trial(params=searched, distributions=dists,
                                                   value=float(r["best_return"])))
+    oi = optuna.importance
     try:
-        imp = optuna.importance.get_param_importances(study, evaluator=optuna.importance.
-                                                      FanovaImportanceEvaluator(seed=0))
+        try:  # fANOVA, Optuna's default, needs scikit-learn; PedANOVA does not
+            imp, how = oi.get_param_importances(study, evaluator=oi.FanovaImportanceEvaluator(
+                seed=0)), "fANOVA"
+        except ImportError:
+            imp, how = oi.get_param_importances(
+                study, evaluator=oi.PedAnovaImportanceEvaluator()), "PED-ANOVA"
     except Exception as e:  # e.g. every trial scored the same
         return {}, f"optuna could not compute them ({type(e).__name__}: {e})"
-    return {k: float(v) for k, v in imp.items()}, ""
+    return {k: float(v) for k, v in imp.items()}, how
 
 
 def _plot_returns(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -756,7 +790,14 @@ def _plot_returns(path: Path, rows: list[dict[str, Any]]) -> None:
     for s, c in colors.items():
         ax.scatter([], [], color=c, label=s)
     if any(r["baseline"] for r in rows):
-        ax.scatter([], [], color="gray", marker="*", s=120, label="base (packaged) config")
+        ax.scatter([], [], color="gray", marker="*", s=120,
+                   label="base (packaged) config, dashed")
+    base = next((r for r in rows if r["baseline"] and r["best_return"] is not None), None)
+    if base is not None:
+        ax.axhline(base["best_return"], color="gray", ls="--", lw=1)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("trial (in the order Ray created them)")
     ax.set_ylabel("best training evaluation (mean over seeds)")
     ax.set_title("Return per trial")
@@ -774,7 +815,7 @@ def _plot_importance(path: Path, importances: dict[str, float], why: str) -> Non
     if importances:
         names = list(importances)[::-1]
         ax.barh(names, [importances[n] for n in names], color="tab:blue")
-        ax.set_xlabel("importance (Optuna fANOVA, sums to 1)")
+        ax.set_xlabel(f"importance (Optuna {why}, sums to 1)")
     else:
         ax.text(0.5, 0.5, f"not computed: {why}", ha="center", va="center", wrap=True)
         ax.set_axis_off()

@@ -47,11 +47,18 @@ def register(app: typer.Typer) -> None:
                                       "the packaged (or --config) values"),
         search_seed: int = typer.Option(0, "--search-seed", help="Optuna's sampler seed"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
+        report_only: bool = typer.Option(False, "--report-only", help="only rewrite the "
+                                         "table, plots, report.md and best.ckpt from --out's "
+                                         "stored results (no Ray cluster)"),
     ) -> None:
         """Tune hyperparameters with Ray Tune (Optuna search, ASHA early stopping);
         writes a trial table, plots, report.md and the best trial's best.ckpt."""
-        from reload.train.sweep import sweep
+        from reload.train.sweep import sweep, write_report
 
+        if report_only:
+            res = write_report(out)
+            typer.echo(f"{len(res.trials)} trials; report: {res.report}")
+            return
         res = sweep(algo.value if algo else None, space, trials, out, timesteps=timesteps,
                     seeds=seeds, seed=seed, config=config, address=address, resume=resume,
                     cpus_per_trial=cpus_per_trial, concurrency=concurrency, grace=grace,
