@@ -14,6 +14,7 @@ nav:
       - Simulator semantics: semantics.md
       - Architecture: architecture.md
       - Training: training.md
+      - Sweeps on Ray Tune: sweeps.md
       - Planner: planner.md
       - Rendering, play, videos, figures: rendering.md
       - Reliability: reliability.md

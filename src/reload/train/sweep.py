@@ -711,7 +711,10 @@ def write_results(out: Path, rows: list[dict[str, Any]], params: dict[str, Param
                   + ", ".join(f"`{k}` = {_fmt(best[k])}" for k in keys) + ".",
                   f"Its best checkpoint is `best.ckpt` (`reload evaluate -p {out / 'best.ckpt'}`).",
                   ""]
-    if base_row is not None and best is not None:
+    if base_row is not None and best is not None and base_row is best:
+        lines += ["**Base config** (the packaged one unless --config): it is the best trial; "
+                  "no searched config beat it under the same budget.", ""]
+    elif base_row is not None and best is not None:
         d = (best["best_return"] or 0) - (base_row["best_return"] or 0)
         lines += [f"**Base config** (the packaged one unless --config; trial "
                   f"{base_row['trial']}, same budget): best return "
