@@ -3,6 +3,7 @@
     PYTHONPATH=src python benchmarks/bench_train.py                 # all three, rejax
     PYTHONPATH=src python benchmarks/bench_train.py --ppo-steps 4000000 --algos ppo
     PYTHONPATH=src python benchmarks/bench_train.py --sb3 --algos sac
+    PYTHONPATH=src python benchmarks/bench_train.py --algos ppo ppo-set ppo-rnn
 
 Prints, per algorithm and backend: steps per seed, seeds, wall time (compile
 included), env-steps/s over all seeds (compile excluded) and the training
@@ -32,21 +33,23 @@ def main() -> None:
     for algo in args.algos:
         backends = ["rejax"] + (["sb3"] if args.sb3 else [])
         for backend in backends:
+            if backend == "sb3" and algo in ("ppo-set", "ppo-rnn"):
+                continue  # reload's own JAX PPO only
             if backend == "sb3":
                 import torch
 
                 torch.set_num_threads(1)
                 steps, seeds = args.sb3_steps, 1
             else:
-                steps = args.ppo_steps if algo == "ppo" else args.offpolicy_steps
+                steps = args.ppo_steps if algo.startswith("ppo") else args.offpolicy_steps
                 seeds = args.seeds
             with tempfile.TemporaryDirectory() as d:
                 t0 = time.perf_counter()
                 res = train(algo, steps, seeds, out_dir=d, backend=backend, progress=False)
                 wall = time.perf_counter() - t0
-            rows.append((algo, backend, res.steps, seeds, wall, res.env_steps_per_s,
+            rows.append((algo, res.backend, res.steps, seeds, wall, res.env_steps_per_s,
                          res.best_eval_return))
-            print(f"{algo:4s} {backend:6s} steps/seed={res.steps:>10,} seeds={seeds} "
+            print(f"{algo:7s} {res.backend:6s} steps/seed={res.steps:>10,} seeds={seeds} "
                   f"wall={wall:7.1f}s env-steps/s={res.env_steps_per_s:>10,.0f} "
                   f"best-train-eval={res.best_eval_return:7.1f}", flush=True)
     for algo, backend, _steps, _seeds, _, rate, _ in rows:

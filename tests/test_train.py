@@ -59,8 +59,12 @@ TINY_SB3 = {
 
 
 def read_curves(path):
+    """The curve rows without their wall time (which differs between two runs)."""
     with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        assert float(r.pop("wall_s")) >= 0.0
+    return rows
 
 
 # ---------------------------------------------------------------------------

@@ -9,11 +9,11 @@ train:
   chunk_steps: 131072      # env steps per seed per jitted call (one progress line each)
   eval_every: 2            # evaluate every this many chunks
   eval_episodes: 128       # fixed training-evaluation episodes (not the harness's)
-ppo:
-  num_envs: 64
-  num_steps: 128
-  num_epochs: 4
-  num_minibatches: 8
+ppo:                       # fewer, larger minibatches than ppo-set: each one runs the
+  num_envs: 64             # GRU through its envs' whole rollouts, one step after another
+  num_steps: 64
+  num_epochs: 2
+  num_minibatches: 2
   learning_rate: 0.0003
   anneal_lr: false
   max_grad_norm: 0.5
@@ -23,5 +23,5 @@ ppo:
   ent_coef: 0.0
   vf_coef: 0.5
   normalize_rewards: true
-  hidden: 128
+  hidden: 64
   activation: tanh

@@ -23,5 +23,5 @@ ppo:
   ent_coef: 0.0
   vf_coef: 0.5
   normalize_rewards: true
-  hidden: 128
+  hidden: 64
   activation: tanh

@@ -182,6 +182,14 @@ class SetPPO:
     def init_state(self, seeds: list[int]) -> TrainState:
         return self.init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
 
+    def extra_meta(self, ts: TrainState) -> list[dict[str, Any]]:
+        """Per seed: the reward scale its critic's values are in (``reward_std``: the
+        rewards were divided by it), for search (:mod:`reload.policies.search`)."""
+        var = jax.device_get(ts.stats.var).reshape(-1)
+        if not self.ppo.normalize_rewards:
+            return [{"reward_std": 1.0} for _ in var]
+        return [{"reward_std": float(math.sqrt(float(v) + 1e-8))} for v in var]
+
     @staticmethod
     def global_step(ts: TrainState) -> int:
         return int(jnp.asarray(ts.global_step).reshape(-1)[0])

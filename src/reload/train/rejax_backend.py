@@ -127,6 +127,10 @@ class RejaxRunner:
         keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
         return self.init(keys)
 
+    def extra_meta(self, ts) -> list[dict[str, Any]]:
+        """Nothing beyond :func:`~reload.train.run.policy_meta`, for each seed."""
+        return [{} for _ in range(int(jnp.asarray(ts.global_step).reshape(-1).shape[0]))]
+
     @staticmethod
     def global_step(ts) -> int:
         return int(jnp.asarray(ts.global_step).reshape(-1)[0])

@@ -33,7 +33,9 @@ from reload.sim.rollout import rollout
 from reload.train.checkpoint import save_policy
 from reload.train.config import EnvConfig, activation_of
 
-CURVE_COLUMNS = ["algo", "seed", "step", "eval_return", "observation", "backend"]
+#: ``wall_s``: seconds of wall time since the run started (compilation included;
+#: a resumed run goes on from where the killed one had got to at its last row)
+CURVE_COLUMNS = ["algo", "seed", "step", "eval_return", "observation", "backend", "wall_s"]
 EVAL_SEED = 1_000_003  # training evaluations use their own episodes, not the harness's
 
 
@@ -123,6 +125,8 @@ class RunFiles:
             with open(self.curves, newline="") as f:
                 rows = [r for r in csv.DictReader(f) if int(r["step"]) <= keep_rows_upto]
         self._write_rows(rows, "w")
+        self._t0 = time.perf_counter()
+        self._wall_offset = max((float(r.get("wall_s") or 0.0) for r in rows), default=0.0)
         self.best = {s: -math.inf for s in seeds}
         last = max((int(r["step"]) for r in rows), default=None)
         self.last_returns = {int(r["seed"]): float(r["eval_return"]) for r in rows
@@ -148,15 +152,16 @@ class RunFiles:
 
         def write(tmp: str) -> None:
             with open(tmp, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
+                w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS, restval="")
                 w.writeheader()
                 w.writerows(old + rows)
 
         atomic_write(self.curves, write)
 
     def log_eval(self, step: int, returns: dict[int, float]) -> None:
+        wall = self._wall_offset + time.perf_counter() - self._t0
         rows = [dict(algo=self.algo, seed=s, step=step, eval_return=f"{r:.4f}",
-                     observation=self.observation, backend=self.backend)
+                     observation=self.observation, backend=self.backend, wall_s=f"{wall:.1f}")
                 for s, r in returns.items()]
         self._write_rows(rows, "a")
         if self.tb is not None:
@@ -274,8 +279,9 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
     state (``state.ckpt``, for resume) every ``train.eval_every`` chunks and at the
     end. ``runner`` gives ``init_state(seeds)``, ``chunk(ts)``, ``evaluate(ts)`` ((K, E)
     returns), ``nets(ts)`` (the acting networks, seed axis first),
-    ``global_step(ts)`` and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=,
-    best_return=)`` is a policy checkpoint's meta."""
+    ``global_step(ts)``, ``extra_meta(ts)`` (per seed, what its checkpoints' meta
+    adds) and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=, best_return=)``
+    is a policy checkpoint's meta."""
     t_start = time.perf_counter()
     ts = runner.init_state(seed_list)
     state_file = run_dir / "state.ckpt"
@@ -311,7 +317,9 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         nets = jax.device_get(runner.nets(ts))
         per_seed = {s: jax.tree.map(lambda a, i=i: np.asarray(a[i]), nets)
                     for i, s in enumerate(seed_list)}
-        save_policies(files, per_seed, returns, step, meta_of)
+        extra = dict(zip(seed_list, runner.extra_meta(ts), strict=True))
+        save_policies(files, per_seed, returns, step,
+                      lambda **kw: {**meta_of(**kw), **extra[kw["seed"]]})
         if on_eval is not None:
             on_eval(step, float(np.mean(list(returns.values()))))
         return returns

@@ -1,0 +1,52 @@
+"""Search's gain and cost: a trained set network with and without Gumbel MuZero search.
+
+    python benchmarks/bench_search.py CHECKPOINT [--episodes 100] [--simulations 8 16]
+
+Runs the same harness episodes (seed 0) with the network alone and with
+:class:`reload.policies.search.SearchPolicy` at each number of simulations, and
+prints % of max available and the wall time per decision (episodes run batched;
+time per decision = warm wall time / (episodes x mean budget)). Figures, not
+assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import reload  # noqa: F401
+from reload.evaluate.harness import evaluate
+from reload.evaluate.metrics import summarize
+from reload.policies import get_policy
+from reload.policies.search import SearchPolicy
+
+
+def timed(policy, episodes: int):
+    evaluate(policy, min(episodes, 8), 0, batch_size=min(episodes, 8))  # compile
+    t0 = time.perf_counter()
+    r = evaluate(policy, episodes, 0, batch_size=min(episodes, 250))
+    return r, time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoint")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--simulations", type=int, nargs="+", default=[8, 16])
+    args = ap.parse_args()
+    base = get_policy(args.checkpoint)
+    print(f"load average {os.getloadavg()[0]:.2f}; {args.episodes} episodes, seed 0")
+    rows = [("network", base)] + [(f"search x{n}", SearchPolicy(base, n))
+                                  for n in args.simulations]
+    for label, pol in rows:
+        r, wall = timed(pol, args.episodes)
+        s = summarize(r)
+        decisions = float(r.budget.sum())
+        print(f"{label:>12}: {s['pct_max']:.2f}% of max (CI {s['pct_max_ci95'][0]:.2f}.."
+              f"{s['pct_max_ci95'][1]:.2f}), {wall:.1f} s warm, "
+              f"{1e3 * wall / decisions:.3f} ms per decision", flush=True)
+
+
+if __name__ == "__main__":
+    main()

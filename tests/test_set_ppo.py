@@ -1,0 +1,116 @@
+"""PPO over target sets (``ppo-set``) and with memory (``ppo-rnn``): training, resume,
+checkpoints, and what the network promises (any number of targets, any order)."""
+
+from __future__ import annotations
+
+import csv
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from reload.evaluate import evaluate
+from reload.policies import get_policy, networks
+from reload.sim import core
+from reload.sim.params import SimParams
+from reload.train import ConfigError, train
+
+TINY = {"train": {"chunk_steps": 256, "eval_every": 1, "eval_episodes": 4},
+        "ppo": {"num_envs": 8, "num_steps": 16, "num_minibatches": 2, "num_epochs": 2,
+                "hidden": 16}}
+
+
+def curves(path):
+    with open(path, newline="") as f:
+        return {(r["seed"], int(r["step"])): r["eval_return"] for r in csv.DictReader(f)}
+
+
+@pytest.fixture(scope="module")
+def set_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("set")
+    return train("ppo-set", 512, seeds=2, config=TINY, out_dir=out, progress=False)
+
+
+def test_ppo_set_trains_and_its_checkpoint_is_a_policy(set_run):
+    assert set_run.backend == "jax" and set_run.observation == "relative+counts"
+    assert set(curves(set_run.curves_csv)) == {(s, t) for s in ("0", "1") for t in (0, 256, 512)}
+    pol = get_policy(str(set_run.best_checkpoint))
+    assert pol.network["kind"] == "set" and not pol.recurrent
+    r = evaluate(pol, 4, seed=0, batch_size=4)
+    assert r.params.observation == "relative+counts" and np.all(np.isfinite(r.episode_return))
+
+
+def test_set_network_ignores_the_order_of_targets_and_acts_with_more_of_them(set_run):
+    pol = get_policy(str(set_run.best_checkpoint))
+    p5 = SimParams(observation="relative+counts")
+    s = core.make_state(p5, robot_pos=[250.0, 250.0], robot_heading=30.0, budget=200,
+                        target_pos=[[300.0, 260.0], [100.0, 400.0], [420.0, 90.0]])
+    obs = core.observe(s, p5)
+    a, _ = pol.act(jax.random.PRNGKey(0), obs, pol.init(p5), s, p5)
+    order = [2, 0, 1]
+    s2 = s._replace(target_pos=s.target_pos.at[:3].set(s.target_pos[jnp.array(order)]))
+    a2, _ = pol.act(jax.random.PRNGKey(0), core.observe(s2, p5), pol.init(p5), s2, p5)
+    np.testing.assert_allclose(a, a2, atol=1e-5)
+    # the same network reads 10 slots; the 3 targets give the same action
+    p10 = p5.replace(max_targets=10)
+    s10 = core.make_state(p10, robot_pos=[250.0, 250.0], robot_heading=30.0, budget=200,
+                          target_pos=np.asarray(s.target_pos[:3]))
+    a10, _ = pol.act(jax.random.PRNGKey(0), core.observe(s10, p10), pol.init(p10), s10, p10)
+    np.testing.assert_allclose(a, a10, atol=1e-5)
+    far = evaluate(pol, 4, seed=0, batch_size=4, params=SimParams(
+        max_targets=10, min_targets=6, max_budget=800, min_budget=401))
+    assert far.num_targets.min() >= 6 and far.budget.min() >= 401
+
+
+def test_ppo_rnn_resume_equals_an_uninterrupted_run(tmp_path):
+    whole = train("ppo-rnn", 512, seeds=1, config=TINY, out_dir=tmp_path / "a", progress=False)
+    train("ppo-rnn", 256, seeds=1, config=TINY, out_dir=tmp_path / "b", progress=False)
+    resumed = train("ppo-rnn", 512, seeds=1, config=TINY, out_dir=tmp_path / "b",
+                    progress=False, resume=True)
+    assert curves(whole.curves_csv) == curves(resumed.curves_csv)
+    pol = get_policy(str(resumed.best_checkpoint))
+    assert pol.recurrent and resumed.observation == "relative"
+    # the memory is the policy's carry: it changes as the episode goes on
+    p = SimParams()
+    obs, s = core.reset(jax.random.PRNGKey(1), p)
+    h0 = pol.init(p)
+    _, h1 = pol.act(jax.random.PRNGKey(0), obs, h0, s, p)
+    assert h1.shape == h0.shape and not np.allclose(h0, h1)
+
+
+def test_bad_set_configs_are_refused_naming_the_key(tmp_path):
+    with pytest.raises(ConfigError, match="ppo.hiden"):
+        train("ppo-set", 256, config={"ppo": {"hiden": 3}}, out_dir=tmp_path / "a",
+              progress=False)
+    with pytest.raises(ConfigError, match="num_minibatches"):
+        train("ppo-set", 256, config={"ppo": {"num_envs": 6, "num_minibatches": 4}},
+              out_dir=tmp_path / "b", progress=False)
+    with pytest.raises(ConfigError, match="sb3"):
+        train("ppo-rnn", 256, backend="sb3", out_dir=tmp_path / "c", progress=False)
+
+
+def test_a_set_checkpoint_with_the_wrong_shapes_is_refused(set_run, tmp_path):
+    from reload.ckpt import CheckpointError, read_file
+    from reload.train.checkpoint import save_policy
+
+    meta, net = read_file(set_run.best_checkpoint)
+    meta = dict(meta, network=dict(meta["network"], hidden=32))
+    save_policy(tmp_path / "bad.ckpt", net, meta)
+    with pytest.raises(CheckpointError, match="does not match its description"):
+        get_policy(str(tmp_path / "bad.ckpt"))
+    assert networks.initial_carry(meta["network"]).shape == (32,)
+
+
+def test_search_over_a_set_network_acts_in_the_harness(set_run):
+    from reload.policies.search import SearchPolicy, candidate_twists
+
+    pol = get_policy(str(set_run.best_checkpoint))
+    assert pol.meta["reward_std"] > 0
+    search = SearchPolicy(pol, num_simulations=2)
+    assert search.uses_state and search.name.endswith("+search2")
+    r = evaluate(search, 2, seed=0, batch_size=2)
+    assert np.all(np.isfinite(r.episode_return)) and np.all(r.episode_return >= 0)
+    assert candidate_twists().shape == (15, 2)
+    with pytest.raises(ValueError, match="num_simulations"):
+        SearchPolicy(pol, num_simulations=1)
