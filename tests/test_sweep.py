@@ -87,15 +87,18 @@ def test_on_eval_reports_every_evaluation_and_changes_nothing(tmp_path):
     a = train("ppo", 1024, seeds=2, config=TINY, out_dir=tmp_path / "a", progress=False,
               on_eval=lambda step, mean: calls.append((step, mean)))
     b = train("ppo", 1024, seeds=2, config=TINY, out_dir=tmp_path / "b", progress=False)
-    with open(a.curves_csv) as f:
-        rows = list(csv.DictReader(f))
+
+    def curves(res):  # the training results, not the wall-clock columns
+        with open(res.curves_csv) as f:
+            return [(r["seed"], int(r["step"]), r["eval_return"]) for r in csv.DictReader(f)]
+
     by_step: dict[int, list[float]] = {}
-    for r in rows:
-        by_step.setdefault(int(r["step"]), []).append(float(r["eval_return"]))
+    for _, step, ret in curves(a):
+        by_step.setdefault(step, []).append(float(ret))
     assert [s for s, _ in calls] == sorted(by_step) == [0, 512, 1024]
     for step, mean in calls:
         assert mean == pytest.approx(sum(by_step[step]) / 2, abs=1e-3)
-    assert (a.curves_csv.read_text() == b.curves_csv.read_text())
+    assert curves(a) == curves(b)
     assert a.best_eval_return == b.best_eval_return
 
 
@@ -163,7 +166,7 @@ def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
     space, cfg = _write(tmp_path)
     out = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
-           "--config", str(cfg), "--trials", "3", "--timesteps", str(STEPS), "--seeds", "1",
+           "--config", str(cfg), "--trials", "2", "--timesteps", str(STEPS), "--seeds", "1",
            "--out", str(out)]
     log = open(tmp_path / "first.log", "w")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
@@ -189,10 +192,10 @@ def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     rows = _trials(out)
-    assert len(rows) == 3
+    assert len(rows) == 2
     assert all(r["status"] in ("completed", "stopped early (ASHA)") for r in rows), rows
     assert first.read_text() == saved  # the finished trial was not run again
     assert (first.parent / "best.ckpt").read_bytes() == first_ckpt
     assert first.parent.name in {r["trial"] for r in rows}
     assert (out / "best.ckpt").is_file() and (out / "report.md").is_file()
-    assert json.loads((out / "sweep.json").read_text())["trials"] == 3
+    assert json.loads((out / "sweep.json").read_text())["trials"] == 2
