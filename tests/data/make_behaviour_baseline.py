@@ -22,6 +22,19 @@ import reload.envs  # noqa: F401
 
 EPISODES = 6
 POLICIES = ["random", "handcrafted", "planner", "oracle", "pretrained"]
+# "pretrained" is the policy reload 0.2 shipped, kept here so that the baseline
+# stays the same network when a newer policy is shipped
+PRETRAINED = Path(__file__).with_name("ppo-mlp-0.2.ckpt")
+
+
+def _policy(name: str):
+    from reload.policies import get_policy
+
+    if name != "pretrained":
+        return name
+    pol = get_policy(str(PRETRAINED))
+    pol.name = "pretrained"
+    return pol
 
 
 def harness_part() -> dict:
@@ -34,7 +47,7 @@ def harness_part() -> dict:
         for name in POLICIES:
             if env != "default" and name in ("pretrained", "oracle"):
                 continue
-            r = evaluate(name, EPISODES, seed=3, params=params, batch_size=EPISODES)
+            r = evaluate(_policy(name), EPISODES, seed=3, params=params, batch_size=EPISODES)
             out[f"{env}/{name}"] = {
                 "return": [float(x) for x in r.episode_return],
                 "obs_count": r.obs_count.tolist(),
@@ -69,10 +82,9 @@ def gym_part() -> dict:
 
 
 def evaluator_part() -> dict:
-    from reload.policies import get_policy
-    from reload.train.rejax_backend import make_evaluator
+    from reload.train.run import make_evaluator
 
-    pol = get_policy("pretrained")
+    pol = _policy("pretrained")
     cfg = dict(pol.meta["config"])
     cfg["train"] = dict(cfg["train"], eval_episodes=4)
     fn = jax.jit(make_evaluator(pol.meta["algo"], cfg, pol.sim))

@@ -250,6 +250,32 @@ def fig_training_curves(curves: pd.DataFrame, out, *, algo: str | None = None,
     return _save(fig, out)
 
 
+def fig_return_vs_wall_time(runs: dict[str, pd.DataFrame], out, *, max_available: float,
+                            budget_s: float | None = None) -> Path:
+    """Training evaluation as % of max available against wall time, one line per run
+    (``{label: curves}``, curves with a ``wall_s`` column; mean over seeds at each
+    evaluation). ``max_available`` is the mean max available of the training
+    evaluation's episodes; ``budget_s`` draws a vertical line (a time budget)."""
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    colors = _colors(list(runs))
+    for label, df in runs.items():
+        _require(df, ["step", "eval_return", "wall_s"], f"run {label!r}")
+        g = df.groupby("step").agg(ret=("eval_return", "mean"), wall=("wall_s", "max"))
+        ax.plot(g["wall"] / 60.0, 100.0 * g["ret"] / max_available, color=colors[label],
+                lw=1.8, label=label)
+    if budget_s is not None:
+        ax.axvline(budget_s / 60.0, color="k", lw=0.8, ls="--")
+        ax.text(budget_s / 60.0, 1.0, f" {budget_s / 60:.0f} min",
+                transform=ax.get_xaxis_transform(), va="top", fontsize=8)
+    ax.set_xlabel("wall time (minutes, compilation included)")
+    ax.set_ylabel("training evaluation (% of max available)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Training evaluation against wall time")
+    return _save(fig, out)
+
+
 def fig_algorithm_comparison(curves: pd.DataFrame, out, *, observation: str = "relative",
                              max_available: float | None = None) -> Path:
     """Fig. 5.8: every algorithm's training curve (mean and band over seeds)."""

@@ -38,7 +38,7 @@ class EnvConfig:
     """The config's ``env`` section: what the network sees and what it is paid.
 
     ``normalize`` scales the observation by fixed constants, ``features`` picks
-    the network input (:data:`reload.envs.gymnax_env.FEATURES`) and ``reward``
+    the network input (:data:`reload.sim.formats.FEATURES`) and ``reward``
     the reward (:data:`reload.envs.reward.REWARDS`). A key the section leaves out
     takes the default here.
     """
