@@ -805,7 +805,7 @@ def _plot_returns(path: Path, rows: list[dict[str, Any]]) -> None:
     ax.set_ylabel("best training evaluation (mean over seeds)")
     ax.set_title("Return per trial")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, format="png"), suffix=".png")
 
