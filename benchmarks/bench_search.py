@@ -34,11 +34,16 @@ def main() -> None:
     ap.add_argument("checkpoint")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--simulations", type=int, nargs="+", default=[8, 16])
+    ap.add_argument("--oracle", action="store_true",
+                    help="also search with the targets' true facings (an oracle's model)")
     args = ap.parse_args()
     base = get_policy(args.checkpoint)
     print(f"load average {os.getloadavg()[0]:.2f}; {args.episodes} episodes, seed 0")
     rows = [("network", base)] + [(f"search x{n}", SearchPolicy(base, n))
                                   for n in args.simulations]
+    if args.oracle:
+        rows += [(f"oracle search x{n}", SearchPolicy(base, n, know_facings=True))
+                 for n in args.simulations]
     for label, pol in rows:
         r, wall = timed(pol, args.episodes)
         s = summarize(r)

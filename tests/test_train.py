@@ -552,7 +552,7 @@ def test_pretrained_policy_loads_and_beats_random():
     pol = get_policy("pretrained")
     assert pol.name == "pretrained" and pol.jittable
     assert ckpt.pretrained_path().stat().st_size < 5 * 1024 * 1024
-    assert ckpt.pretrained_path().name == "ppo-mlp.ckpt"  # named after what it is
+    assert ckpt.pretrained_path().name == "ppo-set.ckpt"  # named after what it is
     ours = evaluate(pol, 30, seed=0).episode_return.mean()
     rand = evaluate("random", 30, seed=0).episode_return.mean()
     assert ours > rand

@@ -16,4 +16,4 @@ if "JAX_CPU_ENABLE_ASYNC_DISPATCH" not in os.environ:
 from reload import envs  # noqa: F401  (registers the Gymnasium ids)
 from reload.sim import SimParams, SimState, reset, step  # noqa: F401
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"

@@ -1,7 +1,7 @@
 # PPO over target sets (reload's own JAX PPO, reload.train.ppo_set) for SimpleSim:
 # a permutation-invariant network (reload.policies.networks.SetActorCritic) on the
 # relative+counts observation. Versioned: bump `version` whenever a default changes.
-version: 1
+version: 2
 algo: ppo-set
 env:
   reward: redistributed    # the thesis reward paid when earned, same returns (reload.envs.reward)
@@ -15,7 +15,7 @@ ppo:
   num_epochs: 4
   num_minibatches: 8
   learning_rate: 0.0003
-  anneal_lr: false
+  anneal_lr: true         # linear to 0 over --timesteps (version 2)
   max_grad_norm: 0.5
   gamma: 0.99
   gae_lambda: 0.95

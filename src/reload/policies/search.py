@@ -14,8 +14,10 @@ hidden: the targets' facings, which no observation holds, are drawn at random
 for every search (uniform in [0, 360)). The robot's pose, the targets'
 positions, M, B and every target's looks so far are known to the search, as
 they are to the robot. Detector noise inside the search comes from the
-search's own keys. ``uses_state = True``: the search reads the state (the
-planner, in contrast, acts on the observation alone).
+search's own keys. ``know_facings=True`` gives the search the true facings too
+(an oracle's model, to measure what the hidden facings cost it).
+``uses_state = True``: the search reads the state (the planner, in contrast,
+acts on the observation alone).
 
 The rewards inside the search are those the network was trained on, the
 redistributed reward (:mod:`reload.envs.reward`) divided by the training
@@ -50,7 +52,8 @@ class SearchPolicy(Policy):
 
     uses_state = True
 
-    def __init__(self, trained: Any, num_simulations: int = 16, name: str | None = None):
+    def __init__(self, trained: Any, num_simulations: int = 16, name: str | None = None,
+                 know_facings: bool = False):
         if trained.module is None or trained.recurrent:
             raise ValueError("SearchPolicy needs a feed-forward set network (ppo-set)")
         if "reward_std" not in trained.meta:
@@ -61,7 +64,9 @@ class SearchPolicy(Policy):
                              "integer >= 2")
         self.trained = trained
         self.num_simulations = num_simulations
-        self.name = name or f"{trained.name}+search{num_simulations}"
+        self.know_facings = bool(know_facings)
+        tag = "+oracle-search" if know_facings else "+search"
+        self.name = name or f"{trained.name}{tag}{num_simulations}"
         cfg = trained.meta["config"]
         self.gamma = float(cfg["ppo"]["gamma"])
         self.redistributed = cfg.get("env", {}).get("reward", "thesis") == "redistributed"
@@ -83,9 +88,9 @@ class SearchPolicy(Policy):
 
     def act(self, key, obs, carry, state, params):
         k_face, k_search = jax.random.split(key)
-        # the facings are hidden: the model draws them
-        state = state._replace(target_heading=jax.random.uniform(
-            k_face, state.target_heading.shape, minval=0.0, maxval=360.0))
+        if not self.know_facings:  # the facings are hidden: the model draws them
+            state = state._replace(target_heading=jax.random.uniform(
+                k_face, state.target_heading.shape, minval=0.0, maxval=360.0))
         logits, value, cands = self._evaluate(state, params)
 
         def recurrent_fn(_, rng, action, emb):

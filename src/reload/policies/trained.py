@@ -39,7 +39,7 @@ _ACTIVATIONS = {
     "elu": jax.nn.elu,
     "leaky_relu": jax.nn.leaky_relu,
 }
-PRETRAINED_FILE = "ppo-mlp.ckpt"  # where it is looked for when none is shipped
+PRETRAINED_FILE = "ppo-set.ckpt"  # where it is looked for when none is shipped
 
 
 # ---------------------------------------------------------------------------
@@ -236,7 +236,7 @@ def pretrained_dir() -> Path:
 
 def pretrained_path() -> Path:
     """The shipped policy's checkpoint (the one ``*.ckpt`` in ``reload/pretrained``,
-    named after what it is, e.g. ``ppo-mlp.ckpt``; its provenance is the ``.json``
+    named after what it is, e.g. ``ppo-set.ckpt``; its provenance is the ``.json``
     beside it)."""
     found = sorted(pretrained_dir().glob("*.ckpt"))
     return found[0] if found else pretrained_dir() / PRETRAINED_FILE

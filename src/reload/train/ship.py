@@ -2,8 +2,9 @@
 
     python -m reload.train.ship runs/ppo/best.ckpt --command "reload train ..."
 
-copies the checkpoint to ``reload/pretrained/<algo>-mlp.ckpt`` (named after
-what it is) and writes its provenance beside it (same name, ``.json``):
+copies the checkpoint to ``reload/pretrained/<name>.ckpt``, named after what it
+is (``ppo-mlp`` for an MLP, ``ppo-set`` for a set network, ``ppo-rnn`` for one with
+memory; :func:`shipped_name`) and writes its provenance beside it (same name, ``.json``):
 algorithm, config, seed, steps, the training command and its wall time, the
 machine it ran on (read from the machine), library versions, and the
 evaluation over 1000 harness episodes (seed 0) with the same metrics as
@@ -21,8 +22,27 @@ from typing import Any
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes
+from reload.sim.params import SimParams
 
 MAX_BYTES = 5 * 1024 * 1024
+
+
+def shipped_name(meta: dict[str, Any]) -> str:
+    """The shipped file's stem: the algorithm, and for an MLP (rejax, sb3) ``-mlp``."""
+    return meta["algo"] if meta.get("network") else f"{meta['algo']}-mlp"
+
+
+def describe(meta: dict[str, Any]) -> str:
+    """What a policy checkpoint is, in one line."""
+    net = meta.get("network")
+    if net:
+        memory = "with a GRU memory, " if net["recurrent"] else ""
+        kind = f"set network over the target slots ({memory}hidden {net['hidden']})"
+    else:
+        kind = "MLP policy"
+    return (f"{meta['algo'].upper()} ({kind}, {meta['backend']}) trained on reload's SimpleSim "
+            f"with the {SimParams.from_dict(meta['sim']).observation} observation, simulator "
+            f"semantics {meta.get('sim_semantics')}")
 
 
 def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
@@ -42,12 +62,11 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
     result_json = run_dir / "result.json"
     if wall_time_s is None and result_json.is_file():
         wall_time_s = json.loads(result_json.read_text()).get("wall_time_s")
-    dest = trained.pretrained_dir() / f"{meta['algo']}-mlp.ckpt"
+    dest = trained.pretrained_dir() / f"{shipped_name(meta)}.ckpt"
     summary = ev["pretrained"].summary
     prov = {
-        "file": dest.name, "bytes": len(data), "what": f"{meta['algo'].upper()} (MLP policy, "
-        f"{meta['backend']}) trained on reload's SimpleSim, simulator semantics "
-        f"{meta.get('sim_semantics')}", "algo": meta["algo"], "backend": meta["backend"],
+        "file": dest.name, "bytes": len(data), "what": describe(meta),
+        "algo": meta["algo"], "backend": meta["backend"], "network": meta.get("network"),
         "seed": meta["seed"], "steps": meta["step"], "config": meta["config"],
         "training_eval_return": meta.get("eval_return"), "versions": meta.get("versions"),
         "training_wall_time_s": wall_time_s, "command": command, "machine": provenance.machine(),
