@@ -19,28 +19,24 @@ from reload.sim.generators import UniformGenerator, register_generator
 from reload.sim.params import ParamError, SimParams
 
 
-class WithCounts(RelativeObservation):
-    """The relative observation plus each target's number of looks."""
+class WithTime(RelativeObservation):
+    """The relative observation plus the steps taken so far."""
 
-    name = "test-relative+counts"
+    name = "test-relative+time"
 
     def size(self, params):
-        return super().size(params) + params.max_targets
+        return super().size(params) + 1
 
     def observe(self, state, params):
-        mask = core.target_mask(state, params)
-        counts = jnp.where(mask, state.obs_count, 0).astype(jnp.float32)
-        return jnp.concatenate([super().observe(state, params), counts])
+        return jnp.concatenate([super().observe(state, params),
+                                state.time.astype(jnp.float32)[None]])
 
     def bounds(self, params):
         low, high = super().bounds(params)
-        t = params.max_targets
-        return (np.concatenate([low, np.zeros(t, np.float32)]),
-                np.concatenate([high, np.full(t, params.max_budget, np.float32)]))
+        return np.append(low, np.float32(0)), np.append(high, np.float32(params.max_budget))
 
     def scale(self, params):
-        return jnp.concatenate([super().scale(params),
-                                jnp.full((params.max_targets,), float(params.max_budget))])
+        return jnp.append(super().scale(params), float(params.max_budget))
 
 
 class Perfect(Detector):
@@ -65,21 +61,19 @@ class OneTarget(UniformGenerator):
         return super().generate(u, params)._replace(num_targets=jnp.asarray(1, jnp.int32))
 
 
-register_observation_format(WithCounts())
+register_observation_format(WithTime())
 register_detector(Perfect())
 register_generator(OneTarget())
 
 
 def test_new_observation_format_works_everywhere():
-    p = SimParams(observation="test-relative+counts")
-    env = gym.make("reload/SimpleSim-v0", observation="test-relative+counts")
+    p = SimParams(observation="test-relative+time")
+    env = gym.make("reload/SimpleSim-v0", observation="test-relative+time")
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (p.obs_size,) == (22,) and env.observation_space.contains(obs)
+    assert obs.shape == (p.obs_size,) == (18,) and env.observation_space.contains(obs)
     for _ in range(30):
         obs, *_ = env.step(np.array([0.0, 1.0], np.float32))
-    assert env.observation_space.contains(obs)
-    np.testing.assert_array_equal(obs[-5:], np.where(np.arange(5) < obs[1],
-                                                     env.unwrapped.state.obs_count, 0))
+    assert env.observation_space.contains(obs) and obs[-1] == 30.0
     # a baseline reads the observation through its format: the same decisions
     base = evaluate("handcrafted", 4, seed=1, params=SimParams(), batch_size=4)
     mine = evaluate("handcrafted", 4, seed=1, params=p, batch_size=4)

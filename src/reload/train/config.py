@@ -100,11 +100,12 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     return data
 
 
-def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """``base`` deep-merged with ``extra`` (a copy; ``extra`` wins, mappings merge)."""
     out = copy.deepcopy(base)
     for k, v in extra.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
+            out[k] = merge(out[k], v)
         else:
             out[k] = copy.deepcopy(v)
     return out
@@ -127,7 +128,7 @@ def load_config(algo: str, path: str | Path | None = None,
         if "algo" in extra and extra["algo"] != algo:
             raise ConfigError(f"config {where!r} is for algo {extra['algo']!r}, "
                               f"but training {algo!r}")
-        cfg = _merge(cfg, extra)
+        cfg = merge(cfg, extra)
     for sec in ("env", "train", "rejax", "sb3"):
         cfg.setdefault(sec, {})
         if not isinstance(cfg[sec], dict):

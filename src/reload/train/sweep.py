@@ -41,7 +41,7 @@ from typing import Any
 import yaml
 
 from reload.fileio import atomic_write, atomic_write_bytes, atomic_write_text
-from reload.train.config import ConfigError, check_algo, load_config
+from reload.train.config import ConfigError, check_algo, load_config, merge
 
 TYPES = ("loguniform", "uniform", "int", "choice")
 METRIC = "best_return"  # what Optuna maximises: the best mean-over-seeds evaluation so far
@@ -141,22 +141,12 @@ def _nest(key: str, value: Any) -> dict[str, Any]:
     return out
 
 
-def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    out = copy.deepcopy(base)
-    for k, v in extra.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
-
-
 def overrides_of(space: dict[str, Param], searched: dict[str, Any],
                  base: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ``train(config=...)`` overrides of one trial: ``base`` with each drawn value."""
     out = copy.deepcopy(base or {})
     for key, p in space.items():
-        out = _merge(out, _nest(key, p.to_value(searched[key])))
+        out = merge(out, _nest(key, p.to_value(searched[key])))
     return out
 
 
@@ -268,7 +258,7 @@ def parse_space(algo: str, data: Any, where: str = "sweep space",
         corners = p.values if p.type == "choice" else (p.low, p.high)
         for v in corners:
             try:
-                load_config(algo, overrides=_merge(base if isinstance(base, dict) else {},
+                load_config(algo, overrides=merge(base if isinstance(base, dict) else {},
                                                    _nest(p.key, v)))
             except ConfigError as e:
                 raise SweepSpaceError(f"sweep space {p.key}: value {v!r}: {e}") from None
