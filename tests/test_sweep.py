@@ -42,6 +42,9 @@ def _need_ray():
 def test_packaged_space_is_valid():
     space = load_space("ppo")
     assert "rejax.learning_rate" in space and space["rejax.learning_rate"].type == "loguniform"
+    # the recurrent policy's space reads its own config section (reload's own PPO)
+    rnn = load_space("ppo-rnn")
+    assert "ppo.hidden" in rnn and rnn["ppo.learning_rate"].type == "loguniform"
 
 
 @pytest.mark.parametrize("key, spec, words", [
