@@ -74,9 +74,15 @@ def test_concurrent_evaluate_is_refused(tmp_path, other_process):
 def test_stale_lock_is_taken_over(tmp_path):
     out = tmp_path / "out"
     foreign_lock(out, dead_pid())
+    # a write of the dead run that its death cut short, beside a whole file
+    (out / "random").mkdir()
+    cut = out / "random" / ".episodes.csv.k3j9x_2a.tmp"
+    cut.write_text("half a fi")
+    (out / "random" / "notes.txt").write_text("mine")
     run_evaluation(["random"], episodes=4, seed=0, out_dir=out)
     assert (out / "random" / "summary.json").is_file()
     assert not (out / LOCK_NAME).exists()
+    assert not cut.exists() and (out / "random" / "notes.txt").read_text() == "mine"
 
 
 def test_evaluate_into_another_seeds_results_is_refused(tmp_path):

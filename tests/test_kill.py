@@ -57,9 +57,13 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(tmp_path):
     # whatever the kill interrupted, the files on disk are whole
     saved = ckpt.read_file(state)[0]["step"]
     assert 2048 <= saved < TOTAL
-    assert not list(killed.glob("**/.*.tmp"))
+    for f in killed.glob("**/*.ckpt"):  # every checkpoint file is whole
+        ckpt.read_file(f)
+    # a write the kill cut short may have left its temporary file: resuming
+    # (which takes over the dead run's lock) removes it
     resumed = train("ppo", TOTAL, seeds=1, config=cfg, out_dir=killed, resume=True,
                     progress=False)
+    assert not list(killed.glob("**/.*.tmp"))
     straight = train("ppo", TOTAL, seeds=1, config=cfg, out_dir=tmp_path / "straight",
                      progress=False)
     a, b = _curves(resumed.curves_csv), _curves(straight.curves_csv)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Callable
@@ -101,12 +102,33 @@ def _read_lock(lock: Path) -> tuple[int, str]:
         return -1, text.strip()
 
 
+_TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.[A-Za-z0-9]+")  # atomic_write's mkstemp names
+
+
+def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files :func:`atomic_write` leaves behind when its process
+    is killed mid-write (``.NAME.XXXXXXXX.SUFFIX``) anywhere below ``directory``; the
+    files they were to replace are whole. Call only while no other writer is live
+    (:class:`RunDirLock` does, when it takes over a dead owner's lock)."""
+    removed = []
+    for f in Path(directory).rglob(".*"):
+        if f.is_file() and _TEMPORARY.fullmatch(f.name):
+            try:
+                f.unlink()
+                removed.append(f)
+            except OSError:
+                pass
+    return removed
+
+
 class RunDirLock:
     """An exclusive lock on a run directory: the file ``DIR/.reload.lock``, created
     with ``O_CREAT | O_EXCL`` and holding the owner's pid and command, removed on
     release. A lock whose pid is no longer alive (a killed run) is stale and is
-    taken over. A second live writer gets :class:`RunDirBusy` naming the directory
-    and the other process. Re-entrant within one process (nested ``with``)."""
+    taken over, and the temporary files of that run's interrupted writes are
+    removed (:func:`remove_stale_temporaries`). A second live writer gets
+    :class:`RunDirBusy` naming the directory and the other process. Re-entrant
+    within one process (nested ``with``)."""
 
     _held: dict[str, int] = {}  # resolved lock path -> depth, this process
 
@@ -128,11 +150,14 @@ class RunDirLock:
             except FileExistsError:
                 pid, cmd = _read_lock(self.lock)
                 if pid == os.getpid() or not _pid_alive(pid):
-                    # stale (its owner died) or unreadable: take it over
+                    # stale (its owner died) or unreadable: take it over, and drop
+                    # the temporary files of the writes its death cut short
                     try:
                         self.lock.unlink()
                     except FileNotFoundError:
                         pass
+                    if pid != os.getpid():
+                        remove_stale_temporaries(self.dir)
                     continue
                 raise RunDirBusy(
                     f"run directory '{self.dir}' is in use by another reload process "
