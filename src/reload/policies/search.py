@@ -94,9 +94,10 @@ class SearchPolicy(Policy):
         logits, value, cands = self._evaluate(state, params)
 
         def recurrent_fn(_, rng, action, emb):
-            st, cand = emb
-            a = cand[action[0]]
-            _, nst, reward, done, _ = core.step(rng, st, a, params)
+            # mctx batches everything; this search has a batch of one (the harness
+            # vmaps over episodes)
+            st, cand = jax.tree.map(lambda x: x[0], emb)
+            _, nst, reward, done, _ = core.step(rng, st, cand[action[0]], params)
             if self.redistributed:
                 reward = redistribute(reward, core.reward_level(st, params), nst.budget)
             nlogits, nvalue, ncand = self._evaluate(nst, params)
@@ -104,18 +105,11 @@ class SearchPolicy(Policy):
                 reward=(reward / self.reward_std)[None],
                 discount=jnp.where(done, 0.0, self.gamma)[None],
                 prior_logits=nlogits[None], value=nvalue[None])
-            return out, (nst, ncand)
-
-        batched = jax.tree.map(lambda x: x[None], (state, cands))
-
-        def rec(params_, rng, action, emb):
-            unb = jax.tree.map(lambda x: x[0], emb)
-            out, new = recurrent_fn(params_, rng, action, unb)
-            return out, jax.tree.map(lambda x: x[None], new)
+            return out, jax.tree.map(lambda x: x[None], (nst, ncand))
 
         root = mctx.RootFnOutput(prior_logits=logits[None], value=value[None],
-                                 embedding=batched)
-        out = mctx.gumbel_muzero_policy((), k_search, root, rec,
+                                 embedding=jax.tree.map(lambda x: x[None], (state, cands)))
+        out = mctx.gumbel_muzero_policy((), k_search, root, recurrent_fn,
                                         num_simulations=self.num_simulations,
                                         max_num_considered_actions=cands.shape[0])
         return cands[out.action[0]], carry

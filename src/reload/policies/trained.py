@@ -163,7 +163,8 @@ def _check_policy(path: Path, meta: dict[str, Any], net: Any) -> None:
     if width != want:
         raise CheckpointError(f"{where}: incompatible: the network outputs {width} numbers; "
                               f"the {sim.action} action needs {want}")
-    _check_weights(where, layers, n)
+    _check_weights(where, [(f"layer {i} {part}", layers[str(i)][part])
+                           for i in range(n) for part in ("kernel", "bias")])
 
 
 _MAX_WEIGHT = 1e30  # far above any trained weight; beyond it float32 products overflow
@@ -180,43 +181,41 @@ def _check_set_network(where: str, cfg: Any, net: Any, sim: SimParams) -> None:
     flat_want = {jax.tree_util.keystr(k): np.shape(v)
                  for k, v in jax.tree_util.tree_leaves_with_path(want)}
     try:
-        flat_have = {jax.tree_util.keystr(k): np.shape(v)
-                     for k, v in jax.tree_util.tree_leaves_with_path(net)}
+        leaves = [(jax.tree_util.keystr(k), v) for k, v in
+                  jax.tree_util.tree_leaves_with_path(net)]
+        flat_have = {k: np.shape(v) for k, v in leaves}
     except Exception:
         raise CheckpointError(f"{where}: incompatible: the network is not an array tree") from None
     if flat_have != flat_want:
         diff = sorted(set(flat_have.items()) ^ set(flat_want.items()))[:3]
         raise CheckpointError(f"{where}: incompatible: the stored network does not match its "
                               f"description (first differences: {diff})")
-    layers = {str(i): {"kernel": v, "bias": np.zeros(0)}
-              for i, v in enumerate(jax.tree.leaves(net))}
-    _check_weights(where, layers, len(layers))
+    _check_weights(where, [(f"parameter {k}", v) for k, v in leaves])
 
 
-def _check_weights(where: str, layers: dict, n: int) -> None:
+def _check_weights(where: str, arrays: list[tuple[str, Any]]) -> None:
     """A valid checksum proves only that the bytes are those written: refuse weights
-    that are NaN, infinite or absurd (|x| > 1e30), naming the layer."""
-    for i in range(n):
-        for part in ("kernel", "bias"):
-            try:
-                a = np.asarray(layers[str(i)][part], dtype=np.float64)
-            except (TypeError, ValueError):
-                raise CheckpointError(f"{where}: layer {i} {part} is not numeric") from None
-            if a.size == 0:
-                continue
-            bad = ~np.isfinite(a)
-            if bad.any():
-                kinds = sorted({"NaN" if np.isnan(x) else "inf" for x in a[bad]})
-                raise CheckpointError(
-                    f"{where}: layer {i} {part} has {int(bad.sum())} non-finite weight(s) "
-                    f"({', '.join(kinds)}); the file is intact but its content is not a "
-                    "usable network")
-            big = float(np.abs(a).max())
-            if big > _MAX_WEIGHT:
-                raise CheckpointError(
-                    f"{where}: layer {i} {part} has a weight of magnitude {big:.3g} "
-                    f"(> {_MAX_WEIGHT:.0e}); the file is intact but its content is not a "
-                    "usable network")
+    that are NaN, infinite or absurd (|x| > 1e30), naming the array (``label``)."""
+    for label, value in arrays:
+        try:
+            a = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise CheckpointError(f"{where}: {label} is not numeric") from None
+        if a.size == 0:
+            continue
+        bad = ~np.isfinite(a)
+        if bad.any():
+            kinds = sorted({"NaN" if np.isnan(x) else "inf" for x in a[bad]})
+            raise CheckpointError(
+                f"{where}: {label} has {int(bad.sum())} non-finite weight(s) "
+                f"({', '.join(kinds)}); the file is intact but its content is not a "
+                "usable network")
+        big = float(np.abs(a).max())
+        if big > _MAX_WEIGHT:
+            raise CheckpointError(
+                f"{where}: {label} has a weight of magnitude {big:.3g} "
+                f"(> {_MAX_WEIGHT:.0e}); the file is intact but its content is not a "
+                "usable network")
 
 
 def load_policy(path: str | os.PathLike, name: str | None = None, **kw: Any) -> TrainedPolicy:

@@ -35,9 +35,8 @@ from reload.envs.reward import redistribute
 from reload.policies import networks
 from reload.sim import core
 from reload.sim.params import SimParams
-from reload.sim.rollout import rollout
 from reload.train.config import ConfigError, EnvConfig
-from reload.train.run import EVAL_SEED, TrainResult, policy_meta, train_chunked
+from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
 
 ALGOS = ("ppo-set", "ppo-rnn")
 
@@ -330,15 +329,11 @@ class SetPPO:
     def _evaluate(self, ts: TrainState) -> jax.Array:
         """(E,) returns of the deterministic policy on the training evaluation's
         fixed episodes (the same keys as every other backend's)."""
-        keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), self.eval_episodes)
-        unused = jax.random.PRNGKey(0)
-        h0 = networks.initial_carry(self.net_cfg)
-
         def act(k, obs, h, state):
             return networks.act(self.module, ts.params, self.recurrent, h, obs, self.sim)
 
-        return jax.vmap(lambda k: rollout(k, unused, act, h0, self.sim).final.episode_return)(
-            keys)
+        return evaluation_returns(act, networks.initial_carry(self.net_cfg), self.sim,
+                                  self.eval_episodes)
 
 
 def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],

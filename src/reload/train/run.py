@@ -252,21 +252,24 @@ def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams, env: EnvConfi
     n = int(cfg["train"]["eval_episodes"])
     act_kw = dict(activation=activation or activation_of(algo, cfg), head=HEAD_OF[algo],
                   normalize=env.normalize, features=env.features)
-    # the training evaluation's own episodes (not the harness's seeds), keyed as
-    # they always were; the policy is deterministic, so its key is unused
-    keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), n)
-    unused = jax.random.PRNGKey(0)
-
-    def one(net, key):
+    def evaluate(net):
         def act(k, obs, carry, state):
             return net_action(net, obs, sim, **act_kw), carry
 
-        return rollout(key, unused, act, (), sim).final.episode_return
-
-    def evaluate(net):
-        return jax.vmap(one, in_axes=(None, 0))(net, keys)
+        return evaluation_returns(act, (), sim, n)
 
     return evaluate
+
+
+def evaluation_returns(act: Callable, carry: Any, sim: SimParams, episodes: int) -> jax.Array:
+    """``(episodes,)`` returns of ``act`` (as :func:`reload.sim.rollout.rollout` takes
+    it, starting from memory ``carry``) on the training evaluation's own fixed
+    episodes: stream keys ``split(PRNGKey(EVAL_SEED), episodes)``, not the
+    harness's seeds, the same for every backend. The policies evaluated are
+    deterministic, so the policy key is a constant. Jittable."""
+    keys = jax.random.split(jax.random.PRNGKey(EVAL_SEED), episodes)
+    unused = jax.random.PRNGKey(0)
+    return jax.vmap(lambda k: rollout(k, unused, act, carry, sim).final.episode_return)(keys)
 
 
 def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_list: list[int],
