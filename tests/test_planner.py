@@ -75,6 +75,48 @@ def test_visiting_order_is_the_exact_optimum_not_nearest_first():
     assert int(first) == 1
 
 
+def test_order_search_beyond_seven_slots_is_exact_for_up_to_three_targets_to_visit():
+    """Past 7 slots the order search enumerates 3-target prefixes and completes
+    them greedily, so with at most 3 targets still to visit it is still exact:
+    the same plan as the exact search over just those targets."""
+    rng = np.random.default_rng(3)
+    p3, p10 = SimParams(max_targets=3), SimParams(max_targets=10)
+    assert _plan.permutations(10).shape == (720, 3)
+    assert _plan.permutations(7).shape == (5040, 7)
+    h = float(_plan.entropy_tables(P).h_dist[1])
+    for _ in range(5):
+        dx, dy = rng.uniform(-200, 200, 3), rng.uniform(-200, 200, 3)
+        first3, arr3, rate3 = _plan.plan_order(jnp.asarray(dx), jnp.asarray(dy),
+                                               jnp.ones(3, bool), 150.0, h, p3)
+        # the same 3 targets in slots 6, 2 and 9 of 10; the other slots hold
+        # targets already visited, which the order must skip
+        slots = np.array([6, 2, 9])
+        dx10, dy10 = rng.uniform(-200, 200, 10), rng.uniform(-200, 200, 10)
+        dx10[slots], dy10[slots] = dx, dy
+        todo = np.zeros(10, bool)
+        todo[slots] = True
+        first10, arr10, rate10 = _plan.plan_order(jnp.asarray(dx10), jnp.asarray(dy10),
+                                                  jnp.asarray(todo), 150.0, h, p10)
+        assert int(first10) == slots[int(first3)]
+        np.testing.assert_allclose(np.asarray(arr10)[slots], np.asarray(arr3), rtol=1e-6)
+        assert np.isinf(np.asarray(arr10)[~todo]).all()
+        assert float(rate10) == pytest.approx(float(rate3))
+
+
+def test_order_search_beyond_seven_slots_visits_every_target_once():
+    """With 10 targets to visit, the chosen order reaches each once, at distinct
+    arrival steps, and its first target is the one reached first."""
+    rng = np.random.default_rng(4)
+    p10 = SimParams(max_targets=10)
+    h = float(_plan.entropy_tables(p10).h_dist[1])
+    dx, dy = rng.uniform(-250, 250, 10), rng.uniform(-250, 250, 10)
+    first, arr, _ = _plan.plan_order(jnp.asarray(dx), jnp.asarray(dy), jnp.ones(10, bool),
+                                     10_000.0, h, p10)
+    arr = np.asarray(arr)
+    assert np.isfinite(arr).all() and len(set(arr.tolist())) == 10
+    assert int(first) == int(np.argmin(arr))
+
+
 def _rollout(policy, state, steps, params=P, seed=0):
     act = jax.jit(lambda o, c, s: policy.act(None, o, c, s, params))
     stp = jax.jit(lambda k, s, a: core.step(k, s, a, params))

@@ -13,7 +13,8 @@ Shared by :mod:`reload.policies.planner` (observation only) and
   :class:`SimParams` in the target's frame with its facing along +x; a facing
   hypothesis is a rotation of that frame.
 * :func:`plan_order`: the visiting order of the targets not yet looked at from
-  close range (exact search over all permutations).
+  close range (exact search over all permutations up to 7 targets; beyond,
+  over order prefixes completed greedily).
 * :func:`decide`: one step, in named stages: :func:`update_memory` (what the
   last step observed, the facing posterior), :func:`choose_goal`,
   :func:`predict` (what each candidate move leads to), :func:`look_values`
@@ -127,12 +128,28 @@ def entropy_tables(params: SimParams) -> Tables:
                   permutations(params.max_targets))
 
 
+EXACT_ORDER_LIMIT = 7  # up to 7 slots (5040 orders) the order search is exact
+MAX_PREFIXES = 720  # beyond, the search enumerates at most this many order prefixes
+
+
 @functools.lru_cache(maxsize=8)
 def permutations(n: int) -> np.ndarray:
-    """All visiting orders of ``n`` slots, shape (n!, n)."""
-    if n > 7:
-        raise ValueError(f"permutations: max_targets={n} is too many for an exact search (<= 7)")
-    return np.asarray(list(itertools.permutations(range(n))), np.int32)
+    """The visiting orders :func:`plan_order` searches for ``n`` target slots.
+
+    Up to 7 slots: all ``n!`` orders, shape (n!, n), an exact search. Beyond,
+    all ordered prefixes of the longest length L with ``n! / (n - L)! <= 720``
+    (L = 3 for 8 to 10 slots), shape (P, L); :func:`plan_order` completes each
+    prefix by always driving to the quickest-reached target left. Enumerating
+    every order would cost 10! = 3.6 M orders at 10 targets (the planner
+    searches at every step), and the first visits are the ones the decision
+    acts on."""
+    if n <= EXACT_ORDER_LIMIT:
+        return np.asarray(list(itertools.permutations(range(n))), np.int32)
+    length, count = 0, 1
+    while length < n and count * (n - length) <= MAX_PREFIXES:
+        count *= n - length
+        length += 1
+    return np.asarray(list(itertools.permutations(range(n), max(length, 1))), np.int32)
 
 
 def lookup_dist(table: np.ndarray, d: jax.Array) -> jax.Array:
@@ -347,28 +364,43 @@ def approach_cost(table, r, phi, psi_, params: SimParams):
 
 # ------------------------------------------------------------ visiting order ---
 def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, first=None):
-    """Best visiting order of the targets in ``todo`` (exact search over all
-    permutations). Value of an order: sum over its targets of
+    """Best visiting order of the targets in ``todo``: an exact search over all
+    permutations up to 7 target slots; beyond, every ordered prefix of
+    :func:`permutations`, each completed greedily (next, the target reached
+    soonest). Value of an order: sum over its targets of
     ``max(R - t_k, 0) * (1 - h_visit)``, t_k its arrival step (one step per
     drive length, plus turning beyond the first step's turn, plus one step per
     visit). Returns (first target or -1, arrival steps (T,), value lost per
     step of delay: the sum of 1 - h_visit over the targets reached in time)."""
     tab = entropy_tables(params)
-    perms = jnp.asarray(tab.perms)  # (P, T)
+    perms = jnp.asarray(tab.perms)  # (P, L), L = T when exact
     lin, ang = _motion(params)
-    p = perms.shape[0]
+    p, n = perms.shape[0], dx.shape[0]
     px = jnp.zeros((p,))
     py = jnp.zeros((p,))
     hx = jnp.zeros((p,))
     hy = jnp.ones((p,))  # current travel direction (body frame)
     t = jnp.zeros((p,))
     val = jnp.zeros((p,))
-    arrive = jnp.full(perms.shape, jnp.inf)
+    arrive = jnp.full((p, n), jnp.inf)
+    order = jnp.zeros((p, n), jnp.int32)
+    used = jnp.zeros((p, n), bool)
     first_k = jnp.full((p,), -1, jnp.int32)
     gain = 1.0 - h_visit
-    for i in range(perms.shape[1]):
-        k = perms[:, i]
-        act = todo[k]
+
+    for i in range(n):
+        if i < perms.shape[1]:
+            k = perms[:, i]
+        else:  # greedy completion: the unused slot reached soonest, todo ones first
+            vx, vy = dx[None, :] - px[:, None], dy[None, :] - py[:, None]
+            dist = jnp.sqrt(vx**2 + vy**2)
+            cos = (vx * hx[:, None] + vy * hy[:, None]) / jnp.maximum(dist, 1e-6)
+            turn_deg = jnp.rad2deg(jnp.arccos(jnp.clip(cos, -1.0, 1.0)))
+            legs = (1.0 + jnp.maximum(dist - lin, 0.0) / lin
+                    + jnp.maximum(turn_deg - ang, 0.0) / ang)
+            score = jnp.where(used, jnp.inf, jnp.where(todo[None, :], legs, 1e30))
+            k = jnp.argmin(score, axis=1).astype(jnp.int32)
+        act = todo[k] & ~used[jnp.arange(p), k]
         vx, vy = dx[k] - px, dy[k] - py
         dist = jnp.sqrt(vx**2 + vy**2)
         ux, uy = vx / jnp.maximum(dist, 1e-6), vy / jnp.maximum(dist, 1e-6)
@@ -377,6 +409,8 @@ def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, first=None):
         t_new = t + legs
         val = val + jnp.where(act, jnp.maximum(budget - t_new, 0.0) * gain, 0.0)
         arrive = arrive.at[:, i].set(jnp.where(act, t_new, jnp.inf))
+        order = order.at[:, i].set(k)
+        used = used.at[jnp.arange(p), k].set(True)
         first_k = jnp.where((first_k < 0) & act, k, first_k)
         t = jnp.where(act, t_new + 1.0, t)
         px, py = jnp.where(act, dx[k], px), jnp.where(act, dy[k], py)
@@ -384,7 +418,7 @@ def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, first=None):
     if first is not None:
         val = val + jnp.where((first >= 0) & (first_k == first), 1e6, 0.0)
     best = jnp.argmax(val)
-    arr = jnp.full((dx.shape[0],), jnp.inf).at[perms[best]].set(arrive[best])
+    arr = jnp.full((n,), jnp.inf).at[order[best]].set(arrive[best])
     reach = todo & (arr < budget)
     rate = jnp.sum(jnp.where(reach, gain, 0.0))
     return first_k[best], jnp.where(todo, arr, jnp.inf), rate

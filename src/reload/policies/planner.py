@@ -28,8 +28,9 @@ Each step, in the named stages of :func:`reload.policies._plan.decide`:
    Gaussian log-likelihood (std 0.12) to 24 facing hypotheses, kept in the
    frame of the planner's own integrated heading.
 2. **Goal.** The next target of the best visiting order of the targets not
-   yet visited: an exact search over all permutations (120 for 5 targets) of
-   sum_k max(R - t_k, 0) * (1 - E[H]), t_k the estimated arrival step. When
+   yet visited: an exact search over all permutations (120 for 5 targets; up to
+   7 targets; beyond, all 3-target order prefixes, each completed by the target
+   reached soonest) of sum_k max(R - t_k, 0) * (1 - E[H]), t_k the estimated arrival step. When
    all are visited, the target whose mean the best look its posterior allows
    would lower most, (Hbar - E[H]_best) * R / (n + 1 + 3), if any look pays.
 3. **Candidates**: 10 drives in [-5, 20] units x 21 turns in [-20, 20] deg,
