@@ -36,19 +36,30 @@ def main() -> None:
     ap.add_argument("--simulations", type=int, nargs="+", default=[8, 16])
     ap.add_argument("--oracle", action="store_true",
                     help="also search with the targets' true facings (an oracle's model)")
+    ap.add_argument("--gumbel-scale", type=float, nargs="+", default=[0.0],
+                    help="root Gumbel noise scales to try (0: deterministic; 1: mctx's default)")
+    ap.add_argument("--model-samples", type=int, default=1,
+                    help="detector draws averaged at each expansion of the search")
     args = ap.parse_args()
     base = get_policy(args.checkpoint)
-    print(f"load average {os.getloadavg()[0]:.2f}; {args.episodes} episodes, seed 0")
-    rows = [("network", base)] + [(f"search x{n}", SearchPolicy(base, n))
-                                  for n in args.simulations]
-    if args.oracle:
-        rows += [(f"oracle search x{n}", SearchPolicy(base, n, know_facings=True))
+    print(f"load average {os.getloadavg()[0]:.2f}; {args.episodes} episodes, seed 0; "
+          f"{args.model_samples} model sample(s) per expansion")
+    rows = [("network", base)]
+    for g in args.gumbel_scale:
+        tag = f" g{g:g}" if len(args.gumbel_scale) > 1 else ""
+        rows += [(f"search x{n}{tag}", SearchPolicy(base, n, gumbel_scale=g,
+                                                       model_samples=args.model_samples))
                  for n in args.simulations]
+        if args.oracle:
+            rows += [(f"oracle search x{n}{tag}",
+                      SearchPolicy(base, n, know_facings=True, gumbel_scale=g,
+                                   model_samples=args.model_samples))
+                     for n in args.simulations]
     for label, pol in rows:
         r, wall = timed(pol, args.episodes)
         s = summarize(r)
         decisions = float(r.budget.sum())
-        print(f"{label:>12}: {s['pct_max']:.2f}% of max (CI {s['pct_max_ci95'][0]:.2f}.."
+        print(f"{label:>20}: {s['pct_max']:.2f}% of max (CI {s['pct_max_ci95'][0]:.2f}.."
               f"{s['pct_max_ci95'][1]:.2f}), {wall:.1f} s warm, "
               f"{1e3 * wall / decisions:.3f} ms per decision", flush=True)
 

@@ -114,3 +114,11 @@ def test_search_over_a_set_network_acts_in_the_harness(set_run):
     assert candidate_twists().shape == (15, 2)
     with pytest.raises(ValueError, match="num_simulations"):
         SearchPolicy(pol, num_simulations=1)
+    # averaging the model's detector draws and root Gumbel noise are options
+    avg = SearchPolicy(pol, num_simulations=2, model_samples=3, gumbel_scale=1.0)
+    r = evaluate(avg, 2, seed=0, batch_size=2)
+    assert np.all(np.isfinite(r.episode_return)) and np.all(r.episode_return >= 0)
+    with pytest.raises(ValueError, match="model_samples"):
+        SearchPolicy(pol, model_samples=0)
+    with pytest.raises(ValueError, match="gumbel_scale"):
+        SearchPolicy(pol, gumbel_scale=-1.0)

@@ -16,6 +16,16 @@ positions, M, B and every target's looks so far are known to the search, as
 they are to the robot. Detector noise inside the search comes from the
 search's own keys. ``know_facings=True`` gives the search the true facings too
 (an oracle's model, to measure what the hidden facings cost it).
+``gumbel_scale`` scales the Gumbel noise at the root: Gumbel MuZero samples
+its action (noise of scale 1, its default, meant for exploration in
+training); with 0, the default here, it acts as deterministically as the
+network's mean action does, taking the candidate of best prior logit plus
+transformed value among those sequential halving kept.
+``model_samples`` detector draws are taken at every expansion, and the
+edge's reward and the leaf's value are their means: one draw's reward is
+mostly detector noise (a look's entropy, which the redistributed reward
+multiplies by the remaining budget), so a single-draw search ranks its
+candidates by noise.
 ``uses_state = True``: the search reads the state (the planner, in contrast,
 acts on the observation alone).
 
@@ -53,7 +63,8 @@ class SearchPolicy(Policy):
     uses_state = True
 
     def __init__(self, trained: Any, num_simulations: int = 16, name: str | None = None,
-                 know_facings: bool = False):
+                 know_facings: bool = False, gumbel_scale: float = 0.0,
+                 model_samples: int = 1):
         if trained.module is None or trained.recurrent:
             raise ValueError("SearchPolicy needs a feed-forward set network (ppo-set)")
         if "reward_std" not in trained.meta:
@@ -65,6 +76,13 @@ class SearchPolicy(Policy):
         self.trained = trained
         self.num_simulations = num_simulations
         self.know_facings = bool(know_facings)
+        if not gumbel_scale >= 0.0:
+            raise ValueError(f"SearchPolicy: gumbel_scale={gumbel_scale!r} must be >= 0")
+        self.gumbel_scale = float(gumbel_scale)
+        if not isinstance(model_samples, int) or model_samples < 1:
+            raise ValueError(f"SearchPolicy: model_samples={model_samples!r} must be an "
+                             "integer >= 1")
+        self.model_samples = model_samples
         tag = "+oracle-search" if know_facings else "+search"
         self.name = name or f"{trained.name}{tag}{num_simulations}"
         cfg = trained.meta["config"]
@@ -93,25 +111,35 @@ class SearchPolicy(Policy):
                 k_face, state.target_heading.shape, minval=0.0, maxval=360.0))
         logits, value, cands = self._evaluate(state, params)
 
+        def sample(rng, st, cand, action):
+            _, nst, reward, done, _ = core.step(rng, st, cand[action], params)
+            if self.redistributed:
+                reward = redistribute(reward, core.reward_level(st, params), nst.budget)
+            nlogits, nvalue, ncand = self._evaluate(nst, params)
+            return nst, reward, done, nlogits, nvalue, ncand
+
         def recurrent_fn(_, rng, action, emb):
             # mctx batches everything; this search has a batch of one (the harness
             # vmaps over episodes)
             st, cand = jax.tree.map(lambda x: x[0], emb)
-            _, nst, reward, done, _ = core.step(rng, st, cand[action[0]], params)
-            if self.redistributed:
-                reward = redistribute(reward, core.reward_level(st, params), nst.budget)
-            nlogits, nvalue, ncand = self._evaluate(nst, params)
+            rngs = jax.random.split(rng, self.model_samples)
+            nst, reward, done, nlogits, nvalue, ncand = jax.vmap(
+                sample, in_axes=(0, None, None, None))(rngs, st, cand, action[0])
+            # the edge's reward and value: the mean over the model's detector draws;
+            # the search goes on from the first draw's state
+            first = jax.tree.map(lambda x: x[0], (nst, ncand, nlogits, done))
             out = mctx.RecurrentFnOutput(
-                reward=(reward / self.reward_std)[None],
-                discount=jnp.where(done, 0.0, self.gamma)[None],
-                prior_logits=nlogits[None], value=nvalue[None])
-            return out, jax.tree.map(lambda x: x[None], (nst, ncand))
+                reward=(jnp.mean(reward) / self.reward_std)[None],
+                discount=jnp.where(first[3], 0.0, self.gamma)[None],
+                prior_logits=first[2][None], value=jnp.mean(nvalue)[None])
+            return out, jax.tree.map(lambda x: x[None], (first[0], first[1]))
 
         root = mctx.RootFnOutput(prior_logits=logits[None], value=value[None],
                                  embedding=jax.tree.map(lambda x: x[None], (state, cands)))
         out = mctx.gumbel_muzero_policy((), k_search, root, recurrent_fn,
                                         num_simulations=self.num_simulations,
-                                        max_num_considered_actions=cands.shape[0])
+                                        max_num_considered_actions=cands.shape[0],
+                                        gumbel_scale=self.gumbel_scale)
         return cands[out.action[0]], carry
 
 
