@@ -37,6 +37,7 @@ _COMMAND_MODULES = [
     "reload.render.cli",
     "reload.train.cli",
     "reload.train.sweep_cli",
+    "reload.train.detector_cli",
 ]
 
 

@@ -25,7 +25,8 @@ _PARTS: dict[str, dict[str, Any]] = {
                     "relative+counts": "reload.sim.formats:RelativeCountsObservation"},
     "action": {"continuous": "reload.sim.formats:ContinuousAction",
                "discrete": "reload.sim.formats:DiscreteAction"},
-    "detector": {"formula": "reload.sim.detectors:FormulaDetector"},
+    "detector": {"formula": "reload.sim.detectors:FormulaDetector",
+                 "learned": "reload.sim.learned:LearnedDetector"},
     "generator": {"uniform": "reload.sim.generators:UniformGenerator"},
 }
 
