@@ -29,6 +29,8 @@ def register(app: typer.Typer) -> None:
         keys: str = typer.Option(None, "--keys", help="A scripted key sequence instead of the "
                                  "keyboard, comma separated, e.g. 'up,up,left+up,space,esc' "
                                  "(for demos and headless checks)."),
+        camera: bool = typer.Option(False, "--camera", help="Show the robot's camera view "
+                                    "of each target beside the world."),
     ) -> None:
         """Drive the robot yourself: arrows = twist, space = stay, P = pause,
         R = new episode, Esc = quit. The episode's summary is printed at its end."""
@@ -43,7 +45,7 @@ def register(app: typer.Typer) -> None:
             fail(problem)
         script = [k for k in keys.split(",") if k.strip()] if keys is not None else None
         try:
-            log = play(_params(env), seed=seed, fps=fps, scripted_keys=script)
+            log = play(_params(env), seed=seed, fps=fps, scripted_keys=script, camera=camera)
         except ValueError as e:
             fail(f"--keys: {e}")
         typer.echo(f"{sum(len(p) for p in log.poses)} steps over {len(log.poses)} episode(s)")
@@ -62,6 +64,8 @@ def register(app: typer.Typer) -> None:
         scale: float = typer.Option(None, "--scale", min=0.1, max=2.0,
                                     help="Frame scale (default 1 for mp4, 0.5 for gif)."),
         env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
+        camera: bool = typer.Option(False, "--camera", help="Add the robot's camera view of "
+                                    "each target beside the world (frames 160 px wider)."),
     ) -> None:
         """Record videos of any policy with the scoreboard."""
         from reload.render.video import FORMATS, check_output, record
@@ -76,7 +80,7 @@ def register(app: typer.Typer) -> None:
             scale = 0.5 if out.suffix.lower() == ".gif" else 1.0
         try:
             res = record(policy, out, episodes=episodes, seed=seed, params=_params(env), fps=fps,
-                         max_steps=max_steps, scale=scale)
+                         max_steps=max_steps, scale=scale, camera=camera)
         except ValueError as e:
             fail(f"--policy: {e}")
         for s in res["episodes"]:

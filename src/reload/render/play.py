@@ -134,12 +134,13 @@ def display_problem(environ: Mapping[str, str] | None = None,
 
 def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
          scripted_keys: Sequence[str] | None = None, max_episodes: int | None = None,
-         print_fn: Callable[[str], None] = print) -> PlayLog:
+         print_fn: Callable[[str], None] = print, camera: bool = False) -> PlayLog:
     """Play SimpleSim from the keyboard in a pygame window (see the module doc).
 
     Episode ``k`` of the session uses ``reset(seed=seed + k)``. Returns a
     :class:`PlayLog`. With ``scripted_keys`` the keys come from the list
     (headless with ``SDL_VIDEODRIVER=dummy``) and the session ends after it.
+    ``camera``: show the robot's camera view beside the world.
     """
     from reload.envs.gym_env import SimpleSimEnv
     from reload.render.renderer import SimRenderer
@@ -150,7 +151,7 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
     if problem is not None:
         raise RuntimeError(problem)
     env = SimpleSimEnv(params=params)
-    renderer = SimRenderer(params, mode="human", fps=fps)
+    renderer = SimRenderer(params, mode="human", fps=fps, camera=camera)
     renderer.title = "you drive: arrows, space stay, P pause, R new, Esc quit"
     if script is None:
         pygame.key.set_repeat(250, 1000 // max(1, int(fps)))

@@ -2,7 +2,9 @@
 
 The frame is ``HEIGHT x WIDTH`` pixels: on the left the world (square, y up, so
 it is flipped onto pygame's y-down screen), on the right a scoreboard and a
-panel of per-target confidence histograms (the thesis's fig. 4.3)::
+panel of per-target confidence histograms (the thesis's fig. 4.3). With
+``camera=True`` a column of ``CAMERA_W`` pixels between them shows what the
+robot's camera sees of each target (:mod:`reload.sim.camera`)::
 
     r = SimRenderer(params, mode="rgb_array")
     frame = r.draw(state, info=info, reward=reward, trail=[(x, y), ...])  # (H, W, 3) uint8
@@ -37,6 +39,8 @@ WORLD_PX = 720  # side of the world view in pixels
 PANEL_W = 400  # width of the scoreboard / histogram panel
 WIDTH = WORLD_PX + PANEL_W  # 1120 = 70 * 16 (video encoders like multiples of 16)
 HEIGHT = WORLD_PX  # 720
+CAMERA_W = 160  # the camera column (``camera=True``), between the world and the panel
+CAMERA_TILE = 112  # side of one target's camera image, in pixels
 
 COLORS: dict[str, tuple[int, int, int]] = {
     "background": (250, 250, 246),
@@ -74,7 +78,8 @@ class SimRenderer:
     """Draw SimpleSim states. ``mode`` is ``"human"`` (a pygame window, paced to
     ``fps`` frames per second) or ``"rgb_array"`` (``draw`` returns the frame)."""
 
-    def __init__(self, params: SimParams | None = None, mode: str = "human", fps: int = 15):
+    def __init__(self, params: SimParams | None = None, mode: str = "human", fps: int = 15,
+                 camera: bool = False):
         if mode not in MODES:
             raise ValueError(f"SimRenderer: mode={mode!r} must be one of {MODES}")
         if not (isinstance(fps, (int, float)) and fps > 0):
@@ -82,17 +87,20 @@ class SimRenderer:
         self.params = params or SimParams()
         self.mode = mode
         self.fps = fps
-        self.width, self.height = WIDTH, HEIGHT
+        self.camera = bool(camera)
+        self.width, self.height = WIDTH + (CAMERA_W if self.camera else 0), HEIGHT
+        self._panel_x = WORLD_PX + (CAMERA_W if self.camera else 0)
+        self._camera_fn = None
         self.scale = WORLD_PX / self.params.world_size  # pixels per world unit
         pygame.font.init()
         self._window = None
         self._clock = None
         if mode == "human":
             pygame.display.init()
-            self._window = pygame.display.set_mode((WIDTH, HEIGHT))
+            self._window = pygame.display.set_mode((self.width, self.height))
             pygame.display.set_caption("ReLOaD SimpleSim")
             self._clock = pygame.time.Clock()
-        self.surface = pygame.Surface((WIDTH, HEIGHT))
+        self.surface = pygame.Surface((self.width, self.height))
         self._font = pygame.font.Font(None, 22)
         self._small = pygame.font.Font(None, 17)
         self._big = pygame.font.Font(None, 28)
@@ -121,6 +129,8 @@ class SimRenderer:
         s.fill(COLORS["background"])
         self._draw_world(state, info, trail)
         self._draw_panel(state, info, float(reward))
+        if self.camera:
+            self._draw_camera(state, info)
         if message:
             img = self._big.render(message, True, (255, 255, 255))
             box = img.get_rect(center=(WORLD_PX // 2, 28)).inflate(24, 12)
@@ -135,7 +145,7 @@ class SimRenderer:
         # row-major RGB bytes are exactly an (H, W, 3) frame (surfarray would give
         # (W, H, 3) and a transposing copy, ten times slower)
         buf = pygame.image.tobytes(s, "RGB")
-        return np.frombuffer(buf, np.uint8).reshape(HEIGHT, WIDTH, 3).copy()
+        return np.frombuffer(buf, np.uint8).reshape(self.height, self.width, 3).copy()
 
     def _draw_world(self, state, info: dict, trail) -> None:
         p, s, k = self.params, self.surface, self.scale
@@ -208,7 +218,7 @@ class SimRenderer:
 
     def _draw_panel(self, state, info: dict, reward: float) -> None:
         p, s = self.params, self.surface
-        x0 = WORLD_PX
+        x0 = self._panel_x
         pygame.draw.rect(s, COLORS["panel"], pygame.Rect(x0, 0, PANEL_W, HEIGHT))
         x = x0 + 14
         y = 10
@@ -259,7 +269,7 @@ class SimRenderer:
     def _draw_histograms(self, state, y: int, m: int) -> None:
         """Fig. 4.3: each target's mean confidence per class, prob_sum / obs_count."""
         p, s = self.params, self.surface
-        x = WORLD_PX + 14
+        x = self._panel_x + 14
         w = PANEL_W - 28
         self._text("mean confidence per class (fig. 4.3)", (x, y), self._small, COLORS["dim"])
         y += 16
@@ -301,6 +311,70 @@ class SimRenderer:
             img = self._tiny.render(_short(p.class_names[c]), True, COLORS["dim"])
             cx = x + round((c + 0.5) * slot)
             s.blit(img, img.get_rect(midtop=(cx, y + 1)))
+
+    def _camera_images(self, state):
+        """``(T, H, W)`` camera images of every slot and, with a learned detector,
+        its ``(T, N)`` probabilities on them. A draw of the camera seeded by the
+        step number (the renderer does not see the step's uniforms), so it shows
+        what the camera sees, not the very image the step's detector classified."""
+        if self._camera_fn is None:
+            import jax
+
+            from reload.sim import camera, core, registry
+            from reload.sim.learned import LearnedDetector
+
+            p = self.params
+            det = registry.detector_of(p)
+            learned = det if isinstance(det, LearnedDetector) else None
+
+            def fn(st):
+                key = jax.random.fold_in(jax.random.PRNGKey(0), st.time)
+                u = core.bits_to_uniform(jax.random.bits(
+                    key, (p.max_targets * camera.DRAWS_PER_IMAGE,), np.uint32))
+                g = core.geometry(st, p)
+                imgs = camera.render_slots(u, st.target_class, g.distance, g.alpha,
+                                           p.target_radius)
+                probs = learned.weights(p).probabilities(imgs) if learned else None
+                return imgs, probs
+
+            self._camera_fn = jax.jit(fn)
+        imgs, probs = self._camera_fn(state)
+        return np.asarray(imgs), None if probs is None else np.asarray(probs)
+
+    def _draw_camera(self, state, info: dict) -> None:
+        """The camera column: each target's camera image, the ones in view first,
+        with the learned detector's top class on it when ``detector="learned"``."""
+        p, s = self.params, self.surface
+        x0 = WORLD_PX
+        pygame.draw.rect(s, (20, 20, 26), pygame.Rect(x0, 0, CAMERA_W, HEIGHT))
+        self._text("camera", (x0 + 10, 8), self._font)
+        imgs, probs = self._camera_images(state)
+        m = int(_np(state.num_targets))
+        in_view = _np(info.get("in_view", np.zeros(p.max_targets, bool))).astype(bool)
+        order = sorted(range(m), key=lambda i: (not in_view[i], i))
+        y, tile = 32, CAMERA_TILE
+        x = x0 + (CAMERA_W - tile) // 2
+        for i in order:
+            if y + tile + 20 > HEIGHT:
+                break
+            grey = (np.clip(imgs[i], 0, 1) * 255).astype(np.uint8)
+            if not in_view[i]:
+                grey = (grey // 3 + 20).astype(np.uint8)  # dimmed: not seen this step
+            rgb = np.repeat(grey.T[:, :, None], 3, axis=2)  # surfarray is (W, H)
+            surf = pygame.transform.scale(pygame.surfarray.make_surface(rgb), (tile, tile))
+            s.blit(surf, (x, y))
+            pygame.draw.rect(s, icons.IN_VIEW if in_view[i] else (70, 70, 80),
+                             pygame.Rect(x - 2, y - 2, tile + 4, tile + 4), 2)
+            c = int(_np(state.target_class)[i])
+            label = f"#{i} {p.class_names[c][:12]}"
+            if probs is not None and in_view[i]:
+                top = int(probs[i].argmax())
+                label = f"#{i} sees {p.class_names[top][:9]} {probs[i, top]:.2f}"
+            elif not in_view[i]:
+                label = f"#{i} out of view"
+            self._text(label, (x - 4, y + tile + 3), self._tiny,
+                       COLORS["text"] if in_view[i] else COLORS["dim"])
+            y += tile + 22
 
     def close(self) -> None:
         if self._closed:

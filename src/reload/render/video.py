@@ -31,11 +31,12 @@ FORMATS = (".mp4", ".gif")
 
 def rollout_frames(policy, params: SimParams | None = None, *, episodes: int = 1, seed: int = 0,
                    max_steps: int | None = None, scale: float = 1.0,
-                   summaries: list | None = None) -> Iterator[np.ndarray]:
+                   summaries: list | None = None, camera: bool = False) -> Iterator[np.ndarray]:
     """Yield rgb frames of ``episodes`` episodes of ``policy`` (a name, a checkpoint
     path or a :class:`~reload.policies.base.Policy`). A dict per episode
     (``episode``, ``return``, ``max_available``, ``steps``) is appended to
-    ``summaries`` when given."""
+    ``summaries`` when given. ``camera``: add the robot's camera view beside the
+    world (:class:`~reload.render.renderer.SimRenderer`)."""
     from reload.policies import get_policy
     from reload.render.renderer import SimRenderer
 
@@ -47,7 +48,7 @@ def rollout_frames(policy, params: SimParams | None = None, *, episodes: int = 1
     if max_steps is not None and max_steps < 1:
         raise ValueError(f"record: max_steps={max_steps!r} must be >= 1")
 
-    renderer = SimRenderer(params, mode="rgb_array")
+    renderer = SimRenderer(params, mode="rgb_array", camera=camera)
     try:
         for e in range(episodes):
             first, steps = episode_steps(pol, params, seed, e)
@@ -146,7 +147,8 @@ def write_video(frames, out: str | os.PathLike, fps: int = 15) -> int:
 
 def record(policy, out: str | os.PathLike, *, episodes: int = 1, seed: int = 0,
            params: SimParams | None = None, fps: int = 15, max_steps: int | None = None,
-           scale: float = 1.0, progress: Callable[[int], None] | None = None) -> dict:
+           scale: float = 1.0, progress: Callable[[int], None] | None = None,
+           camera: bool = False) -> dict:
     """Record ``episodes`` episodes of ``policy`` to ``out`` (.mp4 or .gif).
 
     Returns ``{"path", "frames", "episodes": [per-episode dicts]}``.
@@ -154,7 +156,7 @@ def record(policy, out: str | os.PathLike, *, episodes: int = 1, seed: int = 0,
     check_output(out)  # fail before compiling anything
     summaries: list[dict] = []
     frames = rollout_frames(policy, params, episodes=episodes, seed=seed, max_steps=max_steps,
-                            scale=scale, summaries=summaries)
+                            scale=scale, summaries=summaries, camera=camera)
     if progress is not None:
         frames = _counting(frames, progress)
     n = write_video(frames, out, fps=fps)
