@@ -1,7 +1,9 @@
 """``reload detector train``: train the learned detector's classifier on camera renders.
 
 The data are made on the fly: each batch draws classes uniformly, distances
-uniformly in ``[MIN_DISTANCE, diagonal]``, viewing angles uniformly in
+``MIN_DISTANCE + (diagonal - MIN_DISTANCE) U²`` (U uniform: half of them
+closer than about 180 units, where a policy looks from and where an icon has
+pixels to learn from), viewing angles uniformly in
 [0, 180] and every render's uniforms from one key, and renders them with
 :func:`reload.sim.camera.render`, the function the detector calls in the
 simulator's step; no image is downloaded or stored. The classifier
@@ -52,7 +54,7 @@ def sample(key: jax.Array, n: int, params: SimParams = SimParams()):
     """``n`` renders with their labels: ``(images (n, H, W), classes, distances, alphas)``."""
     kc, kd, ka, ku = jax.random.split(key, 4)
     classes = jax.random.randint(kc, (n,), 0, params.num_classes)
-    dist = jax.random.uniform(kd, (n,), minval=MIN_DISTANCE, maxval=params.diagonal)
+    dist = MIN_DISTANCE + (params.diagonal - MIN_DISTANCE) * jax.random.uniform(kd, (n,)) ** 2
     alpha = jax.random.uniform(ka, (n,), minval=0.0, maxval=180.0)
     u = core.bits_to_uniform(jax.random.bits(ku, (n, camera.DRAWS_PER_IMAGE), jnp.uint32))
     imgs = jax.vmap(camera.render, in_axes=(0, 0, 0, 0, None))(u, classes, dist, alpha,
