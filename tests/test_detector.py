@@ -144,3 +144,24 @@ def test_detector_train_cli_refuses_a_bad_output_name(tmp_path):
     res = CliRunner().invoke(app, ["detector", "train", "--out", str(tmp_path / "w.bin")])
     assert res.exit_code == 2 and "must end in .msgpack" in res.output
     assert not (tmp_path / "w.bin").exists()
+
+
+def test_renderer_shows_the_camera_beside_the_world(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    from reload.render.renderer import CAMERA_W, WIDTH, WORLD_PX, SimRenderer
+
+    p = SimParams(max_targets=2)
+    s = core.make_state(p, robot_pos=[100.0, 100.0], robot_heading=0.0,
+                        target_pos=[[160.0, 100.0], [100.0, 400.0]], target_class=[6, 2])
+    info = {"in_view": np.array([True, False])}
+    frames = []
+    for camera_on in (False, True):
+        r = SimRenderer(p, mode="rgb_array", camera=camera_on)
+        frames.append(r.draw(s, info=info))
+        r.close()
+    plain, cam = frames
+    assert plain.shape == (720, WIDTH, 3) and cam.shape == (720, WIDTH + CAMERA_W, 3)
+    np.testing.assert_array_equal(plain[:, :WORLD_PX], cam[:, :WORLD_PX])  # the same world
+    np.testing.assert_array_equal(plain[:, WORLD_PX:], cam[:, WORLD_PX + CAMERA_W:])  # panel
+    tile = cam[40:140, WORLD_PX + 30:WORLD_PX + 130].astype(float)
+    assert tile.std() > 10  # the in-view target's camera image, not an empty column
