@@ -11,7 +11,9 @@ Writes, from renders of keys that training does not use (seed 999):
 - ``detector_reliability.png``: the reliability diagram of the top-class
   confidence on held-out renders, with the expected calibration error;
 - ``camera_samples.png``: sample camera renders of every class at several
-  distances and viewing angles.
+  distances and viewing angles;
+- on stdout, the accuracy table by distance and side of docs/detector.md
+  (16,384 renders drawn like training's, key 4242).
 """
 
 from __future__ import annotations
@@ -120,8 +122,10 @@ def fig_geometry(w, out: Path, key) -> Path:
         a.grid(alpha=0.3)
     ax[0, 0].axhline(1 / N, color="grey", lw=0.8, ls=":")
     ax[0, 1].axhline(1 / N, color="grey", lw=0.8, ls=":")
-    ax[0, 0].legend(fontsize=7, ncol=2)
-    ax[0, 1].legend(fontsize=7, ncol=2)
+    ax[0, 0].set_ylim(0, 1.32)  # room for the legends above the curves
+    ax[1, 0].set_ylim(0, 1.0)
+    ax[0, 0].legend(fontsize=7, ncol=2, loc="upper right")
+    ax[0, 1].legend(fontsize=7, ncol=2, loc="upper right")
     fig.suptitle("Learned detector (solid) vs the thesis's formula (dashed); "
                  "dotted: chance 1/N", fontsize=11)
     fig.tight_layout()
@@ -189,18 +193,39 @@ def fig_samples(out: Path, key) -> Path:
     return path
 
 
+def accuracy_table(w, key) -> str:
+    """Accuracy by distance and side on 16,384 renders drawn like training's."""
+    from reload.train.detector import sample
+
+    f = jax.jit(lambda k: (lambda s: (w.probabilities(s[0]), *s[1:]))(sample(k, 2048)))
+    parts = [[np.asarray(v) for v in f(k)] for k in jax.random.split(key, 8)]
+    p, y, d, a = (np.concatenate(x) for x in zip(*parts, strict=True))
+    ok = p.argmax(-1) == y
+    rows = ["| distance | all | front (alpha < 45) | side (67-113) | back (> 135) |",
+            "| --- | --- | --- | --- | --- |"]
+    for lo, hi in ((10, 75), (75, 150), (150, 250), (250, 400), (400, 710)):
+        s = (d >= lo) & (d < hi)
+        cells = [ok[s & m].mean() for m in (np.ones_like(s), a < 45, (a > 67) & (a < 113),
+                                            a > 135)]
+        rows.append(f"| {lo}-{hi} | " + " | ".join(f"{c:.3f}" for c in cells) + " |")
+    return "\n".join(rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--weights", default=str(DEFAULT_WEIGHTS))
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent))
-    ap.add_argument("--only", action="append", choices=["samples", "reliability", "geometry"],
+    ap.add_argument("--only", action="append",
+                    choices=["samples", "reliability", "geometry", "table"],
                     help="draw only this figure (repeatable)")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     w = load_weights(args.weights)
     key = jax.random.PRNGKey(999)
-    only = set(args.only or ["samples", "reliability", "geometry"])
+    only = set(args.only or ["samples", "reliability", "geometry", "table"])
+    if "table" in only:
+        print(accuracy_table(w, jax.random.PRNGKey(4242)), flush=True)
     if "samples" in only:
         print(fig_samples(out, jax.random.fold_in(key, 0)), flush=True)
     if "reliability" in only:
