@@ -75,7 +75,7 @@ def expected_calibration_error(conf: np.ndarray, correct: np.ndarray,
     return float(ece)
 
 
-def train_detector(out: str | Path, *, steps: int = 3000, batch: int = 128, seed: int = 0,
+def train_detector(out: str | Path, *, steps: int = 3500, batch: int = 128, seed: int = 0,
                    lr: float = 3e-3, features: tuple[int, ...] = DEFAULT_FEATURES,
                    hidden: int = 64, eval_size: int = 8192,
                    progress: bool | Callable[[str], None] = True,

@@ -17,7 +17,8 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(Path("runs/detector/learned-detector.msgpack"), "--out",
                                  help="weights file (.msgpack); its provenance goes beside "
                                  "it as .json"),
-        steps: int = typer.Option(3000, "--steps", min=1, help="training steps"),
+        steps: int = typer.Option(3500, "--steps", min=1,
+                                  help="training steps (the shipped weights: 3500)"),
         batch: int = typer.Option(128, "--batch", min=1, help="renders per step"),
         seed: int = typer.Option(0, "--seed", help="seed of the weights and of every render"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
