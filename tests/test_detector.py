@@ -165,3 +165,14 @@ def test_renderer_shows_the_camera_beside_the_world(monkeypatch):
     np.testing.assert_array_equal(plain[:, WORLD_PX:], cam[:, WORLD_PX + CAMERA_W:])  # panel
     tile = cam[40:140, WORLD_PX + 30:WORLD_PX + 130].astype(float)
     assert tile.std() > 10  # the in-view target's camera image, not an empty column
+
+
+def test_harness_evaluates_with_the_learned_detector():
+    from reload.evaluate import evaluate
+
+    p = SimParams(detector="learned", max_targets=2, max_budget=12)
+    r = evaluate("handcrafted", 4, seed=0, params=p, batch_size=4)  # vmap over episodes
+    again = evaluate("handcrafted", 4, seed=0, params=p, batch_size=4)
+    np.testing.assert_array_equal(r.episode_return, again.episode_return)  # seeded
+    assert np.all(np.isfinite(r.episode_return)) and np.all(r.episode_return >= 0)
+    assert r.episode_return.max() > 0  # some target was seen and classified
