@@ -19,6 +19,12 @@ Inputs (all fixed functions of the observation; the look counts come from the
   in-FOV flag, exp(-d / 25), tanh(dx / 25), tanh(dy / 25), the mean entropy,
   log(1 + n) / log(401), 1 / (1 + n) and whether n > 0.
 
+With a format that holds range readings (``relative+counts+rays``, ``..+map``),
+the global features also hold, per ray, ``min(r, 200) / 200`` and
+``exp(-(r - 25) / 25)`` (near a wall, fine resolution), so the network can see
+and avoid walls and the world's edge; the ray count is fixed, so one network
+acts with any number of walls.
+
 Budgets above 400 saturate the budget features: a network trained on B <= 400
 treats a longer budget as plenty, which is what it is for 10 targets or fewer.
 """
@@ -42,15 +48,20 @@ NUM_SLOT = 13
 BUDGET_SCALE = 400.0
 OFFSET_SCALE = 250.0
 NEAR = 25.0
+RAY_SCALE = 200.0
 
 
 def set_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``(global (3,), slots (T, 13), mask (T,))`` of one raw observation."""
+    """``(global (3 [+ 2K]), slots (T, 13), mask (T,))`` of one raw observation (the
+    2K ray features only for a format with K range readings)."""
     o = observation_format(params).decode(obs, params)
     m = jnp.maximum(o.num_targets, 1.0)
     budget = o.budget
     glob = jnp.stack([jnp.minimum(budget, BUDGET_SCALE) / BUDGET_SCALE,
                       jnp.minimum(budget / (m * 80.0), 1.0), 1.0 / m])
+    if o.rays is not None:
+        glob = jnp.concatenate([glob, jnp.minimum(o.rays, RAY_SCALE) / RAY_SCALE,
+                                jnp.exp(-(o.rays - params.robot_radius) / NEAR)])
     dx, dy = o.dx, o.dy
     dist = jnp.sqrt(dx**2 + dy**2)
     safe = jnp.maximum(dist, 1e-6)

@@ -57,6 +57,10 @@ class ObsView(NamedTuple):
     entropy: Array  # (T,) Hbar_m (0 in unused slots)
     mask: Array  # (T,) bool, slot in use
     count: Array | None = None  # (T,) looks n_m so far, where the format holds them
+    rays: Array | None = None  # (K,) range to the nearest wall or world edge, per ray
+    frame: Array | None = None  # (2,) cos and sin of the heading (map formats)
+    world: Array | None = None  # (4,) the world square [xmin, ymin, xmax, ymax], robot-centred
+    walls: Array | None = None  # (W, 4) the walls, robot-centred, world axes (map formats)
 
     @property
     def distance(self) -> Array:
@@ -295,6 +299,140 @@ class RelativeCountsObservation(RelativeObservation):
 
 
 _RELATIVE = RelativeObservation()
+_COUNTS = RelativeCountsObservation()
+
+#: Body-frame directions of the range readings: K evenly spaced rays, the first
+#: straight ahead, counter-clockwise (degrees off the heading).
+NUM_RAYS = 16
+
+
+def ray_angles(num_rays: int = NUM_RAYS) -> np.ndarray:
+    """Directions of the rays, degrees counter-clockwise off the heading (float32)."""
+    return (np.arange(num_rays) * (360.0 / num_rays)).astype(np.float32)
+
+
+def ray_ranges(pos: Array, heading: Array, walls: Array, params: SimParams,
+               num_rays: int = NUM_RAYS) -> Array:
+    """(K,) distance from the robot's centre ``pos`` to the nearest wall face or
+    world edge along each ray of :func:`ray_angles` (0 when the centre is inside
+    a wall). Pure JAX, the slab method: O(K (W + 1)) work."""
+    rad = jnp.deg2rad(heading + jnp.asarray(ray_angles(num_rays)))
+    d = jnp.stack([jnp.cos(rad), jnp.sin(rad)], axis=-1)  # (K, 2)
+    tiny = 1e-9
+    safe = jnp.where(jnp.abs(d) < tiny, jnp.where(d < 0, -tiny, tiny), d)
+    inv = 1.0 / safe
+    # the world's edge, from inside: the first exit through x or y
+    far = jnp.where(d > 0, params.world_size - pos, -pos) * inv  # (K, 2), >= 0
+    rng = jnp.min(jnp.maximum(far, 0.0), axis=-1)
+    if walls.shape[0]:
+        lo = (walls[None, :, 0:2] - pos) * inv[:, None, :]  # (K, W, 2)
+        hi = (walls[None, :, 2:4] - pos) * inv[:, None, :]
+        t_in = jnp.max(jnp.minimum(lo, hi), axis=-1)  # (K, W)
+        t_out = jnp.min(jnp.maximum(lo, hi), axis=-1)
+        hit = (t_in <= t_out) & (t_out >= 0.0)
+        t_hit = jnp.where(hit, jnp.maximum(t_in, 0.0), jnp.inf)
+        rng = jnp.minimum(rng, jnp.min(t_hit, axis=-1))
+    return rng.astype(jnp.float32)
+
+
+class RaysObservation(RelativeCountsObservation):
+    """The relative+counts observation plus ``NUM_RAYS`` = 16 range readings:
+    ``[budget, M, dx.., dy.., H.., n.., r_0..r_15]``, r_k the distance from the
+    robot's centre to the nearest wall face or world edge along the body-frame
+    direction k * 22.5 degrees counter-clockwise off the heading
+    (:func:`ray_ranges`; a robot touching a wall reads ``robot_radius`` there).
+    Its size does not depend on ``num_walls``, so one network acts with any
+    number of walls. Scale and bounds: the world's diagonal. Network features:
+    those of relative+counts, then the rays over the diagonal."""
+
+    name = "relative+counts+rays"
+    num_rays = NUM_RAYS
+
+    def _base(self, params):
+        return _COUNTS.size(params)
+
+    def size(self, params):
+        return self._base(params) + self.num_rays
+
+    def observe(self, state, params):
+        rays = ray_ranges(state.robot_pos, state.robot_heading, state.walls, params,
+                          self.num_rays)
+        return jnp.concatenate([_COUNTS.observe(state, params), rays])
+
+    def decode(self, obs, params):
+        b = self._base(params)
+        return _COUNTS.decode(obs[:b], params)._replace(rays=obs[b : b + self.num_rays])
+
+    def bounds(self, params):
+        low, high = _COUNTS.bounds(params)
+        k = self.num_rays
+        return (np.concatenate([low, np.zeros(k, np.float32)]),
+                np.concatenate([high, np.full(k, params.diagonal, np.float32)]))
+
+    def scale(self, params):
+        return jnp.concatenate([_COUNTS.scale(params),
+                                jnp.full((self.num_rays,), float(params.diagonal))])
+
+    def feature_size(self, params, features="raw"):
+        return _COUNTS.feature_size(params, features) + self.num_rays
+
+    def features(self, obs, params, features="raw"):
+        b = self._base(params)
+        base = _COUNTS.features(obs[:b], params, features)
+        return jnp.concatenate([base, obs[b : b + self.num_rays] / float(params.diagonal)])
+
+
+class MapObservation(RaysObservation):
+    """The rays observation plus the known map, for planners:
+    ``[.., r_0..r_15, cos h, sin h, world (4), walls (4 W)]``. ``cos h, sin h``
+    rotate body-frame offsets to world axes (``x_w = dx sin h + dy cos h``,
+    ``y_w = -dx cos h + dy sin h``); the world square and each wall are
+    ``[xmin, ymin, xmax, ymax]`` minus the robot's position, in world axes (so
+    axis-aligned rectangles stay axis-aligned). Like the targets' positions, the
+    map is known in advance; what is relative is the robot's pose. Size
+    ``2 + 4T + 16 + 6 + 4 W``. Network features: those of the rays format (the
+    map is for planners)."""
+
+    name = "relative+counts+map"
+
+    def size(self, params):
+        return super().size(params) + 6 + 4 * params.num_walls
+
+    def observe(self, state, params):
+        rad = jnp.deg2rad(state.robot_heading)
+        frame = jnp.stack([jnp.cos(rad), jnp.sin(rad)])
+        p = jnp.tile(state.robot_pos, 2)
+        world = jnp.asarray([0.0, 0.0, params.world_size, params.world_size]) - p
+        walls = (state.walls - p[None, :]).reshape(-1)
+        return jnp.concatenate([super().observe(state, params), frame, world,
+                                walls]).astype(jnp.float32)
+
+    def decode(self, obs, params):
+        b = RaysObservation.size(self, params)
+        w = params.num_walls
+        return super().decode(obs, params)._replace(
+            frame=obs[b : b + 2], world=obs[b + 2 : b + 6],
+            walls=obs[b + 6 : b + 6 + 4 * w].reshape(w, 4))
+
+    def bounds(self, params):
+        low, high = super().bounds(params)
+        n, s = 6 + 4 * params.num_walls, params.world_size
+        return (np.concatenate([low, np.array([-1.0, -1.0], np.float32),
+                                np.full(n - 2, -s, np.float32)]),
+                np.concatenate([high, np.array([1.0, 1.0], np.float32),
+                                np.full(n - 2, s, np.float32)]))
+
+    def scale(self, params):
+        n = 4 + 4 * params.num_walls
+        return jnp.concatenate([super().scale(params), jnp.ones((2,)),
+                                jnp.full((n,), float(params.world_size))])
+
+    def feature_size(self, params, features="raw"):
+        return RaysObservation.feature_size(self, params, features)
+
+    def features(self, obs, params, features="raw"):
+        return RaysObservation.features(self, obs[: RaysObservation.size(self, params)],
+                                        params, features)
 
 
 # ---------------------------------------------------------------------------

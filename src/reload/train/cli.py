@@ -21,6 +21,8 @@ class Observation(StrEnum):
     relative = "relative"
     absolute = "absolute"
     relative_counts = "relative+counts"
+    relative_counts_rays = "relative+counts+rays"
+    relative_counts_map = "relative+counts+map"
 
 
 class Backend(StrEnum):
@@ -48,19 +50,29 @@ def register(app: typer.Typer) -> None:
             None, "--observation", help="the observation format [default: relative; "
             "relative+counts for ppo-set]"),
         backend: Backend = typer.Option(Backend.rejax, "--backend"),
+        env_option: list[str] | None = typer.Option(
+            None, "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable), "
+            "e.g. -e num_walls=4; observation and action are set by --observation and "
+            "--algo"),
         resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
                                     "its last checkpoint"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
     ) -> None:
         """Train a policy; writes checkpoints (best.ckpt), curves.csv and TensorBoard events."""
         from reload.cliutil import fail
+        from reload.sim.params import ParamError, parse_options
         from reload.train import CheckpointError, ConfigError, train
 
         try:
+            env_options = parse_options(env_option)
+            for key in ("observation", "action"):
+                if key in env_options:
+                    raise ConfigError(f"-e {key}=...: set by --observation / --algo, not -e")
             res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
                         observation=observation.value if observation else None,
-                        backend=backend.value, resume=resume, progress=not quiet, seed=seed)
-        except (ConfigError, CheckpointError) as e:
+                        backend=backend.value, resume=resume, progress=not quiet, seed=seed,
+                        env_options=env_options or None)
+        except (ConfigError, CheckpointError, ParamError) as e:
             fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "
                    f"evaluation {res.best_eval_return:.1f})")

@@ -39,7 +39,8 @@ from reload.train.config import (
 from reload.train.run import TrainResult
 
 BACKENDS = ("rejax", "sb3")
-OBSERVATIONS = ("relative", "absolute", "relative+counts")
+OBSERVATIONS = ("relative", "absolute", "relative+counts", "relative+counts+rays",
+                "relative+counts+map")
 
 
 def train(
