@@ -1,6 +1,6 @@
 """SimpleSim speed: env-steps per second of each front end (issue #2).
 
-    python benchmarks/bench_sim.py [--steps N] [--quick]
+    python benchmarks/bench_sim.py [--steps N] [--quick] [--walls]
 
 (a) the Gymnasium single env (gymnasium.make, random actions),
 (b) the Gymnasium VectorEnv with 256 envs,
@@ -8,6 +8,12 @@
     and 16384 envs.
 Targets on the 2-core reference machine: (a) >= 20,000 steps/s, (c) >= 1,000,000
 env-steps/s at the best batch size. Compilation is excluded (a warm-up call).
+
+``--walls`` measures instead what walls and the range-reading observations cost
+(issue 14): the jitted core at 4096 envs under lax.scan, for the plain world
+and for 2 and 4 walls, in the relative, relative+counts+rays and
+relative+counts+map observations, each against the plain world in the same run
+(best of 3 repeats each, interleaved).
 """
 
 from __future__ import annotations
@@ -76,8 +82,8 @@ def make_rollout(num_envs: int, length: int, params: SimParams):
     return rollout
 
 
-def bench_core(num_envs: int, total_steps: int) -> float:
-    params = SimParams()
+def bench_core(num_envs: int, total_steps: int, params: SimParams | None = None) -> float:
+    params = params or SimParams()
     length = max(16, total_steps // num_envs)
     fn = make_rollout(num_envs, length, params)
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(num_envs))
@@ -87,14 +93,51 @@ def bench_core(num_envs: int, total_steps: int) -> float:
     return num_envs * length / (time.perf_counter() - t0)
 
 
+WALL_CASES = (("plain world (relative)", {}),
+              ("2 walls", {"num_walls": 2}),
+              ("4 walls", {"num_walls": 4}),
+              ("rays format, no walls", {"observation": "relative+counts+rays"}),
+              ("rays format, 4 walls", {"observation": "relative+counts+rays", "num_walls": 4}),
+              ("map format, 4 walls", {"observation": "relative+counts+map", "num_walls": 4}))
+
+
+def bench_walls(total_steps: int, num_envs: int = 4096, repeats: int = 3) -> None:
+    """Env-steps/s of each case of ``WALL_CASES`` and its cost per env-step against the
+    plain world, measured in one run (compilation excluded, best of ``repeats``)."""
+    length = max(16, total_steps // num_envs)
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(num_envs))
+    fns = []
+    for _, kw in WALL_CASES:
+        fn = make_rollout(num_envs, length, SimParams(**kw))
+        fn(keys).block_until_ready()  # compile
+        fns.append(fn)
+    best = [0.0] * len(fns)
+    for _ in range(repeats):  # interleaved, so that a change of load hits every case
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn(keys).block_until_ready()
+            best[i] = max(best[i], num_envs * length / (time.perf_counter() - t0))
+    base = best[0]
+    print(f"walls and rays: jitted core, vmap x {num_envs} under lax.scan, "
+          f"{num_envs * length:,} env-steps per call, best of {repeats}")
+    for (name, _), rate in zip(WALL_CASES, best, strict=True):
+        print(f"  {name:<26} {rate:>12,.0f} env-steps/s  {1e9 / rate:>7.1f} ns/env-step  "
+              f"x{base / rate:.2f} the plain world's cost")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000, help="steps of the single env")
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    ap.add_argument("--walls", action="store_true",
+                    help="the cost of walls (0/2/4) and of the rays/map formats instead")
     args = ap.parse_args()
     steps = 2000 if args.quick else args.steps
     total = 200_000 if args.quick else 4_000_000
     print(f"devices: {jax.devices()}  jax {jax.__version__}")
+    if args.walls:
+        bench_walls(total)
+        return
     print(f"(a) Gymnasium single env, random actions: {bench_single(steps):>12,.0f} steps/s")
     print(f"(b) Gymnasium VectorEnv, 256 envs:       "
           f"{bench_vector(256, 20 if args.quick else 200):>12,.0f} env-steps/s")

@@ -19,6 +19,15 @@ Shared by :mod:`reload.policies.planner` (observation only) and
   :func:`predict` (what each candidate move leads to), :func:`look_values`
   (what its looks are worth), :func:`goal_cost` (how far it leaves the goal),
   then the best candidate.
+* With walls (``num_walls > 0`` and a map observation, :mod:`reload.policies._walls`):
+  :func:`plan_order_paths` orders the targets by shortest-path lengths around
+  the walls (a visibility graph) instead of straight lines; :func:`predict`
+  moves each candidate as the core does (clamped at the world's edge, pushed out
+  of walls) and drops the looks a wall blocks; :func:`goal_cost` prices a goal
+  that a wall hides from a candidate's new pose by the path around the walls,
+  the approach table read at the path's length and at the bearing of its first
+  waypoint, plus what the turns at the path's corners add. Without walls none
+  of this runs, so the planner is unchanged.
 """
 
 from __future__ import annotations
@@ -38,7 +47,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from reload.fileio import atomic_write
+from reload.policies import _walls
 from reload.policies.base import view
+from reload.sim import core
 from reload.sim.formats import action_format
 from reload.sim.params import SimParams
 
@@ -390,6 +401,43 @@ def plan_order(dx, dy, todo, budget, h_visit, params: SimParams, first=None):
     return first_k[best], jnp.where(todo, arr, jnp.inf), rate
 
 
+def plan_order_paths(length, dist, todo, budget, h_visit, params: SimParams, first=None):
+    """:func:`plan_order` with walls: the same value of an order, but each leg
+    is the shortest path around the walls, ``length`` (T,) from the robot and
+    ``dist`` (the visibility graph's node distances, targets first) between
+    targets, one step per drive length plus one per visit (no turning term: a
+    path's corners are where it turns). A target with no path is never reached
+    in time. Same returns as :func:`plan_order`."""
+    tab = entropy_tables(params)
+    perms = jnp.asarray(tab.perms)  # (P, T)
+    lin, _ = _motion(params)
+    p, nt = perms.shape
+    t = jnp.zeros((p,))
+    val = jnp.zeros((p,))
+    arrive = jnp.full(perms.shape, jnp.inf)
+    first_k = jnp.full((p,), -1, jnp.int32)
+    prev = jnp.full((p,), -1, jnp.int32)
+    gain = 1.0 - h_visit
+    dtt = dist[:nt, :nt]
+    for i in range(nt):
+        k = perms[:, i]
+        act = todo[k]
+        leg = jnp.where(prev < 0, length[k], dtt[jnp.maximum(prev, 0), k])
+        t_new = t + 1.0 + jnp.maximum(leg - lin, 0.0) / lin
+        val = val + jnp.where(act, jnp.maximum(budget - t_new, 0.0) * gain, 0.0)
+        arrive = arrive.at[:, i].set(jnp.where(act, t_new, jnp.inf))
+        first_k = jnp.where((first_k < 0) & act, k, first_k)
+        t = jnp.where(act, t_new + 1.0, t)
+        prev = jnp.where(act, k, prev)
+    if first is not None:
+        val = val + jnp.where((first >= 0) & (first_k == first), 1e6, 0.0)
+    best = jnp.argmax(val)
+    arr = jnp.full((length.shape[0],), jnp.inf).at[perms[best]].set(arrive[best])
+    reach = todo & (arr < budget)
+    rate = jnp.sum(jnp.where(reach, gain, 0.0))
+    return first_k[best], jnp.where(todo, arr, jnp.inf), rate
+
+
 # ---------------------------------------------------------------- memory ---
 class PlanCarry(NamedTuple):
     started: jax.Array  # () bool: an observation has been sensed since reset
@@ -490,23 +538,32 @@ def best_look_entropy(tab: Tables, w, d0: float = 2.0):
     return jnp.min(w @ h.T, axis=-1)
 
 
-def choose_goal(o, carry: PlanCarry, mem: Memory, params: SimParams, cfg: PlanConfig) -> Goal:
+def choose_goal(o, carry: PlanCarry, mem: Memory, params: SimParams, cfg: PlanConfig,
+                paths: _walls.Paths | None = None, gr: _walls.Graph | None = None) -> Goal:
     """The next target of the best visiting order among those not yet visited;
     when every target is visited (or none can be reached), the visited target
     whose mean entropy the best reachable look would lower most,
-    (Hbar - E[H]_best) * R / (n + 1 + dwell), or none if no look pays."""
+    (Hbar - E[H]_best) * R / (n + 1 + dwell), or none if no look pays. With
+    walls (``paths``, ``gr`` of :func:`reload.policies._walls.plan`), travel is
+    measured along the shortest paths around them."""
     tab = entropy_tables(params)
     budget = o.budget.astype(jnp.float32)
     hbar = jnp.where(o.mask, o.entropy, 1.0)
     todo = o.mask & ~mem.visited
     keep = (carry.goal >= 0) & todo[jnp.maximum(carry.goal, 0)]
     h_visit = float(tab.h_dist[1])
-    first, arrive, rate = plan_order(o.dx, o.dy, todo, budget, h_visit, params,
-                                     first=jnp.where(keep, carry.goal, -1))
+    if paths is None:
+        first, arrive, rate = plan_order(o.dx, o.dy, todo, budget, h_visit, params,
+                                         first=jnp.where(keep, carry.goal, -1))
+    else:
+        first, arrive, rate = plan_order_paths(paths.length, gr.dist, todo, budget, h_visit,
+                                               params, first=jnp.where(keep, carry.goal, -1))
     explore = (first >= 0) & jnp.any(todo & (arrive < budget))
     n = mem.count.astype(jnp.float32)
     h_best = best_look_entropy(tab, mem.facing_w)
-    steps = o.distance / _motion(params)[0]
+    travel = o.distance if paths is None else jnp.where(
+        jnp.isfinite(paths.length), paths.length, o.distance)
+    steps = travel / _motion(params)[0]
     gain = (hbar - h_best) * jnp.maximum(budget - steps, 0.0) / (n + 1.0 + cfg.dwell_guess)
     gain = jnp.where(o.mask & mem.visited, gain, -jnp.inf)
     rev = jnp.argmax(gain).astype(jnp.int32)
@@ -538,13 +595,28 @@ class Prediction(NamedTuple):
     from_t: jax.Array  # (C, T) direction target -> robot, planner's heading frame
     in_view: jax.Array  # (C, T) bool, may be in view (within FOV_MARGIN of the edge)
     sure: jax.Array  # (C, T) bool, certainly in view
+    pos: jax.Array | None = None  # (C, 2) with walls: new position, robot-centred world frame
+    heading_w: jax.Array | None = None  # (C,) with walls: new heading, world degrees
 
 
-def predict(o, s, tau, heading, params: SimParams, pose=None) -> Prediction:
+def predict(o, s, tau, heading, params: SimParams, pose=None,
+            gr: _walls.Graph | None = None) -> Prediction:
     """Where every target would be after each candidate move (drive, then turn).
     ``pose`` (oracle only: world position and heading) clamps the drive at the
-    world's edge as the simulator does."""
-    if pose is not None:
+    world's edge as the simulator does. With walls (``gr``, from a map
+    observation) the drive is clamped at the world's edge and pushed out of the
+    walls as the core does, and a look that a wall blocks is not made."""
+    new_pos = heading_w = None
+    if gr is not None:
+        c, sn = o.frame[0], o.frame[1]
+        r = params.robot_radius
+        lo, hi = o.world[0:2] + r, o.world[2:4] - r
+        q = jnp.clip(jnp.stack([s * c, s * sn], axis=-1), lo, hi)
+        q = jax.vmap(lambda x: core.push_out_of_walls(x, o.walls, r))(q)
+        new_pos = jnp.clip(q, lo, hi)
+        px, py = _walls.world_to_body(new_pos[:, 0], new_pos[:, 1], o.frame)
+        heading_w = jnp.rad2deg(jnp.arctan2(sn, c)) + tau
+    elif pose is not None:
         pos, head = pose
         hr = jnp.deg2rad(head)
         wx = jnp.clip(pos[0] + s * jnp.cos(hr), params.lo, params.hi) - pos[0]
@@ -561,9 +633,14 @@ def predict(o, s, tau, heading, params: SimParams, pose=None) -> Prediction:
     # a look is certain only well inside the FOV; one near its edge may happen
     # (rounding): the looks a move may make by accident count with the margin
     ok = (nd >= params.under_robot_eps) & o.mask[None, :]
+    if gr is not None:
+        tx, ty = _walls.body_to_world(o.dx, o.dy, o.frame)
+        tw = jnp.stack([tx, ty], axis=-1)
+        blocked = jax.vmap(lambda x: core.sight_blocked(x, tw, o.walls))(new_pos)
+        ok = ok & ~blocked
     in_view = (jnp.abs(nb) <= 0.5 * params.fov + FOV_MARGIN) & ok
     sure = (jnp.abs(nb) <= 0.5 * params.fov - FOV_SURE) & ok
-    return Prediction(nd, nb, from_t, in_view, sure)
+    return Prediction(nd, nb, from_t, in_view, sure, new_pos, heading_w)
 
 
 def look_values(o, mem: Memory, goal: Goal, pred: Prediction, params: SimParams,
@@ -596,7 +673,7 @@ def look_values(o, mem: Memory, goal: Goal, pred: Prediction, params: SimParams,
 
 
 def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
-              cfg: PlanConfig) -> jax.Array:
+              cfg: PlanConfig, gr: _walls.Graph | None = None) -> jax.Array:
     """(C,) the approach cost of the goal after each candidate, in steps: the
     first look's ``look_weight * E[H]`` if the move brings it into view, else
     the approach table's cost from the new pose.
@@ -606,7 +683,15 @@ def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
     assume that the facing becomes known before the look (and so would always
     put the look off); instead the cost blends the posterior average with the
     unknown-facing table, by how concentrated the posterior is (1 minus its
-    normalised entropy)."""
+    normalised entropy).
+
+    With walls (``gr``): from a new pose where the straight line to the goal
+    crosses a grown wall, the cost is the unknown-facing table read at the
+    length of the shortest path around the walls and at the bearing of its first
+    waypoint (as if the goal lay that far down the path), plus, for each corner
+    of the path, what a turn by its angle adds to a long approach in the same
+    table, plus ``later_margin``. (Without the corners' turns, passing a corner
+    would look like a loss to the one-step look-ahead.)"""
     k = cfg.look_weight
     tab = entropy_tables(params)
     g = goal.index
@@ -626,7 +711,26 @@ def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
                         approach_cost(approach_table(params, k, False), d, jnp.zeros_like(d), b,
                                       params) + cfg.later_margin)
     conc = 1.0 + jnp.sum(jax.scipy.special.xlogy(w, w)) / math.log(FACING_BINS)
-    return conc * known + (1.0 - conc) * unknown
+    cost = conc * known + (1.0 - conc) * unknown
+    if gr is None:
+        return cost
+    table = approach_table(params, k, False)
+    far = float(R_GRID[-1])
+
+    def turn_cost(deg):  # what a turn of ``deg`` adds to a long approach, in steps
+        return (approach_cost(table, jnp.full_like(deg, far), jnp.zeros_like(deg), deg, params)
+                - approach_cost(table, jnp.full_like(deg, far), jnp.zeros_like(deg),
+                                jnp.zeros_like(deg), params))
+
+    length, hop, direct, j = _walls.path_length_from(gr, pred.pos, g)
+    nxt, later_turns = _walls.corner_costs(gr, g, turn_cost)
+    rel = hop - pred.pos
+    hop_b = wrap(jnp.rad2deg(jnp.arctan2(rel[:, 1], rel[:, 0])) - pred.heading_w)
+    at_hop = jnp.where(nxt[j] == j, 0.0,
+                       turn_cost(_walls.turn_angle(pred.pos, hop, gr.nodes[nxt[j]])))
+    around = (approach_cost(table, length, jnp.zeros_like(length), hop_b, params)
+              + at_hop + later_turns[j] + cfg.later_margin)
+    return jnp.where(direct | seen | ~jnp.isfinite(length), cost, around)
 
 
 # ---------------------------------------------------------------- decide ---
@@ -642,10 +746,13 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     o = view(obs, params)
     learn = facing is None and cfg.learn_facing
     mem = update_memory(o, carry, params, cfg, learn, facing)
-    goal = choose_goal(o, carry, mem, params, cfg)
+    gr = paths = None
+    if params.num_walls and _walls.has_map(o):  # plan around the walls
+        gr, paths = _walls.plan(o, params)
+    goal = choose_goal(o, carry, mem, params, cfg, paths, gr)
     s, tau = candidates(params, cfg)
-    pred = predict(o, s, tau, carry.heading, params, pose)
-    cost = goal_cost(goal, mem, pred, params, cfg)
+    pred = predict(o, s, tau, carry.heading, params, pose, gr)
+    cost = goal_cost(goal, mem, pred, params, cfg, gr)
     # stall guard: the one-step look-ahead can hold still where every way on
     # shows some other target from afar (the approach table knows only the
     # goal); after ``stall_steps`` without lowering the goal's cost such looks

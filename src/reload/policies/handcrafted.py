@@ -15,6 +15,21 @@ The original compares ``e`` with 0 exactly (in float64); in float32 a turn by
 ``e`` leaves an error of a few ulp, so we treat ``|e| <= 1e-3`` degrees as 0.
 It reads only the observation (relative or absolute format, see
 :func:`reload.policies.base.view`).
+
+**Walls** (beyond the thesis; only when ``num_walls > 0``, so without walls the
+policy is the thesis's, bit for bit). The policy then runs in the map
+observation (``relative+counts+map``, :meth:`HandcraftedPolicy.params_override`
+switches to it), which holds the walls, and goes *around* them rather than into
+them: distances become shortest-path lengths around the walls grown by the
+robot's radius (a visibility graph, :mod:`reload.policies._walls`), so "nearest
+unvisited" is nearest by path, and it steers not at the current target but at
+the first waypoint of the path to it, a corner just outside a grown wall. While
+the straight line to the target is clear, the waypoint is the target and the
+rule above is unchanged; towards a corner it turns in place as above, then
+drives the full distance to it (``v = min(1, d / 20)``, no 20-unit stop). A
+target with no path (boxed in by walls) is approached in a straight line, as
+the thesis's rule would. Because every leg of the path stays clear of the grown
+walls, the robot is never pushed back by a wall and never stalls against one.
 """
 
 from __future__ import annotations
@@ -24,10 +39,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from reload.policies import _walls
 from reload.policies.base import Policy, twist_or_discrete, view
 from reload.sim.params import SimParams
 
 HEADING_TOLERANCE = 1e-3  # degrees
+#: the observation the policy switches to when the world has walls
+MAP_OBSERVATION = "relative+counts+map"
 
 
 class HandcraftedCarry(NamedTuple):
@@ -50,6 +68,11 @@ def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
     visited = jnp.where(switch & (idx == carry.current), True, carry.visited)
     candidates = o.mask & ~visited
     dist = o.distance
+    walls = params.num_walls > 0 and _walls.has_map(o)
+    if walls:
+        _, paths = _walls.plan(o, params)
+        # nearest by path; a target with no path ranks after every reachable one
+        dist = jnp.where(jnp.isfinite(paths.length), paths.length, 1e6 + dist)
     nearest = jnp.argmin(jnp.where(candidates, dist, jnp.inf)).astype(jnp.int32)
     any_left = jnp.any(candidates)
     current = jnp.where(switch, jnp.where(any_left, nearest, -1), carry.current)
@@ -59,10 +82,18 @@ def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
     c = jnp.maximum(current, 0)
     e = o.heading_error[c]
     d = dist[c]
+    stop = params.linear_step
+    if walls:
+        # steer at the path's first waypoint; at a corner, drive all the way to it
+        direct = paths.direct[c] | ~jnp.isfinite(paths.length[c])
+        hx = jnp.where(direct, o.dx[c], paths.hop_dx[c])
+        hy = jnp.where(direct, o.dy[c], paths.hop_dy[c])
+        e = jnp.rad2deg(jnp.arctan2(-hx, hy))
+        d = jnp.sqrt(hx**2 + hy**2)
+        stop = jnp.where(direct, params.linear_step, 0.0)
     turning = jnp.abs(e) > HEADING_TOLERANCE
     w = jnp.where(turning, jnp.clip(e / params.angular_step, -1.0, 1.0), 0.0)
-    v = jnp.where(~turning & (d > params.linear_step), jnp.minimum(1.0, d / params.linear_step),
-                  0.0)
+    v = jnp.where(~turning & (d > stop), jnp.minimum(1.0, d / params.linear_step), 0.0)
     has = current >= 0
     return jnp.where(has, v, 0.0), jnp.where(has, w, 0.0), new
 
@@ -72,6 +103,12 @@ class HandcraftedPolicy(Policy):
     (docs/semantics.md section 6)."""
 
     name = "handcrafted"
+
+    def params_override(self, params: SimParams) -> SimParams:
+        """With walls, the map observation (the rule around walls reads it); else as asked."""
+        if params.num_walls and params.observation != MAP_OBSERVATION:
+            return params.replace(observation=MAP_OBSERVATION)
+        return params
 
     def init(self, params: SimParams) -> HandcraftedCarry:
         t = params.max_targets

@@ -64,6 +64,14 @@ and the action is their index (the approach table then uses those moves).
 Everything is pure JAX at act time: ``act`` is jittable and vmappable. The
 approach tables are computed once per :class:`SimParams` with NumPy.
 Measured figures: README.md and docs/planner.md.
+
+With walls (``num_walls > 0``) the planner runs in the map observation
+(``relative+counts+map``; :meth:`PlannerPolicy.params_override` switches to it)
+and plans around them: the visiting order and the travel to a hidden goal use
+shortest paths around the walls (a visibility graph over the walls' corners,
+:mod:`reload.policies._walls`), the look-ahead moves each candidate as the core
+does (pushed out of walls, clamped at the edge) and counts no look a wall
+blocks. Without walls it is unchanged. docs/world.md has the figures.
 """
 
 from __future__ import annotations
@@ -71,6 +79,7 @@ from __future__ import annotations
 from reload.policies import _plan
 from reload.policies._plan import PlanCarry, PlanConfig
 from reload.policies.base import Policy
+from reload.policies.handcrafted import MAP_OBSERVATION
 from reload.sim.params import SimParams
 
 
@@ -85,6 +94,12 @@ class PlannerPolicy(Policy):
 
     def init(self, params: SimParams) -> PlanCarry:
         return _plan.init_carry(params)
+
+    def params_override(self, params: SimParams) -> SimParams:
+        """With walls, the map observation (the planner reads the walls from it)."""
+        if params.num_walls and params.observation != MAP_OBSERVATION:
+            return params.replace(observation=MAP_OBSERVATION)
+        return params
 
     def act(self, key, obs, carry, state, params):
         # ``state`` is not read: the planner acts on the observation alone
