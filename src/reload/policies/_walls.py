@@ -99,8 +99,9 @@ def graph(o, params: SimParams) -> Graph:
     lo, hi = o.world[0:2] + r, o.world[2:4] - r
     margin = r - SLACK
     in_world = jnp.all((corners >= lo) & (corners <= hi), axis=-1)
-    clear = ~jnp.any((corners[:, None, :] > w[None, :, 0:2] - margin)
-                             & (corners[:, None, :] < w[None, :, 2:4] + margin), axis=(-1, -2))
+    inside = jnp.all((corners[:, None, :] > w[None, :, 0:2] - margin)
+                     & (corners[:, None, :] < w[None, :, 2:4] + margin), axis=-1)  # (4W, W)
+    clear = ~jnp.any(inside, axis=-1)
     nodes = jnp.concatenate([targets, corners])
     valid = jnp.concatenate([o.mask, in_world & clear])
     seg = segment_hits(nodes[:, None, :], nodes[None, :, :], w, margin)

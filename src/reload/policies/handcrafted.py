@@ -27,8 +27,10 @@ the first waypoint of the path to it, a corner just outside a grown wall. While
 the straight line to the target is clear, the waypoint is the target and the
 rule above is unchanged; towards a corner it turns in place as above, then
 drives the full distance to it (``v = min(1, d / 20)``, no 20-unit stop). A
-target with no path (boxed in by walls) is approached in a straight line, as
-the thesis's rule would. Because every leg of the path stays clear of the grown
+target with no path (the robot or the target boxed in by walls and the world's
+edge) ranks after every reachable one; when it is the current target the robot
+turns to face it and stays, looking if no wall blocks the view, rather than
+push against a wall. Because every leg of the path stays clear of the grown
 walls, the robot is never pushed back by a wall and never stalls against one.
 """
 
@@ -85,12 +87,15 @@ def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
     stop = params.linear_step
     if walls:
         # steer at the path's first waypoint; at a corner, drive all the way to it
-        direct = paths.direct[c] | ~jnp.isfinite(paths.length[c])
+        # (a target with no path, boxed off by walls: face it, look from here, do not
+        # push into the wall)
+        reachable = jnp.isfinite(paths.length[c])
+        direct = paths.direct[c] | ~reachable
         hx = jnp.where(direct, o.dx[c], paths.hop_dx[c])
         hy = jnp.where(direct, o.dy[c], paths.hop_dy[c])
         e = jnp.rad2deg(jnp.arctan2(-hx, hy))
         d = jnp.sqrt(hx**2 + hy**2)
-        stop = jnp.where(direct, params.linear_step, 0.0)
+        stop = jnp.where(reachable, jnp.where(direct, params.linear_step, 0.0), jnp.inf)
     turning = jnp.abs(e) > HEADING_TOLERANCE
     w = jnp.where(turning, jnp.clip(e / params.angular_step, -1.0, 1.0), 0.0)
     v = jnp.where(~turning & (d > stop), jnp.minimum(1.0, d / params.linear_step), 0.0)

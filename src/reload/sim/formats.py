@@ -322,7 +322,7 @@ def ray_ranges(pos: Array, heading: Array, walls: Array, params: SimParams,
     safe = jnp.where(jnp.abs(d) < tiny, jnp.where(d < 0, -tiny, tiny), d)
     inv = 1.0 / safe
     # the world's edge, from inside: the first exit through x or y
-    far = jnp.where(d > 0, params.world_size - pos, -pos) * inv  # (K, 2), >= 0
+    far = jnp.where(safe > 0, params.world_size - pos, -pos) * inv  # (K, 2), >= 0
     rng = jnp.min(jnp.maximum(far, 0.0), axis=-1)
     if walls.shape[0]:
         lo = (walls[None, :, 0:2] - pos) * inv[:, None, :]  # (K, W, 2)
