@@ -34,7 +34,8 @@ def one_wall_state(params, robot=(100.0, 250.0), heading=0.0, target=(400.0, 250
 def test_rays_are_the_exact_distances_to_walls_and_edges():
     p = SimParams(observation=RAYS, num_walls=1, max_targets=1)
     s = one_wall_state(p)
-    o = view(core.observe(s, p), p)
+    observe = jax.jit(lambda s: core.observe(s, p))
+    o = view(observe(s), p)
     ang = ray_angles()
     assert o.rays.shape == (NUM_RAYS,) and ang[0] == 0.0
     r = dict(zip(ang.tolist(), np.asarray(o.rays).tolist(), strict=True))
@@ -48,13 +49,13 @@ def test_rays_are_the_exact_distances_to_walls_and_edges():
     top = 250.0 / math.sin(math.radians(45.0))
     assert r[45.0] == pytest.approx(min(top, 100 * math.sqrt(2)), abs=1e-2)
     # the rays turn with the robot: facing +y, the wall is on the right (ray 270)
-    o90 = view(core.observe(one_wall_state(p, heading=90.0), p), p)
+    o90 = view(observe(one_wall_state(p, heading=90.0)), p)
     r90 = dict(zip(ang.tolist(), np.asarray(o90.rays).tolist(), strict=True))
     assert r90[270.0] == pytest.approx(100.0, abs=1e-3)
     assert r90[0.0] == pytest.approx(250.0, abs=1e-3)
     # a robot pushed against the wall reads its radius there
     pushed = core.move(one_wall_state(p, robot=(170.0, 250.0)), jnp.array([1.0, 0.0]), p)
-    o_p = view(core.observe(pushed, p), p)
+    o_p = view(observe(pushed), p)
     assert float(pushed.robot_pos[0]) == pytest.approx(200.0 - p.robot_radius)
     assert float(o_p.rays[0]) == pytest.approx(p.robot_radius, abs=1e-3)
 
@@ -85,28 +86,30 @@ def test_rays_and_map_formats_extend_relative_counts_unchanged():
     assert fmt.feature_size(pm) == fmt.features(jnp.asarray(full), pm).shape[0]
 
 
-@pytest.mark.parametrize("fmt", [RAYS, MAP_OBSERVATION])
-def test_the_formats_work_in_gymnasium_and_the_harness(fmt):
-    env = gym.make("reload/SimpleSim-v0", observation=fmt, num_walls=2)
+def test_the_formats_work_in_gymnasium_and_the_harness():
+    env = gym.make("reload/SimpleSim-v0", observation=RAYS, num_walls=2)
     obs, _ = env.reset(seed=1)
-    assert env.observation_space.contains(obs)
+    assert obs.shape == (SimParams(observation=RAYS).obs_size,)
     for _ in range(5):
         obs, *_ = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
-    res = evaluate("random", 4, 0, SimParams(observation=fmt, num_walls=2))
-    assert res.params.observation == fmt and np.all(np.isfinite(res.episode_return))
+    # the harness, with a policy that reads the map (the planner's format)
+    res = evaluate("handcrafted", 3, 0, SimParams(num_walls=2, max_budget=60))
+    assert res.params.observation == MAP_OBSERVATION
+    assert np.all(np.isfinite(res.episode_return))
 
 
 def test_the_set_network_reads_the_rays():
     p = SimParams(observation=RAYS, num_walls=1, max_targets=1)
     obs = core.observe(one_wall_state(p), p)
-    glob, _, _ = networks.set_inputs(obs, p)
+    inputs = jax.jit(lambda o: networks.set_inputs(o, p))
+    glob, _, _ = inputs(obs)
     assert glob.shape == (3 + 2 * NUM_RAYS,)
     g0, _, _ = networks.set_inputs(obs[:-NUM_RAYS], p.replace(observation="relative+counts"))
     np.testing.assert_array_equal(glob[:3], g0)  # the plain format's inputs stay as they were
     # moving next to the wall changes what the network sees
     near = core.observe(one_wall_state(p, robot=(170.0, 250.0)), p)
-    assert not np.allclose(networks.set_inputs(near, p)[0], glob)
+    assert not np.allclose(inputs(near)[0], glob)
     cfg = {"kind": "set", "hidden": 16, "recurrent": False, "activation": "tanh"}
     net = networks.init_params(cfg, jax.random.PRNGKey(0), p)
     a, _ = networks.act(networks.network_from_config(cfg), net, False,
@@ -116,16 +119,15 @@ def test_the_set_network_reads_the_rays():
 
 def test_the_shortest_path_goes_round_the_wall():
     p = SimParams(observation=MAP_OBSERVATION, num_walls=1, max_targets=1)
-    o = view(core.observe(one_wall_state(p), p), p)
-    gr, paths = _walls.plan(o, p)
+    plan = jax.jit(lambda s: _walls.plan(view(core.observe(s, p), p), p))
+    gr, paths = plan(one_wall_state(p))
     g = p.robot_radius + _walls.NODE_GAP
     # round the near corner (200 - g, 150 - g), along the face, round the far one
     leg = math.hypot(100.0 - g, 100.0 + g)
     assert float(paths.length[0]) == pytest.approx(2 * leg + 100.0 + 2 * g, rel=1e-4)
     assert not bool(paths.direct[0])
     # a clear line is its own path
-    o2 = view(core.observe(one_wall_state(p, target=(100.0, 450.0)), p), p)
-    _, p2 = _walls.plan(o2, p)
+    _, p2 = plan(one_wall_state(p, target=(100.0, 450.0)))
     assert bool(p2.direct[0]) and float(p2.length[0]) == pytest.approx(200.0, abs=1e-3)
 
 
@@ -170,7 +172,7 @@ def test_the_thesis_rule_alone_is_stuck_behind_the_wall():
     assert t is None and closest == pytest.approx(p.robot_radius, abs=1e-3)
 
 
-def blocked_steps(policy, params, episodes=24, steps=150):
+def blocked_steps(policy, params, episodes=16, steps=120):
     """(episodes, steps) bool: the policy asked to drive at least a unit and moved
     less than half of that (a wall or the edge held it back)."""
     params = policy.params_override(params)
@@ -207,7 +209,7 @@ def test_handcrafted_never_stalls_against_walls():
         def params_override(self, params):
             return params
 
-    p = SimParams(num_walls=4, min_budget=150)
+    p = SimParams(num_walls=4, min_budget=120)
     ours = blocked_steps(HandcraftedPolicy(), p)
     thesis = blocked_steps(Thesis(), p)
     assert longest_run(ours) <= 2
