@@ -222,3 +222,39 @@ def test_no_walls_keeps_the_thesis_formats():
     assert HandcraftedPolicy().params_override(p) == p
     assert PlannerPolicy().params_override(p) == p
     assert PlannerPolicy().params_override(p.replace(num_walls=2)).observation == MAP_OBSERVATION
+
+
+def test_reload_train_takes_env_options(monkeypatch):
+    import typer
+    from typer.testing import CliRunner
+
+    import reload.train
+    from reload.train.cli import register
+
+    app = typer.Typer()
+
+    @app.callback()
+    def main() -> None:
+        pass
+
+    register(app)
+    seen = {}
+
+    class Done(Exception):
+        pass
+
+    def fake_train(algo, timesteps, seeds, **kw):
+        seen.update(kw, algo=algo)
+        raise Done
+
+    monkeypatch.setattr(reload.train, "train", fake_train)
+    runner = CliRunner()
+    r = runner.invoke(app, ["train", "--algo", "ppo-set", "--timesteps", "8", "--observation",
+                            RAYS, "-e", "num_walls=4", "-e", "fov=45"])
+    assert isinstance(r.exception, Done)
+    assert seen["env_options"] == {"num_walls": 4, "fov": 45.0} and seen["observation"] == RAYS
+    r = runner.invoke(app, ["train", "--algo", "ppo-set", "--timesteps", "8", "-e",
+                            "observation=absolute"])
+    assert r.exit_code != 0 and "--observation" in r.output
+    r = runner.invoke(app, ["train", "--algo", "ppo-set", "--timesteps", "8", "-e", "walls=4"])
+    assert r.exit_code != 0 and "unknown env option 'walls'" in r.output
