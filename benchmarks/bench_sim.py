@@ -13,7 +13,8 @@ env-steps/s at the best batch size. Compilation is excluded (a warm-up call).
 (issue 14): the jitted core at 4096 envs under lax.scan, for the plain world
 and for 2 and 4 walls, in the relative, relative+counts+rays and
 relative+counts+map observations, each against the plain world in the same run
-(best of 3 repeats each, interleaved).
+(best of 3 repeats each, interleaved). With ``--quick``, 1M env-steps per call
+instead of 4M.
 """
 
 from __future__ import annotations
@@ -136,7 +137,7 @@ def main() -> None:
     total = 200_000 if args.quick else 4_000_000
     print(f"devices: {jax.devices()}  jax {jax.__version__}")
     if args.walls:
-        bench_walls(total)
+        bench_walls(1_000_000 if args.quick else total)
         return
     print(f"(a) Gymnasium single env, random actions: {bench_single(steps):>12,.0f} steps/s")
     print(f"(b) Gymnasium VectorEnv, 256 envs:       "
