@@ -111,8 +111,12 @@ def graph(o, params: SimParams) -> Graph:
     n = nodes.shape[0]
     dist = jnp.where(jnp.eye(n, dtype=bool), 0.0, dist)
     edge = dist
-    for k in range(n):  # Floyd-Warshall; n is static and small
-        dist = jnp.minimum(dist, dist[:, k : k + 1] + dist[k : k + 1, :])
+    def relax(k, d):  # Floyd-Warshall, one intermediate node at a time
+        col = jax.lax.dynamic_slice_in_dim(d, k, 1, axis=1)
+        row = jax.lax.dynamic_slice_in_dim(d, k, 1, axis=0)
+        return jnp.minimum(d, col + row)
+
+    dist = jax.lax.fori_loop(0, n, relax, dist)
     return Graph(nodes, valid, dist, edge, w, margin)
 
 
@@ -152,10 +156,10 @@ def corner_costs(gr: Graph, goal: jax.Array, cost_of_turn) -> tuple[jax.Array, j
     nn = nxt[nxt]
     turn = jnp.where((nxt == goal) | (nn == nxt), 0.0,
                      cost_of_turn(turn_angle(gr.nodes, gr.nodes[nxt], gr.nodes[nn])))
-    total = jnp.zeros((n,))
-    for _ in range(n):  # a shortest path visits each node at most once
-        total = turn + total[nxt]
-        total = jnp.where(nxt == goal, 0.0, total)
+    def back(_, total):  # a shortest path visits each node at most once
+        return jnp.where(nxt == goal, 0.0, turn + total[nxt])
+
+    total = jax.lax.fori_loop(0, n, back, jnp.zeros((n,)))
     return nxt, jnp.where(jnp.isfinite(gr.dist[:, goal]), total, jnp.inf)
 
 
