@@ -27,6 +27,19 @@ Semantics decided here where docs/semantics.md leaves a choice:
 * **Walls** (``num_walls > 0``) are axis-aligned rectangles drawn per episode;
   targets and the robot start outside them (rejection sampling with a fixed
   number of tries; the last try is kept if all fail).
+* **Solid targets** (``solid_targets=True``, beyond the thesis; docs/scenarios.md).
+  After the clamp and the walls, a robot whose centre is closer than
+  ``robot_radius + target_radius`` to a target in use is pushed out radially
+  to exactly that distance (straight back along its heading if the centres
+  coincide), target after target; if the result still overlaps a target or a
+  wall (a pinch between two targets, or a target and the world's edge), the
+  move is refused and the robot keeps its position (the turn still happens).
+  So a robot that starts clear never overlaps a target.
+* **Unknown targets** (``known_targets=False``, beyond the thesis). A target is
+  known from the first moment it is in view (in the FOV cone, sight not
+  blocked, not under the robot), the start pose included; ``SimState.target_known``
+  records it. Until then its slot reads as an absent slot in the observation
+  (:func:`visible_mask`). The reward is unchanged: it counts every target in use.
 """
 
 from __future__ import annotations
@@ -67,6 +80,10 @@ class SimState(NamedTuple):
     walls: Array  # (W, 4) [xmin, ymin, xmax, ymax]
     time: Array  # () int32, steps taken this episode
     episode_return: Array  # () float32
+    # (T,) bool: the target has been in view at least once (known_targets=False), or
+    # True everywhere (known_targets=True). Generators may leave it None: reset fills it
+    # (see :func:`initial_known`).
+    target_known: Array | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -80,6 +97,27 @@ def wrap_angle(deg: Array) -> Array:
 def target_mask(state: SimState, params: SimParams) -> Array:
     """(T,) bool: which target slots are in use this episode."""
     return jnp.arange(params.max_targets) < state.num_targets
+
+
+def visible_mask(state: SimState, params: SimParams) -> Array:
+    """(T,) bool: the slots an observation shows, the slots in use whose target is
+    known (all slots in use when ``params.known_targets``, the default)."""
+    mask = target_mask(state, params)
+    if params.known_targets:
+        return mask
+    return mask & state.target_known
+
+
+def initial_known(state: SimState, params: SimParams) -> Array:
+    """``SimState.target_known`` at an episode's start: all True by default; with
+    ``known_targets=False``, the targets the generator marked known (none if it left
+    the field None) and those in view from the start pose."""
+    t = params.max_targets
+    if params.known_targets:
+        return jnp.ones((t,), bool)
+    base = (jnp.zeros((t,), bool) if state.target_known is None
+            else jnp.asarray(state.target_known, bool))
+    return base | (geometry(state, params).in_fov & target_mask(state, params))
 
 
 def mean_entropy(state: SimState) -> Array:
@@ -140,6 +178,28 @@ def inside_walls(points: Array, walls: Array, margin: float) -> Array:
         & (p[..., 1] < walls[:, 3] + margin)
     )
     return jnp.any(inside, axis=-1)
+
+
+def push_out_of_targets(pos: Array, target_pos: Array, mask: Array, min_dist: float,
+                        back: Array) -> Array:
+    """Push a robot centre that is closer than ``min_dist`` to a target in use
+    (``mask``) radially out to exactly ``min_dist``, target after target (in slot
+    order); ``back``, a unit vector, is the direction used when the centres coincide."""
+    for i in range(target_pos.shape[0]):  # T is static and small
+        d = pos - target_pos[i]
+        dist = jnp.sqrt(jnp.sum(d**2))
+        direction = jnp.where(dist > 1e-6, d / jnp.maximum(dist, 1e-6), back)
+        overlap = mask[i] & (dist < min_dist)
+        pos = jnp.where(overlap, target_pos[i] + min_dist * direction, pos)
+    return pos
+
+
+def overlaps_targets(pos: Array, target_pos: Array, mask: Array, min_dist: float,
+                     tol: float = 1e-3) -> Array:
+    """() bool: whether a robot centre at ``pos`` is closer than ``min_dist - tol``
+    to a target in use."""
+    dist = jnp.sqrt(jnp.sum((target_pos - pos) ** 2, axis=-1))
+    return jnp.any(mask & (dist < min_dist - tol))
 
 
 def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
@@ -219,6 +279,7 @@ def reset_from_uniforms(u: Array, params: SimParams) -> tuple[Array, SimState]:
     world of ``params.generator`` (:mod:`reload.sim.generators`)."""
     gen = _parts.generator_of(params)
     state = gen.generate(_named(u, gen.draws(params)), params)
+    state = state._replace(target_known=initial_known(state, params))
     return observe(state, params), state
 
 
@@ -232,9 +293,12 @@ def make_state(
     target_class=None,
     budget: int = 100,
     walls=None,
+    target_known=None,
 ) -> SimState:
     """Build a state by hand (tests, planners, demos). ``target_pos`` holds the M
-    targets in use; the other slots are filled with zeros."""
+    targets in use; the other slots are filled with zeros. ``target_known``
+    (M bools, only read with ``known_targets=False``) marks targets known from the
+    start; those in view from ``robot_pos`` are known in any case (:func:`initial_known`)."""
     tp = jnp.asarray(target_pos, jnp.float32).reshape(-1, 2)
     m = tp.shape[0]
     if not 1 <= m <= params.max_targets:
@@ -243,7 +307,7 @@ def make_state(
     th = jnp.zeros((m,)) if target_heading is None else jnp.asarray(target_heading, jnp.float32)
     tc = jnp.zeros((m,), jnp.int32) if target_class is None else jnp.asarray(target_class)
     w = jnp.zeros((0, 4)) if walls is None else jnp.asarray(walls, jnp.float32).reshape(-1, 4)
-    return SimState(
+    state = SimState(
         robot_pos=jnp.asarray(robot_pos, jnp.float32),
         robot_heading=jnp.asarray(robot_heading, jnp.float32),
         target_pos=jnp.pad(tp, ((0, pad), (0, 0))),
@@ -258,7 +322,10 @@ def make_state(
         walls=w.astype(jnp.float32),
         time=jnp.zeros((), jnp.int32),
         episode_return=jnp.zeros((), jnp.float32),
+        target_known=(None if target_known is None else
+                      jnp.pad(jnp.asarray(target_known, bool).reshape(m), (0, pad))),
     )
+    return state._replace(target_known=initial_known(state, params))
 
 
 # ---------------------------------------------------------------------------
@@ -285,7 +352,27 @@ def move(state: SimState, action: Array, params: SimParams) -> SimState:
     if params.num_walls:
         pos = push_out_of_walls(pos, state.walls, params.robot_radius)
         pos = jnp.clip(pos, params.lo, params.hi)
+    if params.solid_targets:
+        pos = _solid_targets(pos, state, rad, params)
     return state._replace(robot_pos=pos, robot_heading=heading)
+
+
+def _solid_targets(pos: Array, state: SimState, rad: Array, params: SimParams) -> Array:
+    """The robot's position after the move ``state.robot_pos -> pos`` with solid
+    targets (module docstring): pushed out of the targets, clamped and pushed out of
+    the walls again; the old position if that still overlaps a target or a wall."""
+    min_dist = params.robot_radius + params.target_radius
+    mask = target_mask(state, params)
+    back = -jnp.stack([jnp.cos(rad), jnp.sin(rad)])
+    pos = push_out_of_targets(pos, state.target_pos, mask, min_dist, back)
+    pos = jnp.clip(pos, params.lo, params.hi)
+    bad = overlaps_targets(pos, state.target_pos, mask, min_dist)
+    if params.num_walls:
+        pos = push_out_of_walls(pos, state.walls, params.robot_radius)
+        pos = jnp.clip(pos, params.lo, params.hi)
+        bad = (overlaps_targets(pos, state.target_pos, mask, min_dist)
+               | inside_walls(pos, state.walls, params.robot_radius - 1e-3))
+    return jnp.where(bad, state.robot_pos, pos)
 
 
 # ---------------------------------------------------------------------------
@@ -398,6 +485,8 @@ def step_from_uniforms(
         obs_count=state.obs_count + seen.astype(jnp.int32),
         prob_sum=state.prob_sum + probs * seen_f[:, None],
     )
+    if not params.known_targets:
+        state = state._replace(target_known=state.target_known | seen)
     hbar = mean_entropy(state)
     reward = reward_level(state, params, hbar)
     state = state._replace(episode_return=state.episode_return + reward)

@@ -134,10 +134,22 @@ class ObservationFormat:
         return self.normalize(obs, params)
 
 
+def known_slots(mask: Array, a: Array, b: Array, h: Array, params: SimParams) -> Array:
+    """The decoded slot mask: ``mask`` (slot < M) and, with ``known_targets=False``,
+    only the slots that hold something: an unknown target's slot is all zeros, as an
+    unused slot is (a known target reads as unknown only if its offset (or world
+    position) and its mean entropy are all exactly 0, a target with nothing left to
+    gain)."""
+    if params.known_targets:
+        return mask
+    return mask & ((a != 0) | (b != 0) | (h != 0))
+
+
 def _head_mask_entropy(state: SimState, params: SimParams) -> tuple[Array, Array, Array]:
     """What both built-in layouts share: ``[budget, M]``, the slot mask (float) and
-    the mean entropies (0 in unused slots)."""
-    mask = core.target_mask(state, params).astype(jnp.float32)
+    the mean entropies (0 in unused slots, and in the slots of targets not yet known
+    when ``known_targets=False``: those read exactly as unused slots)."""
+    mask = core.visible_mask(state, params).astype(jnp.float32)
     hbar = core.mean_entropy(state) * mask
     head = jnp.stack([state.budget, state.num_targets]).astype(jnp.float32)
     return head, mask, hbar
@@ -167,8 +179,8 @@ class RelativeObservation(ObservationFormat):
 
     def decode(self, obs, params):
         t = params.max_targets
-        mask = jnp.arange(t) < obs[1]
         dx, dy, h = obs[2 : 2 + t], obs[2 + t : 2 + 2 * t], obs[2 + 2 * t : 2 + 3 * t]
+        mask = known_slots(jnp.arange(t) < obs[1], dx, dy, h, params)
         return ObsView(obs[0], obs[1], dx, dy, h, mask)
 
     def bounds(self, params):
@@ -196,8 +208,9 @@ class RelativeObservation(ObservationFormat):
         if features == "raw":
             return x
         t = params.max_targets
-        mask = (jnp.arange(t) < obs[1]).astype(jnp.float32)
         dx, dy = obs[2 : 2 + t], obs[2 + t : 2 + 2 * t]
+        mask = known_slots(jnp.arange(t) < obs[1], dx, dy, obs[2 + 2 * t : 2 + 3 * t],
+                           params).astype(jnp.float32)
         dist = jnp.sqrt(dx**2 + dy**2)
         safe = jnp.maximum(dist, 1e-6)
         cos_b, sin_b = dy / safe, -dx / safe  # bearing measured counter-clockwise (left +)
@@ -227,9 +240,9 @@ class AbsoluteObservation(ObservationFormat):
 
     def decode(self, obs, params):
         t = params.max_targets
-        mask = jnp.arange(t) < obs[1]
         x, y, heading = obs[2], obs[3], obs[4]
         tx, ty, h = obs[5 : 5 + t], obs[5 + t : 5 + 2 * t], obs[5 + 2 * t : 5 + 3 * t]
+        mask = known_slots(jnp.arange(t) < obs[1], tx, ty, h, params)
         rad = jnp.deg2rad(heading)
         ddx, ddy = tx - x, ty - y
         dx = jnp.where(mask, ddx * jnp.sin(rad) - ddy * jnp.cos(rad), 0.0)
@@ -267,7 +280,7 @@ class RelativeCountsObservation(RelativeObservation):
         return super().size(params) + params.max_targets
 
     def observe(self, state, params):
-        mask = core.target_mask(state, params)
+        mask = core.visible_mask(state, params)
         counts = jnp.where(mask, state.obs_count, 0).astype(jnp.float32)
         return jnp.concatenate([super().observe(state, params), counts])
 

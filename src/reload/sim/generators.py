@@ -58,20 +58,36 @@ def spawn_points(u: Array, walls: Array, params: SimParams) -> Array:
     return jnp.take_along_axis(pts, first_ok[:, None, None], axis=1)[:, 0]
 
 
+def spawn_robot_clear(u: Array, walls: Array, target_pos: Array, mask: Array,
+                      params: SimParams) -> Array:
+    """The robot's start with solid targets: the first of the tries ``u`` (shape
+    (tries, 2)) that lands clear of the walls and at least ``robot_radius +
+    target_radius`` from every target in use (``mask``); the last try if none does."""
+    pts = params.lo + (params.hi - params.lo) * u
+    gap = jnp.sqrt(jnp.sum((pts[:, None, :] - target_pos[None]) ** 2, axis=-1))  # (tries, T)
+    bad = jnp.any(mask[None] & (gap < params.robot_radius + params.target_radius), axis=-1)
+    if walls.shape[0]:
+        bad = bad | core.inside_walls(pts, walls, params.robot_radius)
+    first_ok = jnp.where(jnp.all(bad), pts.shape[0] - 1, jnp.argmin(bad))
+    return pts[first_ok]
+
+
 class UniformGenerator(Generator):
     """The thesis's worlds (semantics §1): M and B uniform in min_targets..max_targets and
     min_budget..max_budget (1..5 and 1..400 by default), targets and the robot uniform
     in the world with uniform headings and classes; with ``num_walls`` walls of uniform
     size and place, targets and robot drawn clear of them (up to 16 tries each; the last
-    try is kept if all fail)."""
+    try is kept if all fail). With ``solid_targets`` the robot is also drawn clear of
+    the targets in use (:func:`spawn_robot_clear`, 16 tries)."""
 
     name = "uniform"
 
     def draws(self, params):
         t, w = params.max_targets, params.num_walls
         tries = SPAWN_TRIES if w else 1
+        robot_tries = SPAWN_TRIES if (w or params.solid_targets) else 1
         return {
-            "wall_size": (w, 2), "wall_corner": (w, 2), "robot_pos": (1, tries, 2),
+            "wall_size": (w, 2), "wall_corner": (w, 2), "robot_pos": (1, robot_tries, 2),
             "robot_heading": (), "target_pos": (t, tries, 2), "target_heading": (t,),
             "target_class": (t,), "num_targets": (), "budget": (),
         }
@@ -86,15 +102,22 @@ class UniformGenerator(Generator):
         else:
             walls = jnp.zeros((0, 4), jnp.float32)
         budget = draw_count(u["budget"], params.max_budget, params.min_budget)
+        target_pos = spawn_points(u["target_pos"], walls, params)
+        num_targets = draw_count(u["num_targets"], params.max_targets, params.min_targets)
+        if params.solid_targets:
+            robot_pos = spawn_robot_clear(u["robot_pos"][0], walls, target_pos,
+                                          jnp.arange(t) < num_targets, params)
+        else:
+            robot_pos = spawn_points(u["robot_pos"], walls, params)[0]
         return core.SimState(
-            robot_pos=spawn_points(u["robot_pos"], walls, params)[0],
+            robot_pos=robot_pos,
             robot_heading=360.0 * u["robot_heading"],
-            target_pos=spawn_points(u["target_pos"], walls, params),
+            target_pos=target_pos,
             target_heading=360.0 * u["target_heading"],
             target_class=jnp.minimum(
                 jnp.floor(u["target_class"] * params.num_classes), params.num_classes - 1
             ).astype(jnp.int32),
-            num_targets=draw_count(u["num_targets"], params.max_targets, params.min_targets),
+            num_targets=num_targets,
             budget=budget,
             initial_budget=budget,
             entropy_sum=jnp.zeros((t,), jnp.float32),

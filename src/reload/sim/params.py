@@ -61,6 +61,11 @@ class SimParams:
     Interface (semantics §5): ``observation`` ("relative" or "absolute") and
     ``action`` ("continuous" or "discrete"), the names of formats
     (:mod:`reload.sim.formats`).
+    Beyond the thesis (docs/scenarios.md), both off by default: ``solid_targets``
+    (the robot's body cannot overlap a target's: centres stay at least
+    ``robot_radius + target_radius`` apart) and ``known_targets`` (True: every
+    target's position is observed from the start, as in the thesis; False: a
+    target's slot stays empty until the target has first been in view).
     Parts: ``detector`` ("formula", the thesis's simulated detector,
     :mod:`reload.sim.detectors`) and ``generator`` ("uniform", the thesis's
     worlds, :mod:`reload.sim.generators`); any registered name
@@ -84,6 +89,7 @@ class SimParams:
       ``distance_falloff``: in [0, 50]; ``noise_std``: in [0, 10];
       ``under_robot_eps``: in (0, robot_radius).
     - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
+    - ``solid_targets``, ``known_targets``: bool.
     - ``observation``, ``action``, ``detector``, ``generator``: a registered name
       (built in: "relative"/"absolute", "continuous"/"discrete", "formula", "uniform").
     """
@@ -116,6 +122,8 @@ class SimParams:
     action: str = "continuous"
     detector: str = "formula"
     generator: str = "uniform"
+    solid_targets: bool = False
+    known_targets: bool = True
 
     def __post_init__(self) -> None:
         def fail(field: str, allowed: str) -> None:
@@ -143,6 +151,10 @@ class SimParams:
         for f in ("num_classes", "max_targets", "max_budget", "min_targets", "min_budget",
                   "num_walls"):
             integer(f)
+
+        for f in ("solid_targets", "known_targets"):
+            if not isinstance(getattr(self, f), bool):
+                fail(f, "True or False")
 
         def within(field: str, lo: float, hi: float, lo_open: bool = False,
                    hi_open: bool = False) -> None:
@@ -278,7 +290,10 @@ def coerce_option(name: str, value: str) -> Any:
         if name == "class_names":
             return tuple(s.strip() for s in value.split(","))
         if isinstance(default, bool):
-            return value.lower() in ("1", "true", "yes")
+            word = value.lower()
+            if word not in ("1", "true", "yes", "0", "false", "no"):
+                raise ValueError(word)
+            return word in ("1", "true", "yes")
         if isinstance(default, int):
             return int(value)
         if isinstance(default, float):
