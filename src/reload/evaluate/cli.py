@@ -51,12 +51,24 @@ def register(app: typer.Typer) -> None:
         record_paths: Annotated[int, typer.Option(help="keep the paths of the first K "
                                                   "episodes (for figures)")] = 0,
         quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
+        scenario: Annotated[list[str] | None, typer.Option(
+            "--scenario", help="run a scenario file (or a built-in scenario's name: "
+            "cluttered-room, corridor, open-field, two-rooms) instead of random worlds; "
+            "repeat to draw one of several per episode (docs/scenarios.md)")] = None,
     ) -> None:
         """Evaluate policies on the same seeded episodes with the thesis's metrics."""
         from reload.cliutil import fail
         from reload.fileio import lock_run_dir
 
         console = Console(width=max(Console().width, 110))
+        if scenario:
+            from reload.sim.params import ParamError
+            from reload.sim.scenarios import ScenarioError, scenario_options
+
+            try:
+                env_option = scenario_options(scenario, env_option)
+            except (ScenarioError, ParamError) as e:
+                fail(f"--scenario: {e}")
         if out is not None:
             # one writer for the whole directory, comparison.json included
             lock = lock_run_dir(out)

@@ -11,13 +11,25 @@ from reload.cliutil import fail
 _ENV_HELP = "A SimParams field for the simulator, KEY=VALUE (repeatable), e.g. -e max_targets=3"
 
 
-def _params(env: list[str] | None):
+_SCENARIO_HELP = ("A scenario file (or a built-in scenario's name: cluttered-room, corridor, "
+                  "open-field, two-rooms) instead of random worlds; repeat to draw one of "
+                  "several per episode (docs/scenarios.md).")
+
+
+def _params(env: list[str] | None, scenario: list[str] | None = None):
     from reload.sim.params import ParamError, SimParams, parse_options
+    from reload.sim.scenarios import ScenarioError, scenario_params
 
     try:
-        return SimParams().replace(**parse_options(env, where="--env-option"))
+        params = SimParams().replace(**parse_options(env, where="--env-option"))
     except ParamError as e:
         fail(f"--env-option: {e}" if not str(e).startswith("--env-option") else str(e))
+    if scenario:
+        try:
+            params = scenario_params(scenario, params)
+        except (ScenarioError, ParamError) as e:
+            fail(f"--scenario: {e}")
+    return params
 
 
 def register(app: typer.Typer) -> None:
@@ -29,6 +41,7 @@ def register(app: typer.Typer) -> None:
         keys: str = typer.Option(None, "--keys", help="A scripted key sequence instead of the "
                                  "keyboard, comma separated, e.g. 'up,up,left+up,space,esc' "
                                  "(for demos and headless checks)."),
+        scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
     ) -> None:
         """Drive the robot yourself: arrows = twist, space = stay, P = pause,
         R = new episode, Esc = quit. The episode's summary is printed at its end."""
@@ -43,7 +56,7 @@ def register(app: typer.Typer) -> None:
             fail(problem)
         script = [k for k in keys.split(",") if k.strip()] if keys is not None else None
         try:
-            log = play(_params(env), seed=seed, fps=fps, scripted_keys=script)
+            log = play(_params(env, scenario), seed=seed, fps=fps, scripted_keys=script)
         except ValueError as e:
             fail(f"--keys: {e}")
         typer.echo(f"{sum(len(p) for p in log.poses)} steps over {len(log.poses)} episode(s)")
@@ -62,6 +75,7 @@ def register(app: typer.Typer) -> None:
         scale: float = typer.Option(None, "--scale", min=0.1, max=2.0,
                                     help="Frame scale (default 1 for mp4, 0.5 for gif)."),
         env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
+        scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
     ) -> None:
         """Record videos of any policy with the scoreboard."""
         from reload.render.video import FORMATS, check_output, record
@@ -75,7 +89,7 @@ def register(app: typer.Typer) -> None:
         if scale is None:
             scale = 0.5 if out.suffix.lower() == ".gif" else 1.0
         try:
-            res = record(policy, out, episodes=episodes, seed=seed, params=_params(env), fps=fps,
+            res = record(policy, out, episodes=episodes, seed=seed, params=_params(env, scenario), fps=fps,
                          max_steps=max_steps, scale=scale)
         except ValueError as e:
             fail(f"--policy: {e}")

@@ -209,7 +209,7 @@ class SimParams:
         within("under_robot_eps", 0.0, self.robot_radius, lo_open=True, hi_open=True)
         for kind in registry.KINDS:
             value = getattr(self, kind)
-            if not isinstance(value, str) or value not in registry.names(kind):
+            if not isinstance(value, str) or not registry.resolvable(kind, value):
                 fail(kind, f"one of {registry.names(kind)} (the registered {kind}s)")
         if self.class_names is not None:
             cn = self.class_names

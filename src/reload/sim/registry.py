@@ -30,6 +30,15 @@ _PARTS: dict[str, dict[str, Any]] = {
 }
 
 
+#: Names resolved on first use: a name starting with a prefix is handed to the
+#: ``"module:function"`` listed for it, which returns the part (then registered under
+#: that name). ``"scenario:NAME[,NAME...]"`` is a generator drawing from scenario files
+#: (:mod:`reload.sim.scenarios`).
+_RESOLVERS: dict[str, dict[str, str]] = {
+    "generator": {"scenario:": "reload.sim.scenarios:resolve"},
+}
+
+
 class UnknownPart(KeyError):
     """No part of that kind is registered under that name."""
 
@@ -40,6 +49,17 @@ class UnknownPart(KeyError):
 def names(kind: str) -> tuple[str, ...]:
     """The registered names of ``kind`` ("observation", "action", "detector", "generator")."""
     return tuple(_PARTS[kind])
+
+
+def resolvable(kind: str, name: str) -> bool:
+    """Whether ``name`` is a registered ``kind`` or one a resolver makes on first use
+    (resolving it; its errors, such as a bad scenario file, propagate)."""
+    if name in _PARTS[kind]:
+        return True
+    if any(name.startswith(p) for p in _RESOLVERS.get(kind, {})):
+        get(kind, name)
+        return True
+    return False
 
 
 def register(kind: str, part: Any) -> Any:
@@ -56,6 +76,11 @@ def register(kind: str, part: Any) -> Any:
 def get(kind: str, name: str) -> Any:
     """The ``kind`` part registered as ``name`` (built-ins are imported on first use)."""
     table = _PARTS[kind]
+    for prefix, target in _RESOLVERS.get(kind, {}).items():
+        if name not in table and name.startswith(prefix):
+            mod, attr = target.split(":")
+            part = getattr(importlib.import_module(mod), attr)(name)
+            table[name] = part
     if name not in table:
         raise UnknownPart(f"unknown {kind} {name!r}: registered {kind}s are {sorted(table)}")
     part = table[name]
