@@ -10,7 +10,10 @@ panel of per-target confidence histograms (the thesis's fig. 4.3)::
 
 World layer, bottom to top: background and grid, walls, the FOV cone (opaque,
 ``COLORS["fov"]``), the trail of past positions, the targets (per-class icons
-with index and facing arrow, a green ring while in view), the robot (a ring of
+with index and facing arrow, a green ring while in view; with ``solid_targets`` a
+thin circle of radius robot_radius + target_radius round each, the keep-out zone of
+the robot's centre; with ``known_targets=False`` a target not yet seen is greyed
+out with a "?"), the robot (a ring of
 ``COLORS["robot"]`` with a solid hub at its centre and a heading wedge; index
 badges go on top). ``state`` may hold NumPy or JAX arrays.
 
@@ -52,6 +55,8 @@ COLORS: dict[str, tuple[int, int, int]] = {
     "dim": (150, 150, 160),
     "bar": (120, 125, 140),
     "good": (90, 200, 120),
+    "keep_out": (150, 150, 160),
+    "unknown": (205, 205, 205),
 }
 
 MODES = ("human", "rgb_array")
@@ -158,6 +163,8 @@ class SimRenderer:
         pygame.draw.polygon(s, COLORS["fov"], pts)
 
         for w in _np(state.walls).reshape(-1, 4):
+            if w[2] <= max(w[0], 0) or w[3] <= max(w[1], 0):
+                continue  # a padding wall (zero area, outside the world): nothing to draw
             x0, y1 = self.world_to_px(w[0], w[1])
             x1, y0 = self.world_to_px(w[2], w[3])
             pygame.draw.rect(s, COLORS["wall"], pygame.Rect(round(x0), round(y0),
@@ -175,12 +182,24 @@ class SimRenderer:
         names = p.class_names
         tpos, thead, tcls = _np(state.target_pos), _np(state.target_heading), _np(
             state.target_class)
+        known = self._known(state)
+        if p.solid_targets:  # where the robot's centre cannot go
+            for i in range(m):
+                cx, cy = self.world_to_px(*tpos[i])
+                pygame.draw.circle(s, COLORS["keep_out"], (round(cx), round(cy)),
+                                   round((p.robot_radius + p.target_radius) * k), 1)
         for i in range(m):
             c = int(tcls[i])
-            icons.draw_target(s, center=self.world_to_px(*tpos[i]), radius=p.target_radius * k,
+            center = self.world_to_px(*tpos[i])
+            icons.draw_target(s, center=center, radius=p.target_radius * k,
                               facing_deg=float(thead[i]), class_id=c, class_name=names[c],
                               index=i, in_view=bool(in_view[i]), font=self._badge,
                               badge=False)
+            if p.solid_targets:
+                pygame.draw.circle(s, icons.INK, (round(center[0]), round(center[1])),
+                                   round(p.target_radius * k), 2)
+            if not known[i]:
+                self._grey_out(center, p.target_radius * k)
 
         # the robot: a thick ring with a solid hub and a heading wedge, so that a
         # target it drives over stays visible through it
@@ -199,6 +218,24 @@ class SimRenderer:
                              index=i, font=self._badge)
         s.set_clip(None)
         pygame.draw.rect(s, COLORS["border"], pygame.Rect(0, 0, WORLD_PX, WORLD_PX), 2)
+
+    def _known(self, state) -> np.ndarray:
+        """(T,) bool: which targets the policy knows of (all, unless ``known_targets`` is
+        False; a state without the field counts as all known)."""
+        known = getattr(state, "target_known", None)
+        if self.params.known_targets or known is None:
+            return np.ones(self.params.max_targets, bool)
+        return _np(known).astype(bool)
+
+    def _grey_out(self, center: tuple[float, float], r: float) -> None:
+        """Veil a target not yet seen (``known_targets=False``) in grey, with a "?"."""
+        size = round(3.4 * r) + 4
+        veil = pygame.Surface((size, size), pygame.SRCALPHA)
+        c = (size // 2, size // 2)
+        pygame.draw.circle(veil, (*COLORS["unknown"], 215), c, round(1.6 * r))
+        img = self._badge.render("?", True, (110, 110, 110))
+        veil.blit(img, img.get_rect(center=c))
+        self.surface.blit(veil, veil.get_rect(center=(round(center[0]), round(center[1]))))
 
     def _text(self, txt: str, pos: tuple[int, int], font=None, color=None) -> int:
         font = font or self._font
@@ -228,7 +265,17 @@ class SimRenderer:
         y += self._text(f"step reward {reward:6.2f}  (max {p.reward_scale:g})", (x, y)) + 2
         y += self._text(f"return so far {ret:8.1f}", (x, y)) + 2
         y += self._text(f"max available {max_av:8.1f}  ({100 * ret / max_av:5.1f}% so far)",
-                        (x, y)) + 8
+                        (x, y)) + 2
+        known = self._known(state)
+        m = int(_np(state.num_targets))
+        world = []
+        if p.solid_targets:
+            world.append("solid targets")
+        if not p.known_targets:
+            world.append(f"targets found {int(known[:m].sum())} / {m}")
+        if world:
+            y += self._text("   ".join(world), (x, y), self._small, COLORS["dim"]) + 2
+        y += 6
 
         # per-target table
         m = int(_np(state.num_targets))
@@ -244,7 +291,8 @@ class SimRenderer:
         y += 16
         for i in range(m):
             c = int(tcls[i])
-            color = icons.IN_VIEW if in_view[i] else COLORS["text"]
+            color = (icons.IN_VIEW if in_view[i] else COLORS["text"] if known[i]
+                     else COLORS["dim"])
             pygame.draw.rect(s, icons.class_color(c), pygame.Rect(x + 12, y + 3, 9, 9))
             self._text(str(i), (x + cols[0], y), self._small, color)
             self._text(p.class_names[c][:16], (x + cols[1], y), self._small, color)
