@@ -15,6 +15,21 @@ The original compares ``e`` with 0 exactly (in float64); in float32 a turn by
 ``e`` leaves an error of a few ulp, so we treat ``|e| <= 1e-3`` degrees as 0.
 It reads only the observation (relative or absolute format, see
 :func:`reload.policies.base.view`).
+
+Beyond the thesis (docs/scenarios.md), two options change it, and only them:
+
+* ``solid_targets``: the robot cannot come closer than ``robot_radius +
+  target_radius`` (50) to a target's centre, so it drives while the gap
+  ``d - 50`` exceeds ``SOLID_GAP`` = 1 unit, ``v = min(1, gap / 20)``, and stops at
+  contact, facing the target (the thesis's rule would push against it).
+* ``known_targets=False``: a slot stays empty until its target has been in view.
+  The policy **explores** (:mod:`reload.policies.explore`: spin in place 1 1/4
+  turns, then an expanding square spiral with a spin at each corner) first for one
+  spin, whatever it knows, and later whenever it has no known target left to visit;
+  it stops exploring once all M targets are known or after 50% of the budget B in
+  exploration steps. Otherwise it acts as the thesis's rule on the targets it knows
+  (time_per_target is still floor(B / M)); a target found later joins the
+  unvisited list.
 """
 
 from __future__ import annotations
@@ -24,10 +39,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from reload.policies import explore as _explore
 from reload.policies.base import Policy, twist_or_discrete, view
 from reload.sim.params import SimParams
 
 HEADING_TOLERANCE = 1e-3  # degrees
+SOLID_GAP = 1.0  # units: with solid targets, drive while the gap to contact exceeds this
 
 
 class HandcraftedCarry(NamedTuple):
@@ -36,6 +53,8 @@ class HandcraftedCarry(NamedTuple):
     current: jax.Array  # () int32, -1 = none
     count: jax.Array  # () int32
     visited: jax.Array  # (T,) bool: removed from the unvisited list
+    explore: jax.Array  # () int32 exploration steps taken (known_targets=False)
+    initial_budget: jax.Array  # () int32 B, the budget at the first step
 
 
 def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
@@ -54,17 +73,44 @@ def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
     any_left = jnp.any(candidates)
     current = jnp.where(switch, jnp.where(any_left, nearest, -1), carry.current)
     count = jnp.where(switch, 1, carry.count + 1)
-    new = HandcraftedCarry(jnp.array(True), tpt, current, count, visited)
+    b0 = jnp.where(carry.started, carry.initial_budget, budget)
+    new = HandcraftedCarry(jnp.array(True), tpt, current, count, visited, carry.explore, b0)
 
     c = jnp.maximum(current, 0)
     e = o.heading_error[c]
     d = dist[c]
     turning = jnp.abs(e) > HEADING_TOLERANCE
     w = jnp.where(turning, jnp.clip(e / params.angular_step, -1.0, 1.0), 0.0)
-    v = jnp.where(~turning & (d > params.linear_step), jnp.minimum(1.0, d / params.linear_step),
-                  0.0)
+    if params.solid_targets:
+        gap = d - (params.robot_radius + params.target_radius)
+        v = jnp.where(~turning & (gap > SOLID_GAP), jnp.minimum(1.0, gap / params.linear_step),
+                      0.0)
+    else:
+        v = jnp.where(~turning & (d > params.linear_step),
+                      jnp.minimum(1.0, d / params.linear_step), 0.0)
     has = current >= 0
-    return jnp.where(has, v, 0.0), jnp.where(has, w, 0.0), new
+    v, w = jnp.where(has, v, 0.0), jnp.where(has, w, 0.0)
+    if params.known_targets:
+        return v, w, new
+    return _with_exploration(o, m, v, w, carry, new, any_left, params)
+
+
+def _with_exploration(o, m, v, w, carry: HandcraftedCarry, new: HandcraftedCarry, any_left,
+                      params: SimParams):
+    """The exploration of ``known_targets=False`` (module docstring) over the thesis's
+    decision ``(v, w, new)``: the first spin comes before any visit (the carry's
+    target choice waits for it), later exploration only when no known target is left."""
+    known = jnp.sum(o.mask.astype(jnp.int32))
+    first_spin = carry.explore < _explore.spin_steps(params)
+    exploring = (_explore.still_exploring(known, m, carry.explore, new.initial_budget)
+                 & (first_spin | ~any_left))
+    ev, ew = _explore.explore_twist(carry.explore, params)
+    hold = exploring & first_spin  # the first spin: no target chosen, no count spent
+    out = HandcraftedCarry(
+        new.started, new.time_per_target, jnp.where(hold, carry.current, new.current),
+        jnp.where(hold, carry.count, new.count), jnp.where(hold, carry.visited, new.visited),
+        carry.explore + exploring.astype(jnp.int32), new.initial_budget)
+    return jnp.where(exploring, ev, v), jnp.where(exploring, ew, w), out
 
 
 class HandcraftedPolicy(Policy):
@@ -81,6 +127,8 @@ class HandcraftedPolicy(Policy):
             current=jnp.array(-1, jnp.int32),
             count=jnp.zeros((), jnp.int32),
             visited=jnp.zeros((t,), bool),
+            explore=jnp.zeros((), jnp.int32),
+            initial_budget=jnp.zeros((), jnp.int32),
         )
 
     def act(self, key, obs, carry, state, params):
