@@ -159,6 +159,29 @@ def wrap(deg: jax.Array) -> jax.Array:
     return 180.0 - jnp.mod(180.0 - deg, 360.0)
 
 
+def contact(params: SimParams) -> float:
+    """The closest a robot's centre comes to a target's: robot_radius + target_radius
+    with ``solid_targets`` (docs/scenarios.md), else 0."""
+    return params.robot_radius + params.target_radius if params.solid_targets else 0.0
+
+
+def near_index(params: SimParams) -> int:
+    """Index, in the entropy tables, of a close look: from 2 units beyond contact."""
+    return int(round((2.0 + contact(params)) / D_STEP))
+
+
+def push_out(qx, qy, mask, params: SimParams):
+    """Body-frame offsets ``(qx, qy)`` (..., T) of the targets after the simulator
+    pushes the robot out of every solid target it overlaps (radially, to
+    :func:`contact`; the pushes of several overlapped targets are summed)."""
+    r = contact(params)
+    qd = jnp.sqrt(qx**2 + qy**2)
+    push = jnp.where((qd < r) & mask, (r - qd) / jnp.maximum(qd, 1e-6), 0.0)
+    sx = jnp.sum(push * qx, axis=-1, keepdims=True)
+    sy = jnp.sum(push * qy, axis=-1, keepdims=True)
+    return qx + sx, qy + sy
+
+
 def psi(x: jax.Array, y: jax.Array) -> jax.Array:
     """Angle (deg, counter-clockwise) of a body-frame vector from the forward axis."""
     return jnp.rad2deg(jnp.arctan2(-x, y))
@@ -257,7 +280,8 @@ def _cache_path(params: SimParams, look_weight: float, known_facing: bool) -> Pa
 # change it, so they are reset to their defaults before caching
 TABLE_FIELDS = ("world_size", "fov", "num_classes", "linear_step", "angular_step",
                 "discrete_move", "discrete_turn", "distance_weight", "orientation_weight",
-                "distance_falloff", "noise_std", "under_robot_eps", "action")
+                "distance_falloff", "noise_std", "under_robot_eps", "action", "solid_targets",
+                "robot_radius", "target_radius")
 
 
 def approach_table(params: SimParams, look_weight: float, known_facing: bool = True
@@ -315,6 +339,10 @@ def solve_approach_table(params: SimParams, look_weight: float, known_facing: bo
     x2 = x[..., None] + s * np.cos(hr)
     y2 = y[..., None] + s * np.sin(hr)
     r2 = np.sqrt(x2**2 + y2**2)
+    if params.solid_targets:  # the simulator pushes the robot radially out to contact
+        out = np.where(r2 < contact(params), contact(params) / np.maximum(r2, 1e-9), 1.0)
+        x2, y2 = x2 * out, y2 * out
+        r2 = np.sqrt(x2**2 + y2**2)
     ph2 = np.rad2deg(np.arctan2(y2, x2))
     ps2 = _np_wrap(ph2 + 180.0 - (h[..., None] + t))
     seen = (np.abs(ps2) <= 0.5 * params.fov - FOV_SURE) & (r2 >= params.under_robot_eps)
@@ -445,7 +473,7 @@ def update_memory(o, carry: PlanCarry, params: SimParams, cfg: PlanConfig, learn
         seen = changed | clear
     seen = seen & mask & carry.started
     count = carry.count + seen.astype(jnp.int32)
-    visited = carry.visited | (seen & (dist <= cfg.close_dist))
+    visited = carry.visited | (seen & (dist <= cfg.close_dist + contact(params)))
     hyp = hypotheses()
     facing_ll = carry.facing_ll
     if learn:
@@ -500,12 +528,12 @@ def choose_goal(o, carry: PlanCarry, mem: Memory, params: SimParams, cfg: PlanCo
     hbar = jnp.where(o.mask, o.entropy, 1.0)
     todo = o.mask & ~mem.visited
     keep = (carry.goal >= 0) & todo[jnp.maximum(carry.goal, 0)]
-    h_visit = float(tab.h_dist[1])
+    h_visit = float(tab.h_dist[near_index(params)])
     first, arrive, rate = plan_order(o.dx, o.dy, todo, budget, h_visit, params,
                                      first=jnp.where(keep, carry.goal, -1))
     explore = (first >= 0) & jnp.any(todo & (arrive < budget))
     n = mem.count.astype(jnp.float32)
-    h_best = best_look_entropy(tab, mem.facing_w)
+    h_best = best_look_entropy(tab, mem.facing_w, 2.0 + contact(params))
     steps = o.distance / _motion(params)[0]
     gain = (hbar - h_best) * jnp.maximum(budget - steps, 0.0) / (n + 1.0 + cfg.dwell_guess)
     gain = jnp.where(o.mask & mem.visited, gain, -jnp.inf)
@@ -553,8 +581,13 @@ def predict(o, s, tau, heading, params: SimParams, pose=None) -> Prediction:
         px, py = wx * jnp.sin(hr) - wy * jnp.cos(hr), wx * jnp.cos(hr) + wy * jnp.sin(hr)
     else:
         px, py = jnp.zeros_like(s), s
-    ndx, ndy = drive_then_turn(o.dx[None, :] - px[:, None], o.dy[None, :], py[:, None],
-                               tau[:, None])
+    if params.solid_targets:
+        qx, qy = push_out(o.dx[None, :] - px[:, None], o.dy[None, :] - py[:, None],
+                          o.mask[None, :], params)
+        ndx, ndy = drive_then_turn(qx, qy, 0.0, tau[:, None])
+    else:
+        ndx, ndy = drive_then_turn(o.dx[None, :] - px[:, None], o.dy[None, :], py[:, None],
+                                   tau[:, None])
     nd = jnp.sqrt(ndx**2 + ndy**2)
     nb = psi(ndx, ndy)
     from_t = heading + tau[:, None] + psi(-ndx, -ndy)
@@ -581,7 +614,7 @@ def look_values(o, mem: Memory, goal: Goal, pred: Prediction, params: SimParams,
     hbar = jnp.where(o.mask, o.entropy, 1.0)[None, :]
     n = mem.count.astype(jnp.float32)[None, :]
     h_new = expected_look_entropy(tab, pred.dist, pred.from_t, mem.facing_w[None])
-    h_close = float(tab.h_dist[1])
+    h_close = float(tab.h_dist[near_index(params)])
     new_mean = (n * hbar + h_new) / (n + 1.0)
     v_known = budget * (hbar - new_mean)
     d = cfg.dwell_guess

@@ -64,14 +64,76 @@ and the action is their index (the approach table then uses those moves).
 Everything is pure JAX at act time: ``act`` is jittable and vmappable. The
 approach tables are computed once per :class:`SimParams` with NumPy.
 Measured figures: README.md and docs/planner.md.
+
+Beyond the thesis (docs/scenarios.md):
+
+* ``solid_targets``: the prediction of a move and the approach tables push the
+  robot radially out of a target to contact (robot_radius + target_radius), as the
+  simulator does, and a close look (a visit, the best look) is one from 2 to 25
+  units beyond contact. So the planner stops at contact, in front of the target.
+* ``known_targets=False``: the planner plans over the targets it knows and
+  explores by coverage (:mod:`reload.policies.explore`). Its model: the targets
+  not yet known lie anywhere; the detector's range is unlimited, so a full turn
+  in place reveals every target that no wall hides, and a target a wall hides is
+  found by moving on along an expanding square spiral in the robot's own frame
+  (the observation holds no pose), spinning at each corner. It spins once before
+  any visit, and explores again whenever no known target is left to visit,
+  until all M are known or half the budget B went into exploring.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
 from reload.policies import _plan
+from reload.policies import explore as _explore
 from reload.policies._plan import PlanCarry, PlanConfig
-from reload.policies.base import Policy
+from reload.policies.base import Policy, twist_or_discrete, view
+from reload.sim.formats import action_format
 from reload.sim.params import SimParams
+
+
+class ExploreCarry(NamedTuple):
+    """The planner's memory with ``known_targets=False``."""
+
+    plan: PlanCarry
+    explore: jax.Array  # () int32 exploration steps taken
+    initial_budget: jax.Array  # () int32 B, the budget at the first step
+
+
+def explore_act(obs, carry: ExploreCarry, params: SimParams, cfg: PlanConfig):
+    """One step with unknown targets: the planner's decision over the known targets,
+    replaced by the exploration pattern's twist while it explores (module docstring).
+    While exploring, the planner's goal bookkeeping restarts (so it gives up no goal)
+    and its integrated heading follows the turn actually taken."""
+    o = view(obs, params)
+    tau, s, idx, new = _plan.decide(obs, carry.plan, params, cfg)
+    b0 = jnp.where(carry.plan.started, carry.initial_budget, o.budget.astype(jnp.int32))
+    known = jnp.sum(o.mask.astype(jnp.int32))
+    todo = o.mask & ~new.visited
+    first_spin = carry.explore < _explore.spin_steps(params)
+    exploring = (_explore.still_exploring(known, o.num_targets.astype(jnp.int32), carry.explore,
+                                          b0) & (first_spin | ~jnp.any(todo)))
+    ev, ew = _explore.explore_twist(carry.explore, params)
+    fmt = action_format(params)
+    lin, ang = _plan._motion(params)
+    if fmt.discrete:
+        plan_action = idx
+    else:
+        v = jnp.clip(s / lin, -1.0, 1.0) if lin > 0 else jnp.zeros(())
+        w = jnp.clip(tau / ang, -1.0, 1.0) if ang > 0 else jnp.zeros(())
+        plan_action = jnp.stack([v, w]).astype(jnp.float32)
+    action = jnp.where(exploring, twist_or_discrete(ev, ew, params), plan_action)
+    turn = fmt.to_twist(action, params)[1]
+    plan = new._replace(heading=jnp.mod(carry.plan.heading + turn, 360.0))
+    plan = jax.tree.map(lambda a, b: jnp.where(exploring, a, b),
+                        plan._replace(goal=jnp.array(-1, jnp.int32),
+                                      best_cost=jnp.array(jnp.inf, jnp.float32),
+                                      stall=jnp.zeros((), jnp.int32)), plan)
+    return action, ExploreCarry(plan, carry.explore + exploring.astype(jnp.int32), b0)
 
 
 class PlannerPolicy(Policy):
@@ -83,12 +145,17 @@ class PlannerPolicy(Policy):
     def __init__(self, config: PlanConfig | None = None):
         self.config = config or PlanConfig()
 
-    def init(self, params: SimParams) -> PlanCarry:
-        return _plan.init_carry(params)
+    def init(self, params: SimParams) -> PlanCarry | ExploreCarry:
+        if params.known_targets:
+            return _plan.init_carry(params)
+        return ExploreCarry(_plan.init_carry(params), jnp.zeros((), jnp.int32),
+                            jnp.zeros((), jnp.int32))
 
     def act(self, key, obs, carry, state, params):
         # ``state`` is not read: the planner acts on the observation alone
-        return _plan.act(obs, carry, params, self.config)
+        if params.known_targets:
+            return _plan.act(obs, carry, params, self.config)
+        return explore_act(obs, carry, params, self.config)
 
 
-__all__ = ["PlanCarry", "PlanConfig", "PlannerPolicy"]
+__all__ = ["ExploreCarry", "PlanCarry", "PlanConfig", "PlannerPolicy"]
