@@ -89,8 +89,9 @@ def register(app: typer.Typer) -> None:
         if scale is None:
             scale = 0.5 if out.suffix.lower() == ".gif" else 1.0
         try:
-            res = record(policy, out, episodes=episodes, seed=seed, params=_params(env, scenario), fps=fps,
-                         max_steps=max_steps, scale=scale)
+            res = record(policy, out, episodes=episodes, seed=seed,
+                         params=_params(env, scenario), fps=fps, max_steps=max_steps,
+                         scale=scale)
         except ValueError as e:
             fail(f"--policy: {e}")
         for s in res["episodes"]:

@@ -209,7 +209,11 @@ class SimParams:
         within("under_robot_eps", 0.0, self.robot_radius, lo_open=True, hi_open=True)
         for kind in registry.KINDS:
             value = getattr(self, kind)
-            if not isinstance(value, str) or not registry.resolvable(kind, value):
+            try:
+                ok = isinstance(value, str) and registry.resolvable(kind, value)
+            except ValueError as e:  # a name a resolver could not make (a bad scenario file)
+                raise ParamError(f"SimParams.{kind}={value!r} is invalid: {e}") from e
+            if not ok:
                 fail(kind, f"one of {registry.names(kind)} (the registered {kind}s)")
         if self.class_names is not None:
             cn = self.class_names

@@ -51,15 +51,24 @@ def register(app: typer.Typer) -> None:
         resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
                                     "its last checkpoint"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
+        env_option: list[str] = typer.Option(None, "--env-option", "-e", help="a SimParams "
+                                             "field for the training env, KEY=VALUE "
+                                             "(repeatable), e.g. -e known_targets=false"),
     ) -> None:
         """Train a policy; writes checkpoints (best.ckpt), curves.csv and TensorBoard events."""
         from reload.cliutil import fail
+        from reload.sim.params import ParamError, parse_options
         from reload.train import CheckpointError, ConfigError, train
 
         try:
+            env_options = parse_options(env_option, where="--env-option") or None
+        except ParamError as e:
+            fail(str(e))
+        try:
             res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
                         observation=observation.value if observation else None,
-                        backend=backend.value, resume=resume, progress=not quiet, seed=seed)
+                        backend=backend.value, resume=resume, progress=not quiet, seed=seed,
+                        env_options=env_options)
         except (ConfigError, CheckpointError) as e:
             fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "

@@ -1,0 +1,71 @@
+"""The cost per env-step of each world option against the plain world, in one run
+(issue #14; docs/scenarios.md).
+
+    python benchmarks/bench_world.py [--envs N] [--steps N] [--repeats K] [--quick]
+
+Each variant runs the same jitted core rollout (``make_rollout`` of bench_sim.py:
+``vmap`` over N envs, ``lax.scan``, random twists, auto-reset). The variants are
+interleaved round by round and each one's best round is kept, so a busy machine
+slows them alike; the figure to read is the ratio to the plain world.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_sim import make_rollout  # noqa: E402
+
+from reload.sim import scenarios  # noqa: E402
+from reload.sim.params import SimParams  # noqa: E402
+
+VARIANTS = {
+    "plain": SimParams(),
+    "solid_targets": SimParams(solid_targets=True),
+    "known_targets=false": SimParams(known_targets=False),
+    "solid + unknown": SimParams(solid_targets=True, known_targets=False),
+    "2 walls": SimParams(num_walls=2),
+    "2 walls + solid + unknown": SimParams(num_walls=2, solid_targets=True, known_targets=False),
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--envs", type=int, default=1024)
+    ap.add_argument("--steps", type=int, default=400, help="scan length per round")
+    ap.add_argument("--repeats", type=int, default=5, help="rounds (best kept)")
+    ap.add_argument("--quick", action="store_true", help="a smoke run")
+    args = ap.parse_args()
+    if args.quick:
+        args.envs, args.steps, args.repeats = 64, 64, 2
+    variants = dict(VARIANTS)
+    variants["scenario cluttered-room (6 walls)"] = scenarios.scenario_params("cluttered-room")
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(args.envs))
+    fns = {}
+    for name, p in variants.items():
+        fns[name] = make_rollout(args.envs, args.steps, p)
+        fns[name](keys).block_until_ready()  # compile
+    best = {name: float("inf") for name in fns}
+    for _ in range(args.repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn(keys).block_until_ready()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    n = args.envs * args.steps
+    base = best["plain"] / n
+    print(f"devices: {jax.devices()}  jax {jax.__version__}  {args.envs} envs x {args.steps} "
+          f"steps, best of {args.repeats} rounds")
+    print(f"{'variant':36s} {'ns/env-step':>12s} {'env-steps/s':>14s} {'x plain':>8s}")
+    for name, t in best.items():
+        per = t / n
+        print(f"{name:36s} {1e9 * per:12.1f} {1 / per:14,.0f} {per / base:8.2f}")
+
+
+if __name__ == "__main__":
+    main()
