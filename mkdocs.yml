@@ -18,6 +18,7 @@ nav:
       - Planner: planner.md
       - "Beyond the thesis: walls": world.md
       - Camera and learned detector: detector.md
+      - Solid and unknown targets, scenarios: scenarios.md
       - Rendering, play, videos, figures: rendering.md
       - Reliability: reliability.md
       - Chapter 5 reproduced: report/report.md

@@ -11,13 +11,25 @@ from reload.cliutil import fail
 _ENV_HELP = "A SimParams field for the simulator, KEY=VALUE (repeatable), e.g. -e max_targets=3"
 
 
-def _params(env: list[str] | None):
+_SCENARIO_HELP = ("A scenario file (or a built-in scenario's name: cluttered-room, corridor, "
+                  "open-field, two-rooms) instead of random worlds; repeat to draw one of "
+                  "several per episode (docs/scenarios.md).")
+
+
+def _params(env: list[str] | None, scenario: list[str] | None = None):
     from reload.sim.params import ParamError, SimParams, parse_options
+    from reload.sim.scenarios import ScenarioError, scenario_params
 
     try:
-        return SimParams().replace(**parse_options(env, where="--env-option"))
+        params = SimParams().replace(**parse_options(env, where="--env-option"))
     except ParamError as e:
         fail(f"--env-option: {e}" if not str(e).startswith("--env-option") else str(e))
+    if scenario:
+        try:
+            params = scenario_params(scenario, params)
+        except (ScenarioError, ParamError) as e:
+            fail(f"--scenario: {e}")
+    return params
 
 
 def register(app: typer.Typer) -> None:
@@ -31,6 +43,7 @@ def register(app: typer.Typer) -> None:
                                  "(for demos and headless checks)."),
         camera: bool = typer.Option(False, "--camera", help="Show the robot's camera view "
                                     "of each target beside the world."),
+        scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
     ) -> None:
         """Drive the robot yourself: arrows = twist, space = stay, P = pause,
         R = new episode, Esc = quit. The episode's summary is printed at its end."""
@@ -45,7 +58,8 @@ def register(app: typer.Typer) -> None:
             fail(problem)
         script = [k for k in keys.split(",") if k.strip()] if keys is not None else None
         try:
-            log = play(_params(env), seed=seed, fps=fps, scripted_keys=script, camera=camera)
+            log = play(_params(env, scenario), seed=seed, fps=fps, scripted_keys=script,
+                       camera=camera)
         except ValueError as e:
             fail(f"--keys: {e}")
         typer.echo(f"{sum(len(p) for p in log.poses)} steps over {len(log.poses)} episode(s)")
@@ -66,6 +80,7 @@ def register(app: typer.Typer) -> None:
         env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
         camera: bool = typer.Option(False, "--camera", help="Add the robot's camera view of "
                                     "each target beside the world (frames 160 px wider)."),
+        scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
     ) -> None:
         """Record videos of any policy with the scoreboard."""
         from reload.render.video import FORMATS, check_output, record
@@ -79,8 +94,9 @@ def register(app: typer.Typer) -> None:
         if scale is None:
             scale = 0.5 if out.suffix.lower() == ".gif" else 1.0
         try:
-            res = record(policy, out, episodes=episodes, seed=seed, params=_params(env), fps=fps,
-                         max_steps=max_steps, scale=scale, camera=camera)
+            res = record(policy, out, episodes=episodes, seed=seed,
+                         params=_params(env, scenario), fps=fps, max_steps=max_steps,
+                         scale=scale, camera=camera)
         except ValueError as e:
             fail(f"--policy: {e}")
         for s in res["episodes"]:

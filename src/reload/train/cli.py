@@ -52,8 +52,8 @@ def register(app: typer.Typer) -> None:
         backend: Backend = typer.Option(Backend.rejax, "--backend"),
         env_option: list[str] | None = typer.Option(
             None, "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable), "
-            "e.g. -e num_walls=4; observation and action are set by --observation and "
-            "--algo"),
+            "e.g. -e num_walls=4 or -e known_targets=false; observation and action are set "
+            "by --observation and --algo"),
         resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
                                     "its last checkpoint"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
@@ -64,14 +64,17 @@ def register(app: typer.Typer) -> None:
         from reload.train import CheckpointError, ConfigError, train
 
         try:
-            env_options = parse_options(env_option)
-            for key in ("observation", "action"):
-                if key in env_options:
-                    raise ConfigError(f"-e {key}=...: set by --observation / --algo, not -e")
+            env_options = parse_options(env_option, where="--env-option") or None
+        except ParamError as e:
+            fail(str(e))
+        for key in ("observation", "action"):
+            if key in (env_options or {}):
+                fail(f"-e {key}=...: set by --observation / --algo, not -e")
+        try:
             res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
                         observation=observation.value if observation else None,
                         backend=backend.value, resume=resume, progress=not quiet, seed=seed,
-                        env_options=env_options or None)
+                        env_options=env_options)
         except (ConfigError, CheckpointError, ParamError) as e:
             fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "
