@@ -21,6 +21,12 @@ Inputs (all fixed functions of the observation; the look counts come from the
 
 Budgets above 400 saturate the budget features: a network trained on B <= 400
 treats a longer budget as plenty, which is what it is for 10 targets or fewer.
+
+A :class:`CNNActorCritic` (``--algo ppo-cnn``) reads a map observation
+(:mod:`reload.sim.map_obs`) instead: its egocentric image through a small
+convolutional encoder, plus the same three global features from the budget and
+M. It never reads the target positions that the map observation's vector part
+also holds, so it, too, acts with any number of targets.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import jax
 import jax.numpy as jnp
 
 from reload.sim.formats import observation_format
+from reload.sim.map_obs import is_map
 from reload.sim.params import SimParams
 
 ACTIVATIONS = {"tanh": jnp.tanh, "relu": jax.nn.relu, "swish": jax.nn.swish,
@@ -44,13 +51,18 @@ OFFSET_SCALE = 250.0
 NEAR = 25.0
 
 
+def global_inputs(budget: jax.Array, num_targets: jax.Array) -> jax.Array:
+    """The 3 global features: ``min(B_left, 400) / 400``, ``min(B_left / (M 80), 1)``
+    and ``1 / M``."""
+    m = jnp.maximum(num_targets, 1.0)
+    return jnp.stack([jnp.minimum(budget, BUDGET_SCALE) / BUDGET_SCALE,
+                      jnp.minimum(budget / (m * 80.0), 1.0), 1.0 / m])
+
+
 def set_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(global (3,), slots (T, 13), mask (T,))`` of one raw observation."""
     o = observation_format(params).decode(obs, params)
-    m = jnp.maximum(o.num_targets, 1.0)
-    budget = o.budget
-    glob = jnp.stack([jnp.minimum(budget, BUDGET_SCALE) / BUDGET_SCALE,
-                      jnp.minimum(budget / (m * 80.0), 1.0), 1.0 / m])
+    glob = global_inputs(o.budget, o.num_targets)
     dx, dy = o.dx, o.dy
     dist = jnp.sqrt(dx**2 + dy**2)
     safe = jnp.maximum(dist, 1e-6)
@@ -104,13 +116,67 @@ class SetActorCritic(nn.Module):
         return h, mu, log_std, value
 
 
-def network_from_config(cfg: dict[str, Any]) -> SetActorCritic:
+def map_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array]:
+    """``(global (3,), image (P, P, C))`` of one raw map observation; a
+    ``ValueError`` naming the format when ``params.observation`` holds no image."""
+    fmt = observation_format(params)
+    if not is_map(fmt):
+        raise ValueError(f"a cnn network reads a map observation ('map' or 'map+counts'); "
+                         f"params.observation is {params.observation!r}")
+    return global_inputs(obs[0], obs[1]), fmt.image(obs, params)
+
+
+class CNNActorCritic(nn.Module):
+    """A convolutional encoder of the egocentric map (3 x 3 convolutions of stride 2,
+    ``channels`` wide, so 32 x 32 pixels become 4 x 4), its flattened output joined
+    with the global features, then Gaussian-actor and critic heads as in
+    :class:`SetActorCritic`. ``h`` is passed through (no memory)."""
+
+    hidden: int = 64
+    activation: str = "relu"
+    channels: tuple[int, ...] = (16, 32, 32)
+    action_dim: int = 2
+
+    @nn.compact
+    def __call__(self, h: jax.Array, glob: jax.Array, image: jax.Array):
+        act = ACTIVATIONS[self.activation]
+        x = image
+        for i, c in enumerate(self.channels):
+            x = act(nn.Conv(c, (3, 3), strides=(2, 2), padding="SAME", name=f"conv_{i}")(x))
+        x = x.reshape(x.shape[:-3] + (-1,))
+        g = act(nn.Dense(self.hidden, name="global")(glob))
+        z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([x, g], -1)))
+        pi = act(nn.Dense(self.hidden, name="actor_0")(z))
+        mu = nn.Dense(self.action_dim, name="actor_out",
+                      kernel_init=nn.initializers.orthogonal(0.01))(pi)
+        v = act(nn.Dense(self.hidden, name="critic_0")(z))
+        value = nn.Dense(1, name="critic_out")(v)[..., 0]
+        log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
+        return h, mu, log_std, value
+
+
+KINDS = ("set", "cnn")
+
+
+def network_from_config(cfg: dict[str, Any]) -> SetActorCritic | CNNActorCritic:
     """The module a checkpoint's ``network`` meta describes."""
     kind = cfg.get("kind")
-    if kind != "set":
-        raise ValueError(f"network kind {kind!r}: this reload knows 'set'")
-    return SetActorCritic(hidden=int(cfg["hidden"]), recurrent=bool(cfg["recurrent"]),
-                          activation=str(cfg["activation"]))
+    if kind == "set":
+        return SetActorCritic(hidden=int(cfg["hidden"]), recurrent=bool(cfg["recurrent"]),
+                              activation=str(cfg["activation"]))
+    if kind == "cnn":
+        if cfg.get("recurrent"):
+            raise ValueError("network kind 'cnn' has no recurrent variant")
+        return CNNActorCritic(hidden=int(cfg["hidden"]), activation=str(cfg["activation"]),
+                              channels=tuple(int(c) for c in cfg["channels"]))
+    raise ValueError(f"network kind {kind!r}: this reload knows {list(KINDS)}")
+
+
+def inputs(module: nn.Module, obs: jax.Array, params: SimParams) -> tuple[jax.Array, ...]:
+    """The module's inputs (after the carry) for one raw observation."""
+    if isinstance(module, CNNActorCritic):
+        return map_inputs(obs, params)
+    return set_inputs(obs, params)
 
 
 def initial_carry(cfg: dict[str, Any]) -> jax.Array:
@@ -122,15 +188,15 @@ def init_params(cfg: dict[str, Any], key: jax.Array, params: SimParams) -> Any:
     """Fresh network parameters for observations of ``params``."""
     module = network_from_config(cfg)
     obs = jnp.zeros((params.obs_size,), jnp.float32)
-    return module.init(key, initial_carry(cfg), *set_inputs(obs, params))
+    return module.init(key, initial_carry(cfg), *inputs(module, obs, params))
 
 
-def apply(module: SetActorCritic, net: Any, h: jax.Array, obs: jax.Array, params: SimParams):
+def apply(module: nn.Module, net: Any, h: jax.Array, obs: jax.Array, params: SimParams):
     """``(h', mean, log_std, value)`` for one raw observation."""
-    return module.apply(net, h, *set_inputs(obs, params))
+    return module.apply(net, h, *inputs(module, obs, params))
 
 
-def act(module: SetActorCritic, net: Any, recurrent: bool, h: jax.Array, obs: jax.Array,
+def act(module: nn.Module, net: Any, recurrent: bool, h: jax.Array, obs: jax.Array,
         params: SimParams) -> tuple[jax.Array, jax.Array]:
     """The deterministic action (the mean, clipped to [-1, 1]) and the next carry: the
     GRU's state for a recurrent network, ``h`` unchanged otherwise."""

@@ -22,7 +22,9 @@ KINDS = ("observation", "action", "detector", "generator")
 _PARTS: dict[str, dict[str, Any]] = {
     "observation": {"relative": "reload.sim.formats:RelativeObservation",
                     "absolute": "reload.sim.formats:AbsoluteObservation",
-                    "relative+counts": "reload.sim.formats:RelativeCountsObservation"},
+                    "relative+counts": "reload.sim.formats:RelativeCountsObservation",
+                    "map": "reload.sim.map_obs:MapObservation",
+                    "map+counts": "reload.sim.map_obs:MapCountsObservation"},
     "action": {"continuous": "reload.sim.formats:ContinuousAction",
                "discrete": "reload.sim.formats:DiscreteAction"},
     "detector": {"formula": "reload.sim.detectors:FormulaDetector"},

@@ -15,12 +15,15 @@ class Algo(StrEnum):
     dqn = "dqn"
     ppo_set = "ppo-set"
     ppo_rnn = "ppo-rnn"
+    ppo_cnn = "ppo-cnn"
 
 
 class Observation(StrEnum):
     relative = "relative"
     absolute = "absolute"
     relative_counts = "relative+counts"
+    map = "map"
+    map_counts = "map+counts"
 
 
 class Backend(StrEnum):
@@ -34,7 +37,8 @@ def register(app: typer.Typer) -> None:
         algo: Algo = typer.Option(..., "--algo", help="sac and ppo act on the continuous "
                                   "twist, dqn on the 5-action discrete variant; ppo-set "
                                   "and ppo-rnn are PPO over target sets, without and with "
-                                  "memory (reload's own JAX PPO)"),
+                                  "memory, ppo-cnn the same PPO with a CNN over the map "
+                                  "image (reload's own JAX PPO)"),
         timesteps: int = typer.Option(..., "--timesteps", min=1,
                                       help="env steps per seed"),
         seeds: int = typer.Option(1, "--seeds", min=1,
@@ -46,7 +50,11 @@ def register(app: typer.Typer) -> None:
                                         "[default: runs/ALGO-BACKEND-OBSERVATION]"),
         observation: Observation | None = typer.Option(
             None, "--observation", help="the observation format [default: relative; "
-            "relative+counts for ppo-set]"),
+            "relative+counts for ppo-set; map+counts for ppo-cnn, which reads map or "
+            "map+counts only]"),
+        env_option: list[str] | None = typer.Option(
+            None, "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable), "
+            "e.g. -e num_walls=4 -e max_targets=10"),
         backend: Backend = typer.Option(Backend.rejax, "--backend"),
         resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
                                     "its last checkpoint"),
@@ -54,13 +62,16 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Train a policy; writes checkpoints (best.ckpt), curves.csv and TensorBoard events."""
         from reload.cliutil import fail
+        from reload.sim.params import ParamError, parse_options
         from reload.train import CheckpointError, ConfigError, train
 
         try:
+            options = parse_options(env_option, where="--env-option")
             res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
                         observation=observation.value if observation else None,
-                        backend=backend.value, resume=resume, progress=not quiet, seed=seed)
-        except (ConfigError, CheckpointError) as e:
+                        backend=backend.value, resume=resume, progress=not quiet, seed=seed,
+                        env_options=options or None)
+        except (ConfigError, CheckpointError, ParamError) as e:
             fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "
                    f"evaluation {res.best_eval_return:.1f})")

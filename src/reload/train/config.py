@@ -17,15 +17,18 @@ from typing import Any
 
 import yaml
 
-ALGOS = ("sac", "ppo", "dqn", "ppo-set", "ppo-rnn")
+ALGOS = ("sac", "ppo", "dqn", "ppo-set", "ppo-rnn", "ppo-cnn")
 SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3", "ppo")
 ACTION_OF = {"sac": "continuous", "ppo": "continuous", "dqn": "discrete",
-             "ppo-set": "continuous", "ppo-rnn": "continuous"}
+             "ppo-set": "continuous", "ppo-rnn": "continuous", "ppo-cnn": "continuous"}
 #: the observation each algorithm trains on unless told otherwise
 DEFAULT_OBSERVATION = {"sac": "relative", "ppo": "relative", "dqn": "relative",
-                       "ppo-set": "relative+counts", "ppo-rnn": "relative"}
+                       "ppo-set": "relative+counts", "ppo-rnn": "relative",
+                       "ppo-cnn": "map+counts"}
 #: algorithms trained by reload's own JAX PPO (reload.train.ppo_set), not rejax or sb3
-OWN_ALGOS = ("ppo-set", "ppo-rnn")
+OWN_ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
+#: the observations that hold a map image (reload.sim.map_obs), read by ppo-cnn only
+MAP_OBSERVATIONS = ("map", "map+counts")
 DEFAULT_ACTIVATION = {"ppo": "swish", "sac": "relu", "dqn": "swish"}
 
 

@@ -1,4 +1,5 @@
-"""PPO over target sets, with or without memory: ``--algo ppo-set`` and ``--algo ppo-rnn``.
+"""PPO over target sets, with or without memory (``--algo ppo-set``, ``--algo ppo-rnn``),
+and over map images (``--algo ppo-cnn``).
 
 Written with flax and optax in the PureJaxRL manner, because rejax's PPO takes
 only MLPs and has no recurrent variant: the whole training loop (rollouts on the
@@ -8,7 +9,10 @@ with the evaluation, checkpoints and resume every backend shares.
 
 The network is :class:`reload.policies.networks.SetActorCritic`: permutation
 invariant over the target slots, so one network acts with any number of
-targets; ``ppo-rnn`` adds a GRU after the pooling. The recurrent update runs the
+targets; ``ppo-rnn`` adds a GRU after the pooling. ``ppo-cnn`` swaps in
+:class:`reload.policies.networks.CNNActorCritic`, which reads the egocentric
+image of a map observation (:mod:`reload.sim.map_obs`); everything else (the
+loop, the losses, the checkpoints) is the same. The recurrent update runs the
 network over each env's whole rollout (backpropagation through time over
 ``ppo.num_steps`` steps), its memory reset where an episode ended; minibatches are
 groups of envs. Without recurrence, minibatches are random transitions.
@@ -38,7 +42,9 @@ from reload.sim.params import SimParams
 from reload.train.config import ConfigError, EnvConfig
 from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
 
-ALGOS = ("ppo-set", "ppo-rnn")
+ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
+#: the convolutional encoder's widths for ppo-cnn (recorded in every checkpoint)
+CNN_CHANNELS = (16, 32, 32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +103,9 @@ class PPOConfig:
 
 def network_config(algo: str, ppo: PPOConfig) -> dict[str, Any]:
     """The ``network`` meta of this run's checkpoints."""
+    if algo == "ppo-cnn":
+        return {"kind": "cnn", "hidden": ppo.hidden, "recurrent": False,
+                "activation": ppo.activation, "channels": list(CNN_CHANNELS)}
     return {"kind": "set", "hidden": ppo.hidden, "recurrent": algo == "ppo-rnn",
             "activation": ppo.activation}
 
@@ -340,7 +349,7 @@ def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str
                   env: EnvConfig, sim: SimParams, run_dir: Path, observation: str,
                   resume: bool, progress, run_args: dict[str, Any],
                   on_eval=None) -> TrainResult:
-    """The ``ppo-set`` / ``ppo-rnn`` training of :func:`reload.train.train`."""
+    """The ``ppo-set`` / ``ppo-rnn`` / ``ppo-cnn`` training of :func:`reload.train.train`."""
     runner = SetPPO(algo, cfg, env, sim, timesteps)
 
     def meta_of(**kw):

@@ -30,6 +30,7 @@ from reload.sim.params import SimParams
 from reload.train.config import (
     ACTION_OF,
     DEFAULT_OBSERVATION,
+    MAP_OBSERVATIONS,
     OWN_ALGOS,
     ConfigError,
     EnvConfig,
@@ -39,7 +40,7 @@ from reload.train.config import (
 from reload.train.run import TrainResult
 
 BACKENDS = ("rejax", "sb3")
-OBSERVATIONS = ("relative", "absolute", "relative+counts")
+OBSERVATIONS = ("relative", "absolute", "relative+counts") + MAP_OBSERVATIONS
 
 
 def train(
@@ -56,16 +57,18 @@ def train(
     env_options: dict[str, Any] | None = None,
     on_eval: Callable[[int, float], None] | None = None,
 ) -> TrainResult:
-    """Train ``algo`` ("sac", "ppo", "dqn", "ppo-set" or "ppo-rnn") for ``timesteps``
+    """Train ``algo`` ("sac", "ppo", "dqn", "ppo-set", "ppo-rnn" or "ppo-cnn") for ``timesteps``
     env steps per seed.
 
     ``seeds`` runs K seeds (``seed, seed + 1, ...``) in parallel (vmapped) with the
     rejax backend, one after the other with sb3. ``config`` is a YAML path or a dict of
     overrides on the packaged defaults. ``observation`` picks the observation format
-    (default: "relative", "relative+counts" for ppo-set); SAC and PPO act on the
+    (default: "relative", "relative+counts" for ppo-set, "map+counts" for ppo-cnn, which
+    reads only the map observations "map" and "map+counts"); SAC and PPO act on the
     continuous twist, DQN on the discrete variant. "ppo-set" and "ppo-rnn" train
     reload's own JAX PPO over target sets (without and with memory,
-    :mod:`reload.train.ppo_set`), whatever ``backend`` says but "sb3". ``env_options``
+    :mod:`reload.train.ppo_set`), and "ppo-cnn" the same PPO with a CNN over the
+    egocentric map image, whatever ``backend`` says but "sb3". ``env_options``
     sets other SimParams fields. ``resume`` continues the run in ``out_dir`` from its
     ``state.ckpt``. ``on_eval(step, mean)``, if given, is called after each training
     evaluation with the env steps per seed and the mean evaluation return over seeds
@@ -84,6 +87,12 @@ def train(
     if observation not in OBSERVATIONS:
         raise ConfigError(f"unknown observation {observation!r}: choose one of "
                           f"{list(OBSERVATIONS)}")
+    if (algo == "ppo-cnn") != (observation in MAP_OBSERVATIONS):
+        if algo == "ppo-cnn":
+            raise ConfigError(f"ppo-cnn reads a map image: --observation must be one of "
+                              f"{list(MAP_OBSERVATIONS)}, not {observation!r}")
+        raise ConfigError(f"observation {observation!r} is a map image: train it with "
+                          f"--algo ppo-cnn ({algo} reads a vector observation)")
     if not isinstance(timesteps, int) or isinstance(timesteps, bool) or timesteps < 1:
         raise ConfigError(f"timesteps={timesteps!r}: must be an integer >= 1")
     if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
