@@ -1,6 +1,7 @@
 """SimpleSim speed: env-steps per second of each front end (issue #2).
 
     python benchmarks/bench_sim.py [--steps N] [--quick]
+    python benchmarks/bench_sim.py --map [--quick]   # map image vs vector observation
 
 (a) the Gymnasium single env (gymnasium.make, random actions),
 (b) the Gymnasium VectorEnv with 256 envs,
@@ -8,6 +9,12 @@
     and 16384 envs.
 Targets on the 2-core reference machine: (a) >= 20,000 steps/s, (c) >= 1,000,000
 env-steps/s at the best batch size. Compilation is excluded (a warm-up call).
+
+``--map`` instead compares, in one run, the jitted core's env-steps/s with the
+vector observations (relative, relative+counts) and the map images (map,
+map+counts: a 32 x 32 image rendered every step), with and without 4 walls, at
+64 and 1024 envs (64 is ppo-cnn's batch); every observation is summed so that
+none of the rendering is optimised away. The ratios are what to compare.
 """
 
 from __future__ import annotations
@@ -76,6 +83,48 @@ def make_rollout(num_envs: int, length: int, params: SimParams):
     return rollout
 
 
+def make_obs_rollout(num_envs: int, length: int, params: SimParams):
+    """As :func:`make_rollout`, but every observation is consumed (summed), so a
+    benchmark of the observation cannot be optimised away."""
+
+    def one_step(carry, _):
+        keys, state, k_act, acc = carry
+        k_act, k = jax.random.split(k_act)
+        acts = jax.random.uniform(k, (num_envs, 2), minval=-1, maxval=1)
+        keys, obs, state, reward, done, _ = jax.vmap(
+            lambda k, s, a: core.step_autoreset(k, s, a, params))(keys, state, acts)
+        return (keys, state, k_act, acc + obs.sum() + reward.sum()), None
+
+    @jax.jit
+    def rollout(keys):
+        keys, obs, state = jax.vmap(lambda k: core.reset_stream(k, params))(keys)
+        carry = (keys, state, jax.random.PRNGKey(1), obs.sum())
+        (_, _, _, acc), _ = jax.lax.scan(one_step, carry, None, length=length)
+        return acc
+
+    return rollout
+
+
+def bench_observations(quick: bool) -> None:
+    """env-steps/s of each observation format, in one run (``--map``)."""
+    total = 32_768 if quick else 262_144
+    for walls in (0, 4):
+        for n in (64, 1024):
+            rates = {}
+            for obs in ("relative", "relative+counts", "map", "map+counts"):
+                params = SimParams(observation=obs, num_walls=walls)
+                fn = make_obs_rollout(n, max(16, total // n), params)
+                keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n))
+                fn(keys).block_until_ready()
+                t0 = time.perf_counter()
+                fn(keys).block_until_ready()
+                rates[obs] = n * max(16, total // n) / (time.perf_counter() - t0)
+            base = rates["relative"]
+            for obs, r in rates.items():
+                print(f"walls {walls}  {n:>5} envs  {obs:<16} {r:>12,.0f} env-steps/s"
+                      f"  ({r / base:.3f} x relative)", flush=True)
+
+
 def bench_core(num_envs: int, total_steps: int) -> float:
     params = SimParams()
     length = max(16, total_steps // num_envs)
@@ -91,7 +140,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000, help="steps of the single env")
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    ap.add_argument("--map", action="store_true", help="map image vs vector observations")
     args = ap.parse_args()
+    if args.map:
+        print(f"devices: {jax.devices()}  jax {jax.__version__}")
+        bench_observations(args.quick)
+        return
     steps = 2000 if args.quick else args.steps
     total = 200_000 if args.quick else 4_000_000
     print(f"devices: {jax.devices()}  jax {jax.__version__}")

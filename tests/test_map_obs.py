@@ -17,12 +17,16 @@ from reload.sim.params import SimParams
 P = SimParams(observation="map")
 PC = SimParams(observation="map+counts")
 FMT, FMTC = MapObservation(), MapCountsObservation()
+C = 15.5  # the image's centre in pixel indices (32 x 32)
 EDGE, TARGETS, ENTROPY, FOV = (CHANNELS.index(c) for c in ("edge", "targets", "entropy", "fov"))
+
+
+_observe = jax.jit(core.observe)  # params are static (a pytree without leaves)
 
 
 def image(state, params=P):
     fmt = FMTC if params.observation == "map+counts" else FMT
-    return np.asarray(fmt.image(core.observe(state, params), params))
+    return np.asarray(fmt.image(_observe(state, params), params))
 
 
 def centroid(channel):
@@ -39,12 +43,12 @@ def state(heading=90.0, robot=(250.0, 250.0), targets=((250.0, 400.0),), params=
 
 def test_layout_is_the_vector_then_the_hwc_image():
     s = state()
-    obs = core.observe(s, P)
+    obs = _observe(s, P)
     assert obs.shape == (P.obs_size,) == (2 + 3 * 5 + 32 * 32 * 4,)
-    np.testing.assert_array_equal(obs[:17], core.observe(s, SimParams()))
+    np.testing.assert_array_equal(obs[:17], _observe(s, SimParams()))
     assert FMT.image(obs, P).shape == (32, 32, 4)
-    obs_c = core.observe(s, PC)
-    np.testing.assert_array_equal(obs_c[:22], core.observe(s, SimParams(
+    obs_c = _observe(s, PC)
+    np.testing.assert_array_equal(obs_c[:22], _observe(s, SimParams(
         observation="relative+counts")))
     assert FMTC.image(obs_c, PC).shape == (32, 32, 5) and COUNTS_CHANNELS[-1] == "counts"
     low, high = FMT.bounds(P)
@@ -60,9 +64,10 @@ def test_a_target_straight_ahead_lights_pixels_above_the_centre_whatever_the_hea
         ahead = (250.0 + 150 * np.cos(rad), 250.0 + 150 * np.sin(rad))
         img = image(state(heading=heading, targets=[ahead]))
         row, col = centroid(img[..., TARGETS])
-        # 150 units ahead at 31.25 units a pixel: 4.8 pixels above the centre (16, 16)
-        assert row == pytest.approx(16 - 150 / 31.25, abs=0.3)
-        assert col == pytest.approx(16.0, abs=0.3)
+        # 150 units ahead at 31.25 units a pixel: 4.8 pixels above the centre, which
+        # lies between pixels 15 and 16 (index 15.5)
+        assert row == pytest.approx(C - 150 / 31.25, abs=0.3)
+        assert col == pytest.approx(C, abs=0.3)
         # unseen: the entropy channel is the target's disc (Hbar = 1)
         np.testing.assert_allclose(img[..., ENTROPY], img[..., TARGETS])
 
@@ -71,7 +76,7 @@ def test_left_and_right_are_not_mirrored():
     # heading 90 (north): a target to the east is to the robot's right
     img = image(state(heading=90.0, targets=[(400.0, 250.0)]))
     row, col = centroid(img[..., TARGETS])
-    assert col == pytest.approx(16 + 150 / 31.25, abs=0.3) and row == pytest.approx(16, abs=0.3)
+    assert col == pytest.approx(C + 150 / 31.25, abs=0.3) and row == pytest.approx(C, abs=0.3)
 
 
 def test_rotating_the_world_with_the_robot_leaves_the_image_unchanged():
@@ -85,10 +90,11 @@ def test_rotating_the_world_with_the_robot_leaves_the_image_unchanged():
     c2 = (walls[:, :2] - robot) @ rot.T + robot, (walls[:, 2:] - robot) @ rot.T + robot
     w2 = np.concatenate([np.minimum(*c2), np.maximum(*c2)], axis=1)
     p = P.replace(num_walls=1)
-    a = fmt.render(core.make_state(p, robot_pos=robot, robot_heading=20.0, target_pos=targets,
-                                   walls=walls), p)
-    b = fmt.render(core.make_state(p, robot_pos=robot, robot_heading=110.0, target_pos=t2,
-                                   walls=w2), p)
+    render = jax.jit(fmt.render)
+    a = render(core.make_state(p, robot_pos=robot, robot_heading=20.0, target_pos=targets,
+                               walls=walls), p)
+    b = render(core.make_state(p, robot_pos=robot, robot_heading=110.0, target_pos=t2,
+                               walls=w2), p)
     assert float(a[..., TARGETS].sum()) > 3 and float(a[..., EDGE].sum()) > 3
     np.testing.assert_allclose(a, b, atol=2e-4)
 
@@ -100,7 +106,8 @@ def test_walls_and_the_worlds_edge():
     assert edge[17:, :].min() == 1.0  # behind the robot (x < 0): outside the world
     assert edge[:, 17:].min() == 1.0  # to its right (y < 0): outside
     assert edge[1:15, 1:15].max() == 0.0  # ahead and to the left: inside the world
-    assert edge[0, :].min() == 1.0  # 484 units ahead: beyond x = 500
+    # row 0's centres lie 484.4 units ahead, 9.4 beyond x = 500: anti-aliased coverage
+    np.testing.assert_allclose(edge[0, 1:15], 0.5 + 9.375 / 31.25, atol=1e-4)
     p = P.replace(num_walls=1)
     wall = [100.0, 200.0, 300.0, 300.0]  # a wall straight ahead of a robot facing north
     s = core.make_state(p, robot_pos=[200.0, 100.0], robot_heading=90.0, walls=[wall],
@@ -113,7 +120,8 @@ def test_walls_and_the_worlds_edge():
     assert img[13, 15:17, FOV].min() == 1.0
     assert img[10:12, 15:17, FOV].max() == 0.0  # inside the wall
     assert img[:9, 15:17, FOV].max() == 0.0  # behind it
-    assert image(s._replace(walls=s.walls + 1000.0), p)[:9, 15:17, FOV].min() == 1.0
+    # without the wall the cone runs on to the world's edge, 400 units (12.8 pixels) ahead
+    assert image(s._replace(walls=s.walls + 1000.0), p)[3:9, 15:17, FOV].min() == 1.0
 
 
 def test_the_cone_points_up_with_the_fov_and_ends_at_the_world():
@@ -129,8 +137,9 @@ def test_the_cone_points_up_with_the_fov_and_ends_at_the_world():
 
 def test_entropy_and_counts_channels_follow_the_looks():
     s = state(heading=90.0, targets=[(250.0, 330.0), (100.0, 100.0)], params=PC)
+    step = jax.jit(core.step)
     for _ in range(5):  # five looks at the first target
-        _, s, *_ = core.step(jax.random.PRNGKey(0), s, jnp.zeros(2), PC)
+        _, s, *_ = step(jax.random.PRNGKey(0), s, jnp.zeros(2), PC)
     assert int(s.obs_count[0]) == 5 and int(s.obs_count[1]) == 0
     img = image(s, PC)
     c = COUNTS_CHANNELS.index("counts")
@@ -151,9 +160,9 @@ def test_rendering_runs_under_jit_and_vmap():
     keys = jax.random.split(jax.random.PRNGKey(3), 6)
     p = P.replace(num_walls=4)
     obs, states = jax.jit(jax.vmap(lambda k: core.reset(k, p)))(keys)
-    one = jnp.stack([core.observe(jax.tree.map(lambda x, i=i: x[i], states), p)
+    one = jnp.stack([_observe(jax.tree.map(lambda x, i=i: x[i], states), p)
                      for i in range(6)])
-    np.testing.assert_allclose(obs, one, atol=1e-6)
+    np.testing.assert_allclose(obs, one, rtol=1e-5, atol=1e-4)  # batched vs single float32
     assert float(FMT.image(obs, p)[..., EDGE].sum()) > 0
 
 

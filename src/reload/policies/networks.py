@@ -127,22 +127,29 @@ def map_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array]
 
 
 class CNNActorCritic(nn.Module):
-    """A convolutional encoder of the egocentric map (3 x 3 convolutions of stride 2,
-    ``channels`` wide, so 32 x 32 pixels become 4 x 4), its flattened output joined
-    with the global features, then Gaussian-actor and critic heads as in
-    :class:`SetActorCritic`. ``h`` is passed through (no memory)."""
+    """A convolutional encoder of the egocentric map, its flattened output joined with
+    the global features, then Gaussian-actor and critic heads as in
+    :class:`SetActorCritic`. ``h`` is passed through (no memory).
+
+    ``convs`` lists ``(features, kernel, stride)`` per layer. The default cuts the
+    32 x 32 image into 4 x 4 patches (a 4 x 4 convolution of stride 4, 16 features:
+    8 x 8 x 16), then a 3 x 3 convolution of stride 2 (4 x 4 x 32). Patches first
+    because on the CPU that costs a third of three 3 x 3 convolutions of stride 2
+    (docs/map-observation.md) for the same 4 x 4 x 32 output."""
 
     hidden: int = 64
     activation: str = "relu"
-    channels: tuple[int, ...] = (16, 32, 32)
+    convs: tuple[tuple[int, int, int], ...] = ((16, 4, 4), (32, 3, 2))
     action_dim: int = 2
 
     @nn.compact
     def __call__(self, h: jax.Array, glob: jax.Array, image: jax.Array):
         act = ACTIVATIONS[self.activation]
         x = image
-        for i, c in enumerate(self.channels):
-            x = act(nn.Conv(c, (3, 3), strides=(2, 2), padding="SAME", name=f"conv_{i}")(x))
+        for i, (feat, k, stride) in enumerate(self.convs):
+            pad = "VALID" if k == stride else "SAME"
+            x = act(nn.Conv(feat, (k, k), strides=(stride, stride), padding=pad,
+                            name=f"conv_{i}")(x))
         x = x.reshape(x.shape[:-3] + (-1,))
         g = act(nn.Dense(self.hidden, name="global")(glob))
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([x, g], -1)))
@@ -167,8 +174,12 @@ def network_from_config(cfg: dict[str, Any]) -> SetActorCritic | CNNActorCritic:
     if kind == "cnn":
         if cfg.get("recurrent"):
             raise ValueError("network kind 'cnn' has no recurrent variant")
+        convs = tuple(tuple(int(v) for v in layer) for layer in cfg["convs"])
+        if not convs or any(len(c) != 3 or min(c) < 1 for c in convs):
+            raise ValueError(f"network convs {cfg['convs']!r}: a list of "
+                             "[features, kernel, stride] with positive integers")
         return CNNActorCritic(hidden=int(cfg["hidden"]), activation=str(cfg["activation"]),
-                              channels=tuple(int(c) for c in cfg["channels"]))
+                              convs=convs)
     raise ValueError(f"network kind {kind!r}: this reload knows {list(KINDS)}")
 
 

@@ -43,8 +43,8 @@ from reload.train.config import ConfigError, EnvConfig
 from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
 
 ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
-#: the convolutional encoder's widths for ppo-cnn (recorded in every checkpoint)
-CNN_CHANNELS = (16, 32, 32)
+#: ppo-cnn's convolutions, (features, kernel, stride) each (recorded in every checkpoint)
+CNN_CONVS = ((16, 4, 4), (32, 3, 2))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,7 +105,7 @@ def network_config(algo: str, ppo: PPOConfig) -> dict[str, Any]:
     """The ``network`` meta of this run's checkpoints."""
     if algo == "ppo-cnn":
         return {"kind": "cnn", "hidden": ppo.hidden, "recurrent": False,
-                "activation": ppo.activation, "channels": list(CNN_CHANNELS)}
+                "activation": ppo.activation, "convs": [list(c) for c in CNN_CONVS]}
     return {"kind": "set", "hidden": ppo.hidden, "recurrent": algo == "ppo-rnn",
             "activation": ppo.activation}
 
@@ -156,6 +156,22 @@ def _update_stats(s: RunningStats, x: jax.Array) -> RunningStats:
     return RunningStats(mean, m2 / tot, tot)
 
 
+def _one_or_vmap(f):
+    """``jax.vmap(f)`` over seeds, but with one seed ``f`` itself on the squeezed
+    inputs: XLA's CPU convolutions are several times slower with the batched kernels
+    that a vmap over the network's parameters makes (docs/map-observation.md). The
+    shapes are static under jit, so this is decided when tracing."""
+    vf = jax.vmap(f)
+
+    def g(*args):
+        if jax.tree.leaves(args)[0].shape[0] != 1:
+            return vf(*args)
+        out = f(*jax.tree.map(lambda a: a[0], args))
+        return jax.tree.map(lambda a: a[None], out)
+
+    return g
+
+
 class SetPPO:
     """The jittable pieces of one run (``init``, ``chunk``, ``evaluate``, ``nets``)."""
 
@@ -181,10 +197,22 @@ class SetPPO:
         self.tx = optax.chain(optax.clip_by_global_norm(p.max_grad_norm),
                               optax.adam(lr, eps=1e-5))
         self.eval_episodes = int(cfg["train"]["eval_episodes"])
-        self.init = jax.jit(jax.vmap(self._init))
-        self.chunk = jax.jit(jax.vmap(self._chunk))
-        self.evaluate = jax.jit(jax.vmap(self._evaluate))
-        self.nets = jax.jit(jax.vmap(lambda ts: ts.params))
+        over_seeds = _one_or_vmap if algo == "ppo-cnn" else jax.vmap
+        self.init = jax.jit(over_seeds(self._init))
+        if algo == "ppo-cnn":
+            # XLA's CPU backend runs the gradients of convolutions many times slower
+            # inside a loop (a scan) than at the top level of a program (measured in
+            # docs/map-observation.md), so the CNN's updates are driven from Python:
+            # one jitted rollout, then one jitted call per minibatch
+            self.collect = jax.jit(over_seeds(self._collect))
+            self.shuffle = jax.jit(over_seeds(self._shuffle))
+            self.sgd = jax.jit(over_seeds(self._sgd))
+            self.finish = jax.jit(over_seeds(self._finish))
+            self.chunk = self._chunk_host
+        else:
+            self.chunk = jax.jit(over_seeds(self._chunk))
+        self.evaluate = jax.jit(over_seeds(self._evaluate))
+        self.nets = jax.jit(over_seeds(lambda ts: ts.params))
 
     # ------------------------------------------------------------------ setup
     def init_state(self, seeds: list[int]) -> TrainState:
@@ -329,6 +357,55 @@ class SetPPO:
         return ts._replace(params=params, opt_state=opt_state, rng=rng,
                            global_step=ts.global_step + p.num_envs * p.num_steps,
                            update=ts.update + 1), None
+
+    # ------------------------------------- the same update, driven from Python
+    def _collect(self, ts: TrainState):
+        """The rollout and its advantages (the first half of :meth:`_update`)."""
+        p = self.ppo
+        ts, traj = jax.lax.scan(self._env_step, ts, None, p.num_steps)
+        _, _, _, last_value = self._apply(ts.params, ts.h, ts.obs)
+        adv, targets = self._gae(traj, last_value)
+        starts = jnp.zeros_like(traj.done)  # no memory to reset
+        return ts, traj, adv, targets, starts
+
+    def _shuffle(self, rng):
+        """An epoch's minibatches of transitions, as :meth:`_update` draws them."""
+        p = self.ppo
+        rng, k = jax.random.split(rng)
+        n = p.num_steps * p.num_envs
+        return rng, jax.random.permutation(k, n).reshape(p.num_minibatches, -1)
+
+    def _sgd(self, params, opt_state, traj, adv, targets, starts, idx):
+        """One minibatch's gradient step."""
+        n = self.ppo.num_steps * self.ppo.num_envs
+
+        def sel(x):
+            return x.reshape((n,) + x.shape[2:])[idx][None]
+
+        g = jax.grad(self._loss)(params, jax.tree.map(sel, traj), sel(adv), sel(targets),
+                                 sel(starts))
+        upd, opt_state = self.tx.update(g, opt_state, params)
+        return optax.apply_updates(params, upd), opt_state
+
+    def _finish(self, ts: TrainState, params, opt_state, rng) -> TrainState:
+        p = self.ppo
+        return ts._replace(params=params, opt_state=opt_state, rng=rng,
+                           global_step=ts.global_step + p.num_envs * p.num_steps,
+                           update=ts.update + 1)
+
+    def _chunk_host(self, ts: TrainState) -> TrainState:
+        """:meth:`_chunk` as a Python loop over jitted pieces (ppo-cnn)."""
+        p = self.ppo
+        for _ in range(self.updates_per_chunk):
+            ts, traj, adv, targets, starts = self.collect(ts)
+            params, opt_state, rng = ts.params, ts.opt_state, ts.rng
+            for _ in range(p.num_epochs):
+                rng, perm = self.shuffle(rng)
+                for j in range(p.num_minibatches):
+                    params, opt_state = self.sgd(params, opt_state, traj, adv, targets,
+                                                 starts, perm[:, j])
+            ts = self.finish(ts, params, opt_state, rng)
+        return ts
 
     def _chunk(self, ts: TrainState) -> TrainState:
         ts, _ = jax.lax.scan(self._update, ts, None, self.updates_per_chunk)
