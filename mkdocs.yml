@@ -16,6 +16,7 @@ nav:
       - Training: training.md
       - Sweeps on Ray Tune: sweeps.md
       - Planner: planner.md
+      - Map-image observations: map-observation.md
       - Rendering, play, videos, figures: rendering.md
       - Reliability: reliability.md
       - Chapter 5 reproduced: report/report.md
