@@ -19,6 +19,7 @@ nav:
       - "Beyond the thesis: walls": world.md
       - Camera and learned detector: detector.md
       - Solid and unknown targets, scenarios: scenarios.md
+      - Map-image observations: map-observation.md
       - Rendering, play, videos, figures: rendering.md
       - Reliability: reliability.md
       - Chapter 5 reproduced: report/report.md

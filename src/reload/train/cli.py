@@ -15,6 +15,7 @@ class Algo(StrEnum):
     dqn = "dqn"
     ppo_set = "ppo-set"
     ppo_rnn = "ppo-rnn"
+    ppo_cnn = "ppo-cnn"
 
 
 class Observation(StrEnum):
@@ -23,6 +24,8 @@ class Observation(StrEnum):
     relative_counts = "relative+counts"
     relative_counts_rays = "relative+counts+rays"
     relative_counts_map = "relative+counts+map"
+    map = "map"
+    map_counts = "map+counts"
 
 
 class Backend(StrEnum):
@@ -36,7 +39,8 @@ def register(app: typer.Typer) -> None:
         algo: Algo = typer.Option(..., "--algo", help="sac and ppo act on the continuous "
                                   "twist, dqn on the 5-action discrete variant; ppo-set "
                                   "and ppo-rnn are PPO over target sets, without and with "
-                                  "memory (reload's own JAX PPO)"),
+                                  "memory, ppo-cnn the same PPO with a CNN over the map "
+                                  "image (reload's own JAX PPO)"),
         timesteps: int = typer.Option(..., "--timesteps", min=1,
                                       help="env steps per seed"),
         seeds: int = typer.Option(1, "--seeds", min=1,
@@ -48,7 +52,8 @@ def register(app: typer.Typer) -> None:
                                         "[default: runs/ALGO-BACKEND-OBSERVATION]"),
         observation: Observation | None = typer.Option(
             None, "--observation", help="the observation format [default: relative; "
-            "relative+counts for ppo-set]"),
+            "relative+counts for ppo-set; map+counts for ppo-cnn, which reads map or "
+            "map+counts only]"),
         backend: Backend = typer.Option(Backend.rejax, "--backend"),
         env_option: list[str] | None = typer.Option(
             None, "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable), "
