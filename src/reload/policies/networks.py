@@ -90,6 +90,19 @@ def set_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array,
     return glob, slots * mask[:, None], mask
 
 
+def _heads(module: nn.Module, z: jax.Array, act) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The actor and critic heads every network here ends in, called inside the
+    network's ``__call__`` (the layers become its own, under the names below, which
+    checkpoints hold): ``(mu, log_std, value)`` from the trunk's features ``z``."""
+    pi = act(nn.Dense(module.hidden, name="actor_0")(z))
+    mu = nn.Dense(module.action_dim, name="actor_out",
+                  kernel_init=nn.initializers.orthogonal(0.01))(pi)
+    v = act(nn.Dense(module.hidden, name="critic_0")(z))
+    value = nn.Dense(1, name="critic_out")(v)[..., 0]
+    log_std = module.param("log_std", nn.initializers.zeros, (module.action_dim,))
+    return mu, log_std, value
+
+
 class SetActorCritic(nn.Module):
     """Deep-sets encoder (mean, max and attention pooling over the slots in use),
     an optional GRU, and Gaussian-actor and critic heads."""
@@ -118,12 +131,7 @@ class SetActorCritic(nn.Module):
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([g, mean, mx, att], -1)))
         if self.recurrent:
             h, z = nn.GRUCell(self.hidden, name="gru")(h, z)
-        pi = act(nn.Dense(self.hidden, name="actor_0")(z))
-        mu = nn.Dense(self.action_dim, name="actor_out",
-                      kernel_init=nn.initializers.orthogonal(0.01))(pi)
-        v = act(nn.Dense(self.hidden, name="critic_0")(z))
-        value = nn.Dense(1, name="critic_out")(v)[..., 0]
-        log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
+        mu, log_std, value = _heads(self, z, act)
         return h, mu, log_std, value
 
 
@@ -164,12 +172,7 @@ class CNNActorCritic(nn.Module):
         x = x.reshape(x.shape[:-3] + (-1,))
         g = act(nn.Dense(self.hidden, name="global")(glob))
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([x, g], -1)))
-        pi = act(nn.Dense(self.hidden, name="actor_0")(z))
-        mu = nn.Dense(self.action_dim, name="actor_out",
-                      kernel_init=nn.initializers.orthogonal(0.01))(pi)
-        v = act(nn.Dense(self.hidden, name="critic_0")(z))
-        value = nn.Dense(1, name="critic_out")(v)[..., 0]
-        log_std = self.param("log_std", nn.initializers.zeros, (self.action_dim,))
+        mu, log_std, value = _heads(self, z, act)
         return h, mu, log_std, value
 
 
