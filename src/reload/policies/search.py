@@ -22,10 +22,9 @@ training); with 0, the default here, it acts as deterministically as the
 network's mean action does, taking the candidate of best prior logit plus
 transformed value among those sequential halving kept.
 ``model_samples`` detector draws are taken at every expansion, and the
-edge's reward and the leaf's value are their means: one draw's reward is
-mostly detector noise (a look's entropy, which the redistributed reward
-multiplies by the remaining budget), so a single-draw search ranks its
-candidates by noise.
+edge's reward and the leaf's value are their means (one draw's reward carries
+the detector's noise, which the redistributed reward multiplies by the
+remaining budget); the search goes on from the first draw's state.
 ``uses_state = True``: the search reads the state (the planner, in contrast,
 acts on the observation alone).
 
