@@ -7,7 +7,8 @@
 (a) the Gymnasium single env (gymnasium.make, random actions),
 (b) the Gymnasium VectorEnv with 256 envs,
 (c) the jitted core under vmap, whole rollouts under lax.scan, at 1, 256, 4096
-    and 16384 envs.
+    and 16384 envs: vmap(step_autoreset), and step_autoreset_batch (which resets
+    only the envs whose episode ended; same bits) beside it.
 Targets on the 2-core reference machine: (a) >= 20,000 steps/s, (c) >= 1,000,000
 env-steps/s at the best batch size. Compilation is excluded (a warm-up call).
 
@@ -69,16 +70,22 @@ def bench_vector(num_envs: int, steps: int) -> float:
     return steps * num_envs / (time.perf_counter() - t0)
 
 
-def make_rollout(num_envs: int, length: int, params: SimParams):
+def make_rollout(num_envs: int, length: int, params: SimParams, batch_reset: bool = False):
     """A jitted rollout of ``length`` steps of ``num_envs`` envs with random
-    actions, auto-resetting (the shape of an on-policy training loop)."""
+    actions, auto-resetting (the shape of an on-policy training loop): with
+    ``vmap(core.step_autoreset)``, or with ``batch_reset`` with
+    ``core.step_autoreset_batch`` (the same bits; resets only the ended envs)."""
 
     def one_step(carry, _):
         keys, state, k_act = carry
         k_act, k = jax.random.split(k_act)
         acts = jax.random.uniform(k, (num_envs, 2), minval=-1, maxval=1)
-        keys, obs, state, reward, done, _ = jax.vmap(
-            lambda k, s, a: core.step_autoreset(k, s, a, params))(keys, state, acts)
+        if batch_reset:
+            keys, obs, state, reward, done, _ = core.step_autoreset_batch(
+                keys, state, acts, params)
+        else:
+            keys, obs, state, reward, done, _ = jax.vmap(
+                lambda k, s, a: core.step_autoreset(k, s, a, params))(keys, state, acts)
         return (keys, state, k_act), reward.sum()
 
     @jax.jit
@@ -133,15 +140,19 @@ def bench_observations(quick: bool) -> None:
                       f"  ({r / base:.3f} x relative)", flush=True)
 
 
-def bench_core(num_envs: int, total_steps: int, params: SimParams | None = None) -> float:
+def bench_core(num_envs: int, total_steps: int, params: SimParams | None = None,
+               batch_reset: bool = False, repeats: int = 1) -> float:
     params = params or SimParams()
     length = max(16, total_steps // num_envs)
-    fn = make_rollout(num_envs, length, params)
+    fn = make_rollout(num_envs, length, params, batch_reset)
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(num_envs))
     fn(keys).block_until_ready()
-    t0 = time.perf_counter()
-    fn(keys).block_until_ready()
-    return num_envs * length / (time.perf_counter() - t0)
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(keys).block_until_ready()
+        best = max(best, num_envs * length / (time.perf_counter() - t0))
+    return best
 
 
 WALL_CASES = (("plain world (relative)", {}),
@@ -201,8 +212,11 @@ def main() -> None:
     for n in (1, 256, 4096, 16384):
         tot = min(total, 20_000) if n == 1 else total
         r = bench_core(n, tot)
-        best = max(best, r)
-        print(f"(c) jitted core, vmap x {n:>5} under lax.scan: {r:>12,.0f} env-steps/s")
+        rb = bench_core(n, tot, batch_reset=True)
+        best = max(best, r, rb)
+        print(f"(c) jitted core, vmap x {n:>5} under lax.scan: {r:>12,.0f} env-steps/s; "
+              f"resetting only ended envs (step_autoreset_batch): {rb:>12,.0f} "
+              f"(x{rb / r:.2f})")
     print(f"best core throughput: {best:,.0f} env-steps/s")
 
 

@@ -375,3 +375,26 @@ def test_same_key_same_episode():
 
     np.testing.assert_array_equal(rollout(4), rollout(4))
     assert not np.array_equal(rollout(4), rollout(5))
+
+
+@pytest.mark.parametrize(("max_resets", "walls"), [(None, 0), (1, 0), (None, 2)])
+def test_step_autoreset_batch_is_vmap_of_step_autoreset(max_resets, walls):
+    # short budgets, so that many episodes end at once: max_resets=1 takes the
+    # fallback (reset every env) on most steps, the default the gathered path
+    p = SimParams(max_budget=6, num_walls=walls)
+    n = 64
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n))
+    k1, _, s1 = jax.vmap(lambda k: core.reset_stream(k, p))(keys)
+    k2, s2 = k1, s1
+    ref = jax.jit(jax.vmap(lambda k, s, a: core.step_autoreset(k, s, a, p)))
+    new = jax.jit(lambda k, s, a: core.step_autoreset_batch(k, s, a, p, max_resets))
+    ended = 0
+    for t in range(20):
+        a = jax.random.uniform(jax.random.PRNGKey(100 + t), (n, 2), minval=-1, maxval=1)
+        k1, o1, s1, r1, d1, i1 = ref(k1, s1, a)
+        k2, o2, s2, r2, d2, i2 = new(k2, s2, a)
+        ended += int(d1.sum())
+        for x, y in zip(jax.tree.leaves((k1, o1, s1, r1, d1, i1)),
+                        jax.tree.leaves((k2, o2, s2, r2, d2, i2)), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert ended > n  # episodes did end, several per step

@@ -394,7 +394,8 @@ class SimpleSimVectorEnv(VectorEnv):
                                                               self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self._reset_fn = jax.jit(jax.vmap(lambda k: core.reset_stream(k, p)))
-        self._step_fn = jax.jit(jax.vmap(lambda k, s, a: core.step_autoreset(k, s, a, p)))
+        # resets only the envs whose episode ended; the same bits as vmap(step_autoreset)
+        self._step_fn = jax.jit(lambda k, s, a: core.step_autoreset_batch(k, s, a, p))
         self._keys = None
         self.state = None
         self._single = None

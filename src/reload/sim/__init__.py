@@ -15,6 +15,7 @@ from reload.sim.core import (
     reset,
     step,
     step_autoreset,
+    step_autoreset_batch,
     true_class_confidence,
 )
 from reload.sim.params import DEFAULT_CLASS_NAMES, ParamError, SimParams
@@ -22,5 +23,5 @@ from reload.sim.params import DEFAULT_CLASS_NAMES, ParamError, SimParams
 __all__ = [
     "DEFAULT_CLASS_NAMES", "ParamError", "SimParams", "SimState", "detect", "entropy",
     "geometry", "make_state", "max_available", "mean_entropy", "observe", "reset", "step",
-    "step_autoreset", "true_class_confidence",
+    "step_autoreset", "step_autoreset_batch", "true_class_confidence",
 ]

@@ -237,7 +237,8 @@ def _uniform_draws(key: Array, n: int, with_key: bool) -> tuple[Array | None, Ar
     CPU, so one call per reset or step is what keeps the simulator fast; taking
     the next key from the generator's output is what ``jax.random.split`` does."""
     extra = 2 if with_key else 0
-    bits = jax.random.bits(key, (n + extra,), jnp.uint32)
+    with jax.named_scope("random_bits"):  # named scopes only label profiles (benchmarks/)
+        bits = jax.random.bits(key, (n + extra,), jnp.uint32)
     nxt = bits[:2] if with_key else None
     return nxt, bits_to_uniform(bits[extra:])
 
@@ -278,9 +279,10 @@ def reset_from_uniforms(u: Array, params: SimParams) -> tuple[Array, SimState]:
     """:func:`reset` given its ``num_reset_draws(params)`` uniforms in (0, 1): the
     world of ``params.generator`` (:mod:`reload.sim.generators`)."""
     gen = _parts.generator_of(params)
-    state = gen.generate(_named(u, gen.draws(params)), params)
-    state = state._replace(target_known=initial_known(state, params))
-    return observe(state, params), state
+    with jax.named_scope("reset"):
+        state = gen.generate(_named(u, gen.draws(params)), params)
+        state = state._replace(target_known=initial_known(state, params))
+        return observe(state, params), state
 
 
 def make_state(
@@ -473,12 +475,15 @@ def step_from_uniforms(
     u: Array, state: SimState, action: Array, params: SimParams
 ) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
     """:func:`step` given its ``num_step_draws(params)`` uniforms in (0, 1)."""
-    state = move(state, action, params)
+    with jax.named_scope("move"):
+        state = move(state, action, params)
     state = state._replace(budget=state.budget - 1, time=state.time + 1)
-    probs, conf, g = detect(u, state, params)
+    with jax.named_scope("detect"):
+        probs, conf, g = detect(u, state, params)
     mask = target_mask(state, params)
     seen = g.in_fov & mask
-    h = entropy(probs, params.num_classes)
+    with jax.named_scope("entropy"):
+        h = entropy(probs, params.num_classes)
     seen_f = seen.astype(jnp.float32)
     state = state._replace(
         entropy_sum=state.entropy_sum + h * seen_f,
@@ -497,7 +502,9 @@ def step_from_uniforms(
         "confidence": jnp.where(seen, conf, 0.0),
         "max_available": max_available(state.initial_budget, params),
     }
-    return observe(state, params), state, reward, done, info
+    with jax.named_scope("observe"):
+        obs = observe(state, params)
+    return obs, state, reward, done, info
 
 
 # ---------------------------------------------------------------------------
@@ -531,7 +538,55 @@ def step_autoreset(
     key, obs, state, reward, done, info = step_stream(key, state, action, params)
     key_re, obs_re, state_re = reset_stream(key, params)
     info = dict(info, final_obs=obs, final_return=state.episode_return)
-    state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state_re, state)
-    obs = jnp.where(done, obs_re, obs)
-    key = jnp.where(done, key_re, key)
+    with jax.named_scope("autoreset_select"):
+        state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state_re, state)
+        obs = jnp.where(done, obs_re, obs)
+        key = jnp.where(done, key_re, key)
     return key, obs, state, reward, done, info
+
+
+def step_autoreset_batch(
+    keys: Array, state: SimState, action: Array, params: SimParams = SimParams(),
+    max_resets: int | None = None,
+) -> tuple[Array, Array, SimState, Array, Array, dict[str, Any]]:
+    """``jax.vmap(step_autoreset)`` over the leading axis of ``keys``, ``state`` and
+    ``action`` (one batch of envs), with the same results to the last bit, but
+    resetting only the envs whose episode ended.
+
+    Under ``vmap`` :func:`step_autoreset` draws a new episode for every env at every
+    step and keeps it where ``done``; here the ended envs (at most ``max_resets``,
+    by default a 16th of the batch) are gathered, reset, and scattered back, and a
+    step where more episodes end than that falls back to resetting all (one
+    ``lax.cond`` at batch level). Call it on the batch itself: under a further
+    ``vmap`` (seeds, say) the cond becomes a select and both branches run.
+    """
+    n = keys.shape[0]
+    k = max(1, n // 16) if max_resets is None else int(max_resets)
+    keys, obs, state, reward, done, info = jax.vmap(
+        lambda kk, s, a: step_stream(kk, s, a, params))(keys, state, action)
+    info = dict(info, final_obs=obs, final_return=state.episode_return)
+
+    def reset_all(_):
+        k_re, o_re, s_re = jax.vmap(lambda kk: reset_stream(kk, params))(keys)
+
+        def sel(a, b):
+            return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
+
+        return sel(k_re, keys), sel(o_re, obs), jax.tree.map(sel, s_re, state)
+
+    def reset_ended(_):
+        idx = jnp.nonzero(done, size=k, fill_value=n)[0]  # n: a slot with nothing to do
+        k_re, o_re, s_re = jax.vmap(lambda kk: reset_stream(kk, params))(
+            keys[jnp.minimum(idx, n - 1)])
+
+        def put(a, b):
+            return a.at[idx].set(b, mode="drop")
+
+        return put(keys, k_re), put(obs, o_re), jax.tree.map(put, state, s_re)
+
+    if k >= n:
+        keys, obs, state = reset_all(None)
+    else:
+        keys, obs, state = jax.lax.cond(jnp.sum(done) <= k, reset_ended, reset_all, None)
+    return keys, obs, state, reward, done, info
+
