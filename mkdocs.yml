@@ -22,6 +22,7 @@ nav:
       - Map-image observations: map-observation.md
       - Rendering, play, videos, figures: rendering.md
       - Reliability: reliability.md
+      - "Speed: where a step's time goes": speed.md
       - Chapter 5 reproduced: report/report.md
       - Changelog: changelog.md
   - API reference:

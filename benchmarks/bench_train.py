@@ -4,6 +4,7 @@
     PYTHONPATH=src python benchmarks/bench_train.py --ppo-steps 4000000 --algos ppo
     PYTHONPATH=src python benchmarks/bench_train.py --sb3 --algos sac
     PYTHONPATH=src python benchmarks/bench_train.py --algos ppo ppo-set ppo-rnn
+    PYTHONPATH=src python benchmarks/bench_train.py --ppo-variants   # PPO speed vs its config
 
 Prints, per algorithm and backend: steps per seed, seeds, wall time (compile
 included), env-steps/s over all seeds (compile excluded) and the training
@@ -25,7 +26,12 @@ def main() -> None:
     ap.add_argument("--sb3-steps", type=int, default=2_000)
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--sb3", action="store_true", help="also time the stable-baselines3 backend")
+    ap.add_argument("--ppo-variants", action="store_true",
+                    help="rejax PPO only, the packaged config and cheaper variants (issue 19)")
     args = ap.parse_args()
+    if args.ppo_variants:
+        ppo_variants(args.ppo_steps)
+        return
 
     from reload.train import train
 
@@ -56,6 +62,30 @@ def main() -> None:
         if algo == "ppo" and backend == "rejax":
             print(f"ppo rejax: 4,000,000 steps (one seed) would take about "
                   f"{4_000_000 / rate:.0f} s at {rate:,.0f} env-steps/s")
+
+
+# What rejax PPO's speed depends on: the packaged config (64 envs, an MLP of 128 x 128
+# for actor and critic, 4 epochs) against variants with fewer FLOPs per env step.
+PPO_VARIANTS = {
+    "packaged (64 envs, 128x128, 4 epochs)": {},
+    "256 envs": {"rejax": {"num_envs": 256, "num_steps": 32}},
+    "64x64 MLP": {"rejax": {"agent_kwargs": {"hidden_layer_sizes": [64, 64]}}},
+    "64x64 MLP, 256 envs, 2 epochs": {"rejax": {"num_envs": 256, "num_steps": 32, "num_epochs": 2,
+                                                "agent_kwargs": {"hidden_layer_sizes": [64, 64]}}},
+}
+
+
+def ppo_variants(steps: int) -> None:
+    from reload.train import train
+
+    for name, overrides in PPO_VARIANTS.items():
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            res = train("ppo", steps, 1, config=overrides or None, out_dir=d, progress=False)
+            wall = time.perf_counter() - t0
+        print(f"ppo {name:<36} steps={res.steps:>10,} wall={wall:6.1f}s "
+              f"env-steps/s={res.env_steps_per_s:>9,.0f} "
+              f"best-train-eval={res.best_eval_return:7.1f}", flush=True)
 
 
 if __name__ == "__main__":
