@@ -10,7 +10,8 @@
     and 16384 envs: vmap(step_autoreset), and step_autoreset_batch (which resets
     only the envs whose episode ended; same bits) beside it.
 Targets on the 2-core reference machine: (a) >= 20,000 steps/s, (c) >= 1,000,000
-env-steps/s at the best batch size. Compilation is excluded (a warm-up call).
+env-steps/s at the best batch size. Compilation is excluded (a warm-up call); (c) is
+the best of 3 calls. docs/speed.md has the profile behind these figures.
 
 ``--walls`` measures instead what walls and the range-reading observations cost
 (issue 14): the jitted core at 4096 envs under lax.scan, for the plain world
@@ -211,8 +212,8 @@ def main() -> None:
     best = 0.0
     for n in (1, 256, 4096, 16384):
         tot = min(total, 20_000) if n == 1 else total
-        r = bench_core(n, tot)
-        rb = bench_core(n, tot, batch_reset=True)
+        r = bench_core(n, tot, repeats=3)
+        rb = bench_core(n, tot, batch_reset=True, repeats=3)
         best = max(best, r, rb)
         print(f"(c) jitted core, vmap x {n:>5} under lax.scan: {r:>12,.0f} env-steps/s; "
               f"resetting only ended envs (step_autoreset_batch): {rb:>12,.0f} "

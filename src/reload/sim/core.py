@@ -557,11 +557,14 @@ def step_autoreset_batch(
     step and keeps it where ``done``; here the ended envs (at most ``max_resets``,
     by default a 16th of the batch) are gathered, reset, and scattered back, and a
     step where more episodes end than that falls back to resetting all (one
-    ``lax.cond`` at batch level). Call it on the batch itself: under a further
+    ``lax.cond`` at batch level); with ``max_resets >= n`` it is ``vmap(step_autoreset)``
+    itself. Call it on the batch itself: under a further
     ``vmap`` (seeds, say) the cond becomes a select and both branches run.
     """
     n = keys.shape[0]
     k = max(1, n // 16) if max_resets is None else int(max_resets)
+    if k >= n:
+        return jax.vmap(lambda kk, s, a: step_autoreset(kk, s, a, params))(keys, state, action)
     keys, obs, state, reward, done, info = jax.vmap(
         lambda kk, s, a: step_stream(kk, s, a, params))(keys, state, action)
     info = dict(info, final_obs=obs, final_return=state.episode_return)
@@ -584,9 +587,6 @@ def step_autoreset_batch(
 
         return put(keys, k_re), put(obs, o_re), jax.tree.map(put, state, s_re)
 
-    if k >= n:
-        keys, obs, state = reset_all(None)
-    else:
-        keys, obs, state = jax.lax.cond(jnp.sum(done) <= k, reset_ended, reset_all, None)
+    keys, obs, state = jax.lax.cond(jnp.sum(done) <= k, reset_ended, reset_all, None)
     return keys, obs, state, reward, done, info
 
