@@ -217,6 +217,9 @@ class SimpleSimEnv(gym.Env):
         self.observation_space = sp.observation_space(self.params)
         self.action_space = sp.action_space(self.params)
         p = self.params
+        # the action check of step(), looked up once: the lookup and the message's name
+        # were a tenth of a step's time (docs/speed.md)
+        self._check_action = sp.action_checker(p, where=f"{type(self).__name__}.step action")
         # The whole (key, state) travels as one packed float32 vector, and the
         # step's results come back as one float vector: see reload.sim.packing.
         key0 = jax.random.PRNGKey(0)
@@ -285,7 +288,7 @@ class SimpleSimEnv(gym.Env):
             raise EpisodeEndedError(
                 f"{type(self).__name__}.step(): the episode ended (truncated=True, the budget "
                 "is spent); call reset() before step() after the episode ended")
-        a = sp.validate_actions(action, self.params, where=f"{type(self).__name__}.step action")
+        a = self._check_action(action)
         self._carry, res = self._step_fn(self._carry, a)
         res = np.asarray(res)
         sl = self._slices

@@ -12,7 +12,8 @@ from gymnasium import spaces
 from reload.sim.formats import ActionError, action_format, observation_format
 from reload.sim.params import SimParams
 
-__all__ = ["ActionError", "action_space", "observation_space", "validate_actions"]
+__all__ = ["ActionError", "action_checker", "action_space", "observation_space",
+           "validate_actions"]
 
 
 def observation_space(p: SimParams) -> spaces.Box:
@@ -27,3 +28,13 @@ def validate_actions(action, p: SimParams, batch: int | None = None, where: str 
     """Check and clip actions from Python (:meth:`ActionFormat.validate`): a NumPy
     array ready for the core, or :class:`ActionError` naming ``where``."""
     return action_format(p).validate(action, p, batch=batch, where=where)
+
+
+def action_checker(p: SimParams, batch: int | None = None, where: str = "action"):
+    """:func:`validate_actions` with its format looked up once: ``check(action)``."""
+    validate = action_format(p).validate
+
+    def check(action):
+        return validate(action, p, batch=batch, where=where)
+
+    return check
