@@ -38,3 +38,17 @@ def test_python_dash_m_reload():
     assert "Usage: reload" in res.stdout
     for command in ("evaluate", "train", "play", "record", "reproduce"):
         assert command in res.stdout
+
+
+def test_cli_keeps_compiled_programs_on_disk_and_results_do_not_change(tmp_path):
+    env = dict(__import__("os").environ, RELOAD_JAX_CACHE="1", RELOAD_CACHE_DIR=str(tmp_path))
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"run{i}"
+        res = subprocess.run([sys.executable, "-m", "reload", "evaluate", "-p", "handcrafted",
+                              "--episodes", "8", "--seed", "3", "--out", str(out)],
+                             capture_output=True, text=True, timeout=300, env=env)
+        assert res.returncode == 0, res.stderr
+        outs.append(sorted(out.rglob("*.csv"))[0].read_text())
+        assert any((tmp_path / "jax").iterdir())  # the first run wrote the cache
+    assert outs[0] == outs[1]  # the second run, from the cache, gives the same episodes

@@ -29,6 +29,30 @@ def _root(
                                  help="print the version and exit"),
 ) -> None:
     """ReLOaD: RL-based active object detection in SimpleSim."""
+    _persistent_compilation_cache()
+
+
+def _persistent_compilation_cache() -> None:
+    """Keep XLA's compiled programs on disk between ``reload`` commands (JAX's own
+    persistent cache, in ``$RELOAD_CACHE_DIR/jax``, by default
+    ``~/.cache/reload/jax``, where the planner keeps its tables): most of a
+    short command's time is compilation, the same programs every time (docs/speed.md).
+    ``RELOAD_JAX_CACHE=0`` turns it off; a cache directory set in JAX's own
+    configuration (``JAX_COMPILATION_CACHE_DIR``) is left as it is."""
+    import os
+    from pathlib import Path
+
+    if os.environ.get("RELOAD_JAX_CACHE", "1") == "0":
+        return
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return
+    base = os.environ.get("RELOAD_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "reload")
+    jax.config.update("jax_compilation_cache_dir", str(Path(base) / "jax"))
+    # the evaluation's rollouts compile in 0.2-8 s each; smaller programs are not worth a file
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 
 
 _COMMAND_MODULES = [
