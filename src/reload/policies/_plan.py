@@ -233,14 +233,21 @@ def drive_then_turn(dx, dy, s, tau):
 
 
 # ---------------------------------------------------------- approach table ---
-def _interp3(table, r, phi, psi_):
+def _r_cell(r):
+    """The approach table's distance cell of ``r``: the last grid distance <= r
+    (clipped to the grid)."""
+    rg = jnp.asarray(R_GRID)
+    rc = jnp.clip(r, 0.0, rg[-1])
+    return jnp.clip(jnp.searchsorted(rg, rc, side="right") - 1, 0, len(R_GRID) - 2)
+
+
+def _interp3(table, r, phi, psi_, cell=None):
     """Trilinear interpolation of an approach table at (r, phi, psi) (any
     shape); phi and psi are periodic; beyond the last distance the cost grows
     by one step per drive length (added by the caller)."""
-    nr = table.shape[0]
     rg = jnp.asarray(R_GRID)
     rc = jnp.clip(r, 0.0, rg[-1])
-    i = jnp.clip(jnp.searchsorted(rg, rc, side="right") - 1, 0, nr - 2)
+    i = _r_cell(r) if cell is None else cell
     fr = (rc - rg[i]) / (rg[i + 1] - rg[i])
     x = (phi + 180.0) / PHI_STEP
     y = (psi_ + 180.0) / PSI_STEP
@@ -396,10 +403,12 @@ def solve_approach_table(params: SimParams, look_weight: float, known_facing: bo
     return v.reshape(shape)
 
 
-def approach_cost(table, r, phi, psi_, params: SimParams):
-    """:func:`approach_table` interpolated at any (r, phi, psi)."""
+def approach_cost(table, r, phi, psi_, params: SimParams, cell=None):
+    """:func:`approach_table` interpolated at any (r, phi, psi) (``cell``: the
+    distance cells of ``r``, if already found, :func:`_r_cell`)."""
     lin, _ = _motion(params)
-    return _interp3(jnp.asarray(table), r, phi, psi_) + jnp.maximum(r - R_GRID[-1], 0.0) / lin
+    return (_interp3(jnp.asarray(table), r, phi, psi_, cell)
+            + jnp.maximum(r - R_GRID[-1], 0.0) / lin)
 
 
 # ------------------------------------------------------------ visiting order ---
@@ -616,6 +625,117 @@ def expected_look_entropy(tab: Tables, d, from_t, w):
     return jnp.sum(h * w, axis=-1)
 
 
+def _fma32(a, b, c):
+    """fl32(a * b + c) rounded once, as a fused multiply-add (which JAX does not
+    expose): the product of two float32 is exact in float64, the float64 sum is
+    made round-to-odd (its exact error by TwoSum decides the last bit), and
+    rounding that to float32 is then the correctly rounded result (Boldo and
+    Melquiond, "Emulation of FMA and correctly rounded sums: proved algorithms
+    using rounding to odd", 2008)."""
+    with jax.enable_x64(True):
+        x = a.astype(jnp.float64) * b.astype(jnp.float64)
+        y = c.astype(jnp.float64)
+        s = x + y
+        bb = s - x
+        err = (x - (s - bb)) + (y - bb)
+        bits = jax.lax.bitcast_convert_type(s, jnp.uint64)
+        fix = (err != 0) & ((bits & 1) == 0)
+        bits = jnp.where(fix, jnp.where((err > 0) == (s > 0), bits + 1, bits - 1), bits)
+        return jax.lax.bitcast_convert_type(bits, jnp.float64).astype(jnp.float32)
+
+
+def _lookup_da_unfused(table: np.ndarray, d: jax.Array, alpha: jax.Array,
+                       zero: jax.Array) -> jax.Array:
+    """:func:`lookup_da` with every product rounded before it is added, as the
+    dense call's fused reduction computes it; XLA's own loop fusions would
+    contract ``a * b + c * d`` into a fused multiply-add (rounded once). Each
+    product passes through its bits or'ed with ``zero`` (an int32 0 that the
+    compiler cannot see is 0), so no add can be fused with it."""
+    def rounded(p):
+        bits = jax.lax.bitcast_convert_type(p, jnp.int32) | zero
+        return jax.lax.bitcast_convert_type(bits, jnp.float32)
+
+    x = jnp.clip(d / D_STEP, 0.0, table.shape[0] - 1.001)
+    y = jnp.clip(alpha / A_STEP, 0.0, table.shape[1] - 1.001)
+    i, j = jnp.floor(x).astype(jnp.int32), jnp.floor(y).astype(jnp.int32)
+    fx, fy = x - i, y - j
+    t = jnp.asarray(table)
+    a = rounded(t[i, j] * (1 - fy)) + rounded(t[i, j + 1] * fy)
+    b = rounded(t[i + 1, j] * (1 - fy)) + rounded(t[i + 1, j + 1] * fy)
+    return rounded(a * (1 - fx)) + rounded(b * fx)
+
+
+def _dense_order_mean(tab: Tables, d, from_t, w, zero):
+    """:func:`expected_look_entropy` of looks (N,) under posteriors ``w`` (N, K),
+    summed over the hypotheses in the order the dense call's fused reduction
+    (XLA CPU's YNN fusion of the vmapped (B, C, T, K) sum) uses: two running
+    sums, of the even and of the odd hypotheses, each a chain of fused
+    multiply-adds, then added. The values are the dense call's to the bit
+    (checked on the harness's episodes: tests/test_planner.py)."""
+    a = jnp.abs(wrap(from_t[..., None] - hypotheses()))
+    h = _lookup_da_unfused(tab.h_da, jnp.broadcast_to(d[..., None], a.shape), a, zero)
+    acc = [jnp.zeros(d.shape, jnp.float32), jnp.zeros(d.shape, jnp.float32)]
+    for k in range(h.shape[-1]):
+        acc[k % 2] = _fma32(h[..., k], w[..., k], acc[k % 2])
+    return acc[0] + acc[1]
+
+
+# a batch of decisions (the harness's vmap) evaluates only the looks that count:
+# on the harness's episodes about 5% of the (candidate, target) pairs bring their
+# target into view, and the others' look values are discarded, so computing the
+# expected entropy of every pair under each of the FACING_BINS hypotheses was
+# most of a decision's time. A batch evaluates its counted pairs in the smallest
+# of these capacities (pairs // share) that holds them, or, with more, densely.
+SPARSE_SHARES = (32, 16, 8)
+
+
+@functools.lru_cache(maxsize=16)
+def _look_entropy_fn(params: SimParams) -> Callable:
+    """``f(d, from_t, w, active) -> (C, T)``: :func:`expected_look_entropy` of the
+    looks from distances ``d`` and directions ``from_t`` (C, T) under the facing
+    posteriors ``w`` (T, K), exact where ``active`` and unspecified (finite)
+    elsewhere. One call computes every pair; under ``vmap`` (a batch of decisions)
+    only the active pairs of the whole batch are computed, each by the same
+    arithmetic as the dense call, so the active values are the same to the bit."""
+    tab = entropy_tables(params)
+
+    def dense(d, from_t, w):
+        return expected_look_entropy(tab, d, from_t, w[None])
+
+    @jax.custom_batching.custom_vmap
+    def f(d, from_t, w, active):
+        return dense(d, from_t, w)
+
+    @f.def_vmap
+    def _batched(axis_size, in_batched, d, from_t, w, active):
+        d, from_t, w, active = (x if b else jnp.broadcast_to(x, (axis_size,) + x.shape)
+                                for x, b in zip((d, from_t, w, active), in_batched, strict=True))
+        shape = d.shape  # (B, C, T)
+        n = math.prod(shape)
+        caps = sorted({max(n // share, 1) for share in SPARSE_SHARES})
+
+        def sparse(cap):
+            flat = active.reshape(-1)
+            (idx,) = jnp.nonzero(flat, size=cap, fill_value=n)
+            ok = idx < n
+            i = jnp.where(ok, idx, 0)
+            lane, t = i // (shape[1] * shape[2]), i % shape[2]
+            h = _dense_order_mean(tab, d.reshape(-1)[i], from_t.reshape(-1)[i], w[lane, t],
+                                  zero)
+            return jnp.zeros((n,), h.dtype).at[idx].set(h, mode="drop").reshape(shape)
+
+        def full():
+            return jax.vmap(dense)(d, from_t, w)
+
+        count = jnp.sum(active.astype(jnp.int32))
+        zero = (count < 0).astype(jnp.int32)  # 0, but not a constant
+        tier = sum((count > cap).astype(jnp.int32) for cap in caps)
+        branches = [functools.partial(sparse, cap) for cap in caps] + [full]
+        return jax.lax.switch(tier, branches), True
+
+    return f
+
+
 def best_look_entropy(tab: Tables, w, d0: float = 2.0):
     """(T,) the lowest expected entropy of a look from distance ``d0`` over the
     viewing directions, under each target's facing posterior ``w`` (T, K)."""
@@ -749,7 +869,10 @@ def look_values(o, mem: Memory, goal: Goal, pred: Prediction, params: SimParams,
     budget = o.budget.astype(jnp.float32)
     hbar = jnp.where(o.mask, o.entropy, 1.0)[None, :]
     n = mem.count.astype(jnp.float32)[None, :]
-    h_new = expected_look_entropy(tab, pred.dist, pred.from_t, mem.facing_w[None])
+    is_goal = (jnp.arange(params.max_targets) == goal.index)[None, :] & goal.has
+    counted = pred.in_view & ~is_goal
+    # only the counted pairs' values are used below (the rest are masked out)
+    h_new = _look_entropy_fn(params)(pred.dist, pred.from_t, mem.facing_w, counted)
     h_close = float(tab.h_dist[near_index(params)])
     new_mean = (n * hbar + h_new) / (n + 1.0)
     v_known = budget * (hbar - new_mean)
@@ -760,8 +883,7 @@ def look_values(o, mem: Memory, goal: Goal, pred: Prediction, params: SimParams,
     v_future = tk * (hbar - new_mean) - (budget - tk) * (with_ - without)
     v = jnp.where(mem.visited[None, :], v_known, v_future)
     v = jnp.where(stalled, jnp.maximum(v, 0.0), v)
-    is_goal = (jnp.arange(params.max_targets) == goal.index)[None, :] & goal.has
-    return jnp.sum(jnp.where(pred.in_view & ~is_goal, v, 0.0), axis=1)
+    return jnp.sum(jnp.where(counted, v, 0.0), axis=1)
 
 
 def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
@@ -792,8 +914,11 @@ def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
     w = mem.facing_w[g]  # (K,)
     phi = wrap(ft[:, None] - hypotheses()[None, :])  # (C, K) position angle off each facing
     d_k = jnp.broadcast_to(d[:, None], phi.shape)
+    # the table's distance cell is per candidate: found once, then broadcast
+    # over the facings (the same cells as searching for every (candidate, facing))
+    cell = jnp.broadcast_to(_r_cell(d)[:, None], phi.shape)
     later = approach_cost(approach_table(params, k), d_k, phi,
-                          jnp.broadcast_to(b[:, None], phi.shape), params)
+                          jnp.broadcast_to(b[:, None], phi.shape), params, cell)
     now = k * lookup_da(tab.h_da, d_k, jnp.abs(phi))
     # the table interpolates between cells, which near the target makes it a
     # little optimistic about getting closer first: putting a look off costs
