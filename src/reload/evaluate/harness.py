@@ -5,7 +5,12 @@ episode ``e`` of a run with seed ``s`` is drawn from ``fold_in(PRNGKey(s), e)``,
 so every policy evaluated with the same seed sees the same worlds, budgets and
 target counts, and the same detector noise wherever its actions agree with
 another's. Episodes run batched: ``vmap`` over episodes, ``lax.scan`` over
-``max_budget`` steps, one ``jit`` per batch.
+``max_budget`` steps, one ``jit`` per policy and params (kept across calls for
+the built-in policies, :meth:`Policy.cache_key`). For a policy whose episodes do
+not depend on their batch (``Policy.lane_independent``: the built-in rules and
+planners) the full batches take the episodes longest budget first and each
+stops when its last episode ends (:func:`episode_order`); every episode's
+outcome is the same as in seed order.
 """
 
 from __future__ import annotations
@@ -75,7 +80,7 @@ def make_batch_rollout(policy: Policy, params: SimParams, record_paths: bool) ->
 
     def one_episode(env_key, pol_key):
         r = rollout(env_key, pol_key, act, policy.init(params), params,
-                    "pose" if record_paths else None)
+                    "pose" if record_paths else None, until_done=policy.lane_independent)
         out = episode_outcome(r.first, r.final, params)
         out["bad_step"] = r.bad_step
         if record_paths:
@@ -85,6 +90,25 @@ def make_batch_rollout(policy: Policy, params: SimParams, record_paths: bool) ->
         return out
 
     return jax.jit(jax.vmap(one_episode))
+
+
+# compiled batch rollouts of policies with a cache key (Policy.cache_key), kept
+# across evaluate() calls: a second evaluation of the same policy compiles nothing
+_ROLLOUTS: dict[Any, Callable] = {}
+
+
+def _compiled_rollout(policy: Policy, params: SimParams, record_paths: bool) -> Callable:
+    key = policy.cache_key()
+    key = None if key is None else (key, params, record_paths)
+    if key is not None and key in _ROLLOUTS:
+        return _ROLLOUTS[key]
+    _check_action_shape(policy, params)
+    fn = make_batch_rollout(policy, params, record_paths)
+    if key is not None:
+        if len(_ROLLOUTS) >= 16:  # the oldest goes (dicts keep insertion order)
+            del _ROLLOUTS[next(iter(_ROLLOUTS))]
+        _ROLLOUTS[key] = fn
+    return fn
 
 
 def _run_callable(policy: CallablePolicy, params: SimParams, env_k: jax.Array,
@@ -111,6 +135,34 @@ def _run_callable(policy: CallablePolicy, params: SimParams, env_k: jax.Array,
 
 
 BATCH_SIZE = 250  # episodes per vmapped batch, everywhere by default
+
+
+def episode_order(params: SimParams, env_keys: jax.Array, batch_size: int, sort: bool
+                  ) -> np.ndarray:
+    """The order in which the episodes run, ``batch_size`` at a time.
+
+    A batch runs until its longest episode ends, so with ``sort`` the episodes
+    of the full batches run longest budget first (a batch then holds episodes of
+    similar budgets, and the batches of short ones end early); the last, partial
+    batch keeps its episodes, so that every episode runs in a batch of the width
+    it would have had. Only for a policy whose episodes do not depend on their
+    batch (``Policy.lane_independent``). Otherwise the episodes' own order."""
+    n = env_keys.shape[0]
+    order = np.arange(n)
+    full = (n // batch_size) * batch_size
+    if sort and full > batch_size:
+        budget = np.asarray(_initial_budgets(params)(env_keys[:full]))
+        order[:full] = np.argsort(-budget, kind="stable")
+    return order
+
+
+_BUDGETS: dict[SimParams, Callable] = {}
+
+
+def _initial_budgets(params: SimParams) -> Callable:
+    if params not in _BUDGETS:
+        _BUDGETS[params] = jax.jit(jax.vmap(lambda k: core.reset_stream(k, params)[2].budget))
+    return _BUDGETS[params]
 
 
 def evaluate(
@@ -142,13 +194,16 @@ def evaluate(
         raise ValueError(f"num_episodes={num_episodes!r}: must be an integer >= 1")
     params = pol.params_override(params)
     if pol.jittable:
-        _check_action_shape(pol, params)
-        fn = make_batch_rollout(pol, params, record_paths > 0)
+        fn = _compiled_rollout(pol, params, record_paths > 0)
+    all_env_k, all_pol_k = episode_keys(seed, 0, num_episodes)
+    order = episode_order(params, all_env_k, batch_size,
+                          sort=pol.jittable and pol.lane_independent and not record_paths)
     chunks: list[dict[str, np.ndarray]] = []
     done = 0
     while done < num_episodes:
         n = min(batch_size, num_episodes - done)
-        env_k, pol_k = episode_keys(seed, done, n)
+        idx = order[done:done + n]
+        env_k, pol_k = all_env_k[idx], all_pol_k[idx]
         rec = record_paths > done
         if pol.jittable:
             out = jax.device_get(fn(env_k, pol_k))
@@ -162,15 +217,17 @@ def evaluate(
             i = int(np.argmax(bad >= 0))
             raise PolicyError(
                 f"policy {pol.name!r} returned a non-finite or out-of-range action at step "
-                f"{int(bad[i])} of episode {done + i} (seed {seed})"
+                f"{int(bad[i])} of episode {int(idx[i])} (seed {seed})"
             )
         chunks.append(out)
         done += n
         if progress is not None:
             progress(done, num_episodes)
 
+    back = np.argsort(order)  # episode e's row among the batches' outputs
+
     def cat(k):
-        return np.concatenate([np.asarray(c[k]) for c in chunks], axis=0)
+        return np.concatenate([np.asarray(c[k]) for c in chunks], axis=0)[back]
 
     k = min(record_paths, num_episodes)
     paths = targets = None

@@ -45,10 +45,21 @@ class Policy:
     name: str = "policy"
     jittable: bool = True
     uses_state: bool = False
+    #: each episode's actions are the same to the bit whichever episodes share its
+    #: batch, and wherever in the batch it runs (at a given batch width), so the
+    #: harness may group episodes by budget (checked for the built-in rules and
+    #: planners; a network's matrix products are not assumed to be)
+    lane_independent: bool = False
 
     def init(self, params: SimParams) -> Any:
         """Memory at the start of an episode (a pytree; ``()`` if none)."""
         return ()
+
+    def cache_key(self) -> Any:
+        """A hashable value that determines what :meth:`init` and :meth:`act` compute,
+        or ``None`` (the default) if there is none. Two policies with the same key
+        may share compiled rollouts (the harness keeps them across calls)."""
+        return None
 
     def params_override(self, params: SimParams) -> SimParams:
         """The environment this policy must be run in, given the one asked for: the
@@ -74,6 +85,10 @@ class RandomPolicy(Policy):
     """Uniform samples from the action space every step (docs/semantics.md section 6)."""
 
     name = "random"
+    lane_independent = True
+
+    def cache_key(self):
+        return (type(self), self.name)
 
     def act(self, key, obs, carry, state, params):
         return action_format(params).sample(key, params), carry

@@ -158,12 +158,16 @@ class HandcraftedPolicy(Policy):
     (docs/semantics.md section 6)."""
 
     name = "handcrafted"
+    lane_independent = True
 
     def params_override(self, params: SimParams) -> SimParams:
         """With walls, the map observation (the rule around walls reads it); else as asked."""
         if params.num_walls and params.observation != MAP_OBSERVATION:
             return params.replace(observation=MAP_OBSERVATION)
         return params
+
+    def cache_key(self):
+        return (type(self), self.name)
 
     def init(self, params: SimParams) -> HandcraftedCarry:
         t = params.max_targets

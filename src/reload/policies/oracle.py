@@ -29,10 +29,14 @@ class OraclePolicy(Policy):
     """The planner with the targets' true facing directions and the robot's pose."""
 
     name = "oracle"
+    lane_independent = True
     uses_state = True
 
     def __init__(self, config: PlanConfig | None = None):
         self.config = config or PlanConfig()
+
+    def cache_key(self):
+        return (type(self), self.name, self.config)
 
     def init(self, params: SimParams) -> PlanCarry:
         return _plan.init_carry(params)

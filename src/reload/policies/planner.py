@@ -151,9 +151,13 @@ class PlannerPolicy(Policy):
     one-step information look-ahead."""
 
     name = "planner"
+    lane_independent = True
 
     def __init__(self, config: PlanConfig | None = None):
         self.config = config or PlanConfig()
+
+    def cache_key(self):
+        return (type(self), self.name, self.config)
 
     def init(self, params: SimParams) -> PlanCarry | ExploreCarry:
         if params.known_targets:

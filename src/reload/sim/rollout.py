@@ -17,11 +17,16 @@ where its actions agree with another's (common random numbers: the noise at step
 length, so a batch of episodes with different budgets runs under one ``vmap``).
 A step is taken only while the episode is alive (budget left); after that the
 key, observation, state and policy memory stay as they were
-(:func:`step_alive`). An action is checked by its format (``is_valid``); the
-first step with an invalid one is reported, not raised, since this runs under
-``jit``. ``record="pose"`` keeps the robot's pose after every step;
-``record="steps"`` keeps every state, reward and the detections' info (what a
-video draws).
+(:func:`step_alive`). With ``until_done`` and nothing to record, the loop
+stops once the episode has ended (a batch under ``vmap``: once all of its
+episodes have): the same steps, fewer idle ones. XLA compiles that loop's body
+apart from the scan's, which can change the last bits of a network's matrix
+products (seen with the shipped network), so only policies known not to care
+use it (the harness: those with ``Policy.lane_independent``). An action is
+checked by its format (``is_valid``); the first step with an invalid one is
+reported, not raised, since this runs under ``jit``. ``record="pose"`` keeps
+the robot's pose after every step; ``record="steps"`` keeps every state, reward
+and the detections' info (what a video draws).
 
 :func:`rollout_callable` runs the same steps for a NumPy policy called between
 jitted steps (a batch of episodes at a time).
@@ -85,7 +90,7 @@ class Rollout(NamedTuple):
 
 
 def rollout(env_key: Array, policy_key: Array, act: ActFn, carry: Any, params: SimParams,
-            record: str | None = None) -> Rollout:
+            record: str | None = None, until_done: bool = False) -> Rollout:
     """Run one episode of ``act`` (``act(key, obs, carry, state) -> (action, carry)``,
     the policy's memory starting at ``carry``) from the stream key ``env_key``; the
     policy's key at step ``t`` is ``fold_in(policy_key, t)``. Pure JAX: ``jit`` and
@@ -111,6 +116,17 @@ def rollout(env_key: Array, policy_key: Array, act: ActFn, carry: Any, params: S
         return (nkey, nobs, nstate, carry, bad), out
 
     init = (key, obs, state, carry, jnp.array(-1, jnp.int32))
+    if until_done and record is None:
+        # stop when the episode ends (under vmap, when every episode of the batch
+        # has), rather than idle to max_budget; the steps taken are the scan's
+        def more(c):
+            return (c[0][2].budget > 0) & (c[1] < params.max_budget)
+
+        def step(c):
+            return body(c[0], c[1])[0], c[1] + 1
+
+        (_, _, final, _, bad), _ = jax.lax.while_loop(more, step, (init, jnp.array(0, jnp.int32)))
+        return Rollout(state, final, bad, None, None)
     (_, _, final, _, bad), rec = jax.lax.scan(body, init, jnp.arange(params.max_budget))
     poses = steps = None
     if record == "pose":
