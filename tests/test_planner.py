@@ -312,3 +312,50 @@ def test_approach_tables_are_cached_once_for_params_that_do_not_change_them(tmp_
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a, _plan.solve_approach_table(base, 20.0))
     _plan._approach_table.cache_clear()
+
+
+def test_batched_look_values_are_the_dense_ones_to_the_bit(monkeypatch):
+    """Under vmap the planner computes the expected entropy of only the looks that
+    count, reproducing the dense computation's rounding and summation order
+    (:func:`reload.policies._plan._look_entropy_fn`). On the decisions of real
+    episodes, its look values, and so its decisions, are the dense ones to the bit.
+    (A JAX/XLA upgrade that changes how the dense sum is compiled fails here.)"""
+    from reload.policies.base import view
+    from reload.sim.rollout import episode_keys, step_alive
+
+    cfg = _plan.PlanConfig()
+    n = 64
+    ek, _ = episode_keys(0, 0, n)
+    key, obs, state = jax.vmap(lambda k: core.reset_stream(k, P))(ek)
+    carry = jax.vmap(lambda _: _plan.init_carry(P))(jnp.arange(n))
+    act = jax.jit(jax.vmap(lambda o, c: _plan.act(o, c, P, cfg)))
+    stp = jax.jit(jax.vmap(lambda k, o, s, a: step_alive(k, o, s, a, P)))
+    batches = []
+    for t in range(60):
+        if t % 12 == 5:
+            batches.append((obs, carry))
+        a, carry = act(obs, carry)
+        key, obs, state, *_ = stp(key, obs, state, a)
+
+    def looks(o, c):
+        v = view(o, P)
+        mem = _plan.update_memory(v, c, P, cfg, True)
+        goal = _plan.choose_goal(v, c, mem, P, cfg)
+        s, tau = _plan.candidates(P, cfg)
+        pred = _plan.predict(v, s, tau, c.heading, P)
+        return (_plan.look_values(v, mem, goal, pred, P, cfg, c.stall >= 1),
+                _plan.decide(o, c, P, cfg))
+
+    def run():
+        _plan._look_entropy_fn.cache_clear()
+        f = jax.jit(jax.vmap(looks))
+        return [jax.device_get(f(o, c)) for o, c in batches]
+
+    sparse = run()
+    monkeypatch.setattr(_plan, "SPARSE_SHARES", (10**9,))  # capacity 1: always dense
+    dense = run()
+    monkeypatch.undo()
+    _plan._look_entropy_fn.cache_clear()
+    for a, b in zip(sparse, dense, strict=True):
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

@@ -670,8 +670,11 @@ def _dense_order_mean(tab: Tables, d, from_t, w, zero):
     summed over the hypotheses in the order the dense call's fused reduction
     (XLA CPU's YNN fusion of the vmapped (B, C, T, K) sum) uses: two running
     sums, of the even and of the odd hypotheses, each a chain of fused
-    multiply-adds, then added. The values are the dense call's to the bit
-    (checked on the harness's episodes: tests/test_planner.py)."""
+    multiply-adds, then added, each product of the interpolation rounded
+    (:func:`_lookup_da_unfused`). Found by reading the compiled HLO and matching
+    emulations against it (jaxlib 0.10.2, x86 CPU); the values are the dense
+    call's to the bit on the harness's episodes (tests/test_planner.py), and a
+    compiler that sums otherwise fails that test."""
     a = jnp.abs(wrap(from_t[..., None] - hypotheses()))
     h = _lookup_da_unfused(tab.h_da, jnp.broadcast_to(d[..., None], a.shape), a, zero)
     acc = [jnp.zeros(d.shape, jnp.float32), jnp.zeros(d.shape, jnp.float32)]
@@ -695,8 +698,10 @@ def _look_entropy_fn(params: SimParams) -> Callable:
     looks from distances ``d`` and directions ``from_t`` (C, T) under the facing
     posteriors ``w`` (T, K), exact where ``active`` and unspecified (finite)
     elsewhere. One call computes every pair; under ``vmap`` (a batch of decisions)
-    only the active pairs of the whole batch are computed, each by the same
-    arithmetic as the dense call, so the active values are the same to the bit."""
+    only the active pairs of the whole batch are, by :func:`_dense_order_mean`,
+    which rounds and sums as XLA's compilation of the dense batch does, so the
+    active values are the dense ones to the bit (tests/test_planner.py). A batch
+    with more active pairs than the largest capacity runs the dense computation."""
     tab = entropy_tables(params)
 
     def dense(d, from_t, w):
