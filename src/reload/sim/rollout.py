@@ -20,9 +20,8 @@ key, observation, state and policy memory stay as they were
 (:func:`step_alive`). With ``until_done`` and nothing to record, the loop
 stops once the episode has ended (a batch under ``vmap``: once all of its
 episodes have): the same steps, fewer idle ones. XLA compiles that loop's body
-apart from the scan's, which can change the last bits of a network's matrix
-products (seen with the shipped network), so only policies known not to care
-use it (the harness: those with ``Policy.lane_independent``). An action is
+apart from the scan's, so the harness uses it only for policies checked to give
+the same bits either way (``Policy.lane_independent``). An action is
 checked by its format (``is_valid``); the first step with an invalid one is
 reported, not raised, since this runs under ``jit``. ``record="pose"`` keeps
 the robot's pose after every step; ``record="steps"`` keeps every state, reward
