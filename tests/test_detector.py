@@ -176,3 +176,49 @@ def test_harness_evaluates_with_the_learned_detector():
     np.testing.assert_array_equal(r.episode_return, again.episode_return)  # seeded
     assert np.all(np.isfinite(r.episode_return)) and np.all(r.episode_return >= 0)
     assert r.episode_return.max() > 0  # some target was seen and classified
+
+
+def test_fast_path_gives_the_reference_detections_for_targets_in_view():
+    """detector="learned" renders and classifies only the slots in view (gathered
+    into a buffer, lax.switch on their count, batched over episodes by a
+    custom_vmap rule); fast=False renders every slot. Same uniforms, same
+    probabilities for every slot in view, however many are in view."""
+    from reload.sim.detectors import register_detector
+
+    register_detector(LearnedDetector(name="learned-reference-test", fast=False))
+    fast = SimParams(detector="learned", max_targets=3, fov=120.0)
+    ref = SimParams(detector="learned-reference-test", max_targets=3, fov=120.0)
+
+    def detect(p):
+        return lambda k, s: core.detect(
+            core._uniform_draws(k, core.num_step_draws(p), False)[1], s, p)
+
+    keys = jax.random.split(jax.random.PRNGKey(7), 8)
+    _, st = jax.vmap(lambda k: core.reset(k, fast))(keys)
+    pf, cf, g = jax.jit(jax.vmap(detect(fast)))(keys, st)
+    pr, cr, _ = jax.jit(jax.vmap(detect(ref)))(keys, st)
+    seen = np.asarray(g.in_fov & jax.vmap(lambda s: core.target_mask(s, fast))(st))
+    assert 0 < seen.sum() < seen.size  # some slots in view, some not
+    np.testing.assert_allclose(np.asarray(pf)[seen], np.asarray(pr)[seen], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(cf)[seen], np.asarray(cr)[seen], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(pf)[~seen], 0.1, rtol=1e-6)  # uniform, masked away
+
+    # nested vmap flattens again: the same probabilities
+    pn, _, _ = jax.jit(jax.vmap(jax.vmap(detect(fast))))(
+        keys.reshape(2, 4, -1), jax.tree.map(lambda a: a.reshape((2, 4) + a.shape[1:]), st))
+    np.testing.assert_allclose(np.asarray(pn).reshape(pf.shape)[seen], np.asarray(pf)[seen],
+                               atol=1e-5)
+
+    # one episode (no vmap): every slot in view, then none
+    one_f, one_r = jax.jit(detect(fast)), jax.jit(detect(ref))
+    k = jax.random.PRNGKey(3)
+    for heading, n_in_view in ((0.0, 3), (180.0, 0)):
+        s = core.make_state(fast, robot_pos=[100.0, 300.0], robot_heading=heading,
+                            target_pos=[[180.0, 300.0], [300.0, 340.0], [400.0, 250.0]],
+                            target_heading=[180.0, 90.0, 0.0], target_class=[4, 6, 1])
+        p1, c1, g1 = one_f(k, s)
+        assert int(np.asarray(g1.in_fov).sum()) == n_in_view
+        if n_in_view:
+            np.testing.assert_allclose(np.asarray(p1), np.asarray(one_r(k, s)[0]), atol=1e-5)
+        else:
+            np.testing.assert_allclose(np.asarray(p1), 0.1, rtol=1e-6)

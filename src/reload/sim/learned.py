@@ -1,13 +1,14 @@
 """The learned detector: a small CNN classifies the camera's image of each target.
 
 ``SimParams(detector="learned")`` selects :class:`LearnedDetector`. At every
-step it renders, for every target slot, the image the robot's camera sees of
+step it renders, for every target in view, the image the robot's camera sees of
 that target (:mod:`reload.sim.camera`, from the step's uniforms) and takes the
 softmax of the classifier's logits (divided by a temperature fitted on
 held-out renders) as the slot's probability vector; the true-class confidence
 is that vector's entry for the target's class. It runs in the same step
-function as the formula detector, under ``jit`` and ``vmap``; the core masks
-the slots out of view.
+function as the formula detector, under ``jit`` and ``vmap``. Slots out of view
+are not rendered (their rows are uniform, and the core masks them): see
+:func:`slot_classifier` for how that stays exact under ``vmap``.
 
 The weights are a msgpack file (``flax.serialization``) holding a header and
 the network's parameters; the shipped ones are
@@ -37,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import serialization
+from jax.custom_batching import custom_vmap
 
 from reload.sim import camera, core
 from reload.sim.detectors import Detector
@@ -169,16 +171,87 @@ def _cached(path: str) -> DetectorWeights:
     return load_weights(path)
 
 
+def bucket_sizes(slots: int) -> tuple[int, ...]:
+    """The batch sizes the fast path may render for ``slots`` slots: 0, then
+    ``ceil(slots / 2**k)`` for k = 7..0 (duplicates dropped), ascending. A step
+    renders the smallest that holds every slot in view."""
+    return tuple(sorted({0} | {-(-slots // 2**k) for k in range(8)}))
+
+
+@functools.lru_cache(maxsize=16)
+def slot_classifier(weights_path: str, target_radius: float):
+    """``f(u, class_id, distance, alpha, active) -> (S, N)`` probabilities for a flat
+    list of S slots (``u``: (S, DRAWS_PER_IMAGE)), rendering and classifying only
+    the ``active`` ones; the rows of the others are uniform (1/N).
+
+    Exact for every active slot, however many there are: the active slots are
+    gathered into a buffer of the smallest of :func:`bucket_sizes` that holds
+    them all (``lax.switch`` on their count), rendered and classified there, and
+    scattered back. Under ``vmap`` a ``lax.switch`` on a per-episode count would
+    run every branch, so ``f`` is a ``jax.custom_batching.custom_vmap`` whose
+    batching rule flattens the batch of episodes into one list of slots and calls
+    ``f`` on it: the count, and so the buffer, is then that of the whole batch
+    (nested ``vmap`` flattens again)."""
+    w = _cached(weights_path)
+    n_cls = w.num_classes
+
+    def classify(u, class_id, distance, alpha):
+        imgs = jax.vmap(camera.render, in_axes=(0, 0, 0, 0, None))(
+            u, class_id, distance, alpha, target_radius)
+        return w.probabilities(imgs)
+
+    @custom_vmap
+    def f(u, class_id, distance, alpha, active):
+        s = active.shape[0]
+        sizes = bucket_sizes(s)
+        uniform = jnp.full((s, n_cls), 1.0 / n_cls, jnp.float32)
+
+        def branch(k):
+            def run(_):
+                if k == 0:
+                    return uniform
+                # indices of the first k active slots; s (out of range) pads the rest
+                idx = jnp.nonzero(active, size=k, fill_value=s)[0]
+                take = jnp.minimum(idx, s - 1)
+                probs = classify(u[take], class_id[take], distance[take], alpha[take])
+                return uniform.at[idx].set(probs, mode="drop")
+            return run
+
+        count = jnp.sum(active.astype(jnp.int32))
+        which = jnp.searchsorted(jnp.asarray(sizes, jnp.int32), count, side="left")
+        return jax.lax.switch(which, [branch(k) for k in sizes], None)
+
+    @f.def_vmap
+    def _batched(axis_size, in_batched, *args):
+        args = [a if b else jnp.broadcast_to(a, (axis_size,) + a.shape)
+                for a, b in zip(args, in_batched, strict=True)]
+        s = args[0].shape[1]
+        flat = [a.reshape((axis_size * s,) + a.shape[2:]) for a in args]
+        return f(*flat).reshape(axis_size, s, n_cls), True
+
+    return f
+
+
 class LearnedDetector(Detector):
     """Probability vectors from a CNN that classifies each slot's camera image
     (:mod:`reload.sim.camera`): ``camera.DRAWS_PER_IMAGE`` uniforms per slot
     (shift, lighting, clutter, pixel noise). ``weights``: a weights file
-    (default: the shipped one), read on the first step traced."""
+    (default: the shipped one), read on the first step traced.
+
+    ``fast`` (default): render and classify only the slots in view
+    (:func:`slot_classifier`); the rows of slots out of view are uniform.
+    ``fast=False`` is the reference path: every slot rendered and classified.
+    For a slot in view both give the same probabilities, from the same uniforms,
+    up to float32 rounding (XLA's convolutions round differently for other batch
+    sizes, in the reference path too: a vmapped episode and the same episode
+    alone can differ in the last bits)."""
 
     name = "learned"
 
-    def __init__(self, weights: str | Path | None = None, name: str | None = None) -> None:
+    def __init__(self, weights: str | Path | None = None, name: str | None = None,
+                 fast: bool = True) -> None:
         self.weights_path = str(DEFAULT_WEIGHTS if weights is None else Path(weights))
+        self.fast = bool(fast)
         if name is not None:
             self.name = name
 
@@ -200,6 +273,12 @@ class LearnedDetector(Detector):
 
     def detect(self, u, state, geom, params):
         w = self.weights(params)
-        probs = w.probabilities(self.images(u, state, geom, params))
+        if self.fast:
+            active = geom.in_fov & core.target_mask(state, params)
+            f = slot_classifier(self.weights_path, float(params.target_radius))
+            probs = f(u.reshape(params.max_targets, camera.DRAWS_PER_IMAGE),
+                      state.target_class, geom.distance, geom.alpha, active)
+        else:
+            probs = w.probabilities(self.images(u, state, geom, params))
         c = jnp.take_along_axis(probs, state.target_class[:, None], axis=-1)[:, 0]
         return probs, c
