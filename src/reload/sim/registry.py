@@ -38,9 +38,11 @@ _PARTS: dict[str, dict[str, Any]] = {
 #: Names resolved on first use: a name starting with a prefix is handed to the
 #: ``"module:function"`` listed for it, which returns the part (then registered under
 #: that name). ``"scenario:NAME[,NAME...]"`` is a generator drawing from scenario files
-#: (:mod:`reload.sim.scenarios`).
+#: (:mod:`reload.sim.scenarios`); ``"yolo:PATH"`` is an ultralytics YOLO detector
+#: with that weights file (:mod:`reload.sim.yolo`).
 _RESOLVERS: dict[str, dict[str, str]] = {
     "generator": {"scenario:": "reload.sim.scenarios:resolve"},
+    "detector": {"yolo:": "reload.sim.yolo:resolve"},
 }
 
 
