@@ -52,7 +52,7 @@ DEFAULT_IMGSZ = 64
 def offline() -> None:
     """Turn off what ultralytics fetches or sends on its own: its update check,
     analytics (``sync``) and hub calls. Call before importing ultralytics."""
-    os.environ.setdefault("YOLO_OFFLINE", "1")
+    os.environ.setdefault("YOLO_OFFLINE", "true")  # is_online() compares with "true"
     os.environ.setdefault("YOLO_VERBOSE", "False")
 
 
