@@ -75,3 +75,13 @@ def test_yolo_trained_on_renders_runs_as_the_detector(tmp_path, monkeypatch):
     np.testing.assert_allclose(np.asarray(pb).sum(-1), 1.0, atol=1e-5)
     with pytest.raises(FileNotFoundError, match="downloads nothing"):
         YoloDetector(tmp_path / "none.pt").probabilities(np.zeros((1, 32, 32)), 10)
+
+
+def test_yolo_prefix_names_a_weights_file_without_loading_it():
+    from reload.sim import registry
+    from reload.sim.params import SimParams
+    from reload.sim.yolo import YoloDetector
+
+    p = SimParams(detector="yolo:/no/such/best.pt")  # resolved, not loaded: no ultralytics
+    det = registry.detector_of(p)
+    assert isinstance(det, YoloDetector) and det.weights_path == "/no/such/best.pt"
