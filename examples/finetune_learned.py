@@ -49,8 +49,10 @@ def main() -> None:
         return ts._replace(params=params, opt_state=jax.jit(jax.vmap(self.tx.init))(params))
 
     ppo_set.SetPPO.init_state = init_state
-    train("ppo-set", args.timesteps, out_dir=args.out, seed=args.seed,
-          env_options=parse_options(args.env_option))
+    res = train("ppo-set", args.timesteps, out_dir=args.out, seed=args.seed,
+                env_options=parse_options(args.env_option))
+    print(f"fine-tuned ppo-set from {args.init}: best eval return "
+          f"{res.best_eval_return:.1f} -> {res.best_checkpoint}")
 
 
 if __name__ == "__main__":
