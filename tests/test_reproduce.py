@@ -167,3 +167,22 @@ def test_training_story_calls_a_best_checkpoint_of_step_0_untrained(tmp_path):
         assert story["untrained"] is untrained and story["best_step"] == step
         assert story["first_return"] == pytest.approx(303.0)
         assert story["last_return"] == pytest.approx(205.0) and story["evaluations"] == 2
+
+
+def test_the_report_has_the_beyond_table_of_every_world(quick_run):
+    from reload.reproduce.beyond import WORLDS
+    from reload.reproduce.report import BEYOND_SECTION
+
+    md = (quick_run / "report.md").read_text()
+    section = md.split(f"## {BEYOND_SECTION}")[1].split("## Machine and versions")[0]
+    assert "| policy | " + " | ".join(WORLDS) + " |" in section
+    assert "    reload reproduce --quick --out OUT --stage beyond" in section
+    res = json.loads((quick_run / "stages" / "beyond" / "beyond.json").read_text())
+    assert res["policies"] == ["handcrafted", "pretrained"]  # a quick run leaves the planner out
+    for name in res["policies"]:
+        assert section.count(f"| {name} (") >= 1
+        for w in WORLDS:
+            c = res["cells"][w][name]
+            assert c["pct_max_ci95"][0] <= c["pct_max"] <= c["pct_max_ci95"][1]
+            assert f"| {w} | {name} |" in section
+    assert "--stage beyond" in md.split("## Rerun")[1]

@@ -7,6 +7,9 @@ depends on::
     eval-baselines  (random, hand-crafted, planner, oracle on the same episodes)
     eval-sac, eval-ppo, eval-dqn, eval-sac-absolute        (each run's best checkpoint)
     figures         (every figure of chapters 4 and 5)
+    beyond          (hand-crafted, planner, pretrained and any checkpoints given in the
+                     worlds past the thesis: walls, solid and unknown targets;
+                     :mod:`reload.reproduce.beyond`)
     report          (report.md and a self-contained report.html; both are copied
                      to OUT/, with the figures report.md links beside it)
 
@@ -41,12 +44,20 @@ __all__ = ["BASELINES", "FULL", "QUICK", "REPORT_SECTIONS", "THESIS", "TRAIN_RUN
 
 
 def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False, seeds: int = 3,
-              stages: list[str] | None = None, log: Callable[[str], None] = print) -> Path:
-    """Run (or resume) the pipeline; returns the path of ``report.md``."""
+              stages: list[str] | None = None, log: Callable[[str], None] = print,
+              beyond_policies: list[str] | None = None) -> Path:
+    """Run (or resume) the pipeline; returns the path of ``report.md`` (or, when
+    ``stages`` leaves the report out, of the last stage's directory's report: the
+    ``beyond`` stage alone gives ``OUT/stages/beyond/beyond.md``).
+    ``beyond_policies`` are checkpoints (``PATH`` or ``LABEL=PATH``) the ``beyond``
+    stage evaluates beside the built-in policies."""
+    from reload.reproduce.beyond import parse_checkpoints
+
     if seeds < 1:
         raise ValueError(f"seeds={seeds}: must be >= 1")
     out = Path(out)
-    pipe = Pipeline(out, build_stages(quick, seeds), log=log)
+    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies)),
+                    log=log)
     t0 = time.perf_counter()
     pipe.run(stages)
     report = pipe.stage_dir("report") / "report.md"
@@ -56,6 +67,8 @@ def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False,
         for f in ["report.md", "report.html", *sorted(p.name for p in made.glob("*.png"))]:
             shutil.copy(made / f, out / f)
         report = out / "report.md"
+    elif stages == ["beyond"]:
+        report = pipe.stage_dir("beyond") / "beyond.md"
     log(f"finished in {time.perf_counter() - t0:.1f} s; report: {report}")
     return report
 
@@ -70,13 +83,22 @@ def register(app) -> None:
         out: Path = typer.Option(Path("results/reproduce"), help="output directory"),
         seeds: int = typer.Option(3, min=1, help="training seeds per algorithm"),
         stage: list[str] = typer.Option(None, "--stage", help="run only this stage (and what "
-                                        "it needs); repeatable"),
+                                        "it needs); repeatable; --stage beyond: only "
+                                        "the table of docs/beyond.md"),
+        beyond_policy: list[str] = typer.Option(None, "--beyond-policy", help="a checkpoint "
+                                                "(PATH or LABEL=PATH) the beyond stage "
+                                                "evaluates with the built-in policies; "
+                                                "repeatable"),
     ) -> None:
         """Train, evaluate, plot and report the thesis's Chapter 5 (cached, resumable)."""
         from reload.cliutil import fail
 
         try:
-            report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None)
+            report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None,
+                               beyond_policies=beyond_policy or None)
         except ValueError as e:
             fail(str(e))
-        typer.echo(f"report: {report} (and {report.with_suffix('.html')})")
+        if report.name == "report.md":
+            typer.echo(f"report: {report} (and {report.with_suffix('.html')})")
+        else:
+            typer.echo(f"report: {report}")

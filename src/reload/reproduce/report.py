@@ -17,9 +17,11 @@ from reload import provenance
 from reload.fileio import atomic_write_text
 from reload.reproduce.stages import THESIS, TRAIN_RUNS, _available_baselines
 
+BEYOND_SECTION = "Beyond the thesis: walls, solid and unknown targets"
 REPORT_SECTIONS = [
     "Summary", "Comparison with the thesis", "Policies", "By number of targets", "Training",
-    "Figures", "Where we differ from the thesis", "Machine and versions", "Stages",
+    "Figures", "Where we differ from the thesis", BEYOND_SECTION, "Machine and versions",
+    "Stages",
     "Rerun",
 ]
 
@@ -336,6 +338,22 @@ def _differences_section(run: _Run) -> list[str]:
     return ["## Where we differ from the thesis", "", *[d for d in differ if d], ""]
 
 
+def _beyond_section(run: _Run) -> list[str]:
+    from reload.reproduce.beyond import beyond_tables, read_beyond
+
+    d = run.deps.get("beyond")
+    res = read_beyond(d) if d is not None else None
+    head = [f"## {BEYOND_SECTION}", "",
+            "Past the thesis's limits (docs/beyond.md): the same policies with walls, with "
+            "targets the robot cannot drive through, and with target positions unknown until "
+            "first seen."]
+    if res is None:
+        return [*head, "", "Not run.", ""]
+    meta = run.stage_recs["beyond"]
+    return [*head, f" The `beyond` stage took {meta['wall_time_s'] / 60:.1f} min.", "",
+            *beyond_tables(res), ""]
+
+
 def _machine_section() -> list[str]:
     vers = provenance.versions()
     return ["## Machine and versions", "",
@@ -397,6 +415,7 @@ def write_report(tmp: Path, deps: dict[str, Path], work: Path, quick_run: bool
         *_training_section(run),
         *figures,
         *_differences_section(run),
+        *_beyond_section(run),
         *_machine_section(),
         *_stages_section(run),
         *_rerun_section(run),

@@ -171,10 +171,13 @@ def _figures_stage(deps: list[str]) -> Stage:
     return Stage("figures", {"figures": "all", "format": 2}, deps, run)
 
 
-def build_stages(quick: bool, seeds: int) -> list[Stage]:
+def build_stages(quick: bool, seeds: int,
+                 beyond_policies: list[tuple[str, str]] | None = None) -> list[Stage]:
     """Every stage of a run, in dependency order: ``QUICK`` or ``FULL`` training
-    budgets, ``seeds`` training seeds per run."""
+    budgets, ``seeds`` training seeds per run; ``beyond_policies`` (``[(label,
+    checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table."""
     # the report reads this module's tables: imported here, not at the top
+    from reload.reproduce.beyond import beyond_stage
     from reload.reproduce.report import REPORT_SECTIONS, write_report
 
     cfg = QUICK if quick else FULL
@@ -184,10 +187,13 @@ def build_stages(quick: bool, seeds: int) -> list[Stage]:
     evals = ["eval-baselines"] + [f"eval-{s}" for s in TRAIN_RUNS]
     trains = [f"train-{s}" for s in TRAIN_RUNS]
     stages.append(_figures_stage(trains + evals))
+    # issue 14's worlds (its cells are not episodes.csv files: the figures stage reads
+    # every one below OUT/stages/, and these are not the thesis's world)
+    stages.append(beyond_stage(quick, beyond_policies))
     # format 2: says which policies are untrained or shipped, figures beside report.md
     stages.append(Stage("report", {"quick": quick, "seeds": seeds, "format": 2,
                                    "sections": REPORT_SECTIONS},
-                        trains + evals + ["figures"],
+                        trains + evals + ["figures", "beyond"],
                         lambda tmp, deps, work: write_report(tmp, deps, work, quick)))
     return stages
 
