@@ -94,6 +94,7 @@ def test_no_episodes_csv_for_the_figures_stage_to_pick_up(small_run):
     stage = out / "stages" / "beyond"
     assert not list(stage.rglob("episodes.csv")) and not list(stage.rglob("paths.npz"))
     assert len(list((stage / "cells").rglob("*.npz"))) == 4
+    assert len(list((out / "cache" / "beyond").rglob("*.npz"))) == 4
     assert not (out / "work").exists()
 
 
@@ -103,24 +104,38 @@ def test_a_second_run_is_skipped(small_run, ckpt):
     Pipeline(out, [beyond_stage(True, parse_checkpoints([f"mine={ckpt}"]), CFG)],
              log=logs.append).run()
     assert logs == [logs[0]] and "up to date" in logs[0]
-    # another checkpoint (or none) is another table
+    # another checkpoint (or none) is another table, made from the cells already
+    # evaluated (the cache)
     logs.clear()
     other = Pipeline(out, [beyond_stage(True, [], CFG)], log=logs.append)
     assert not other.is_done("beyond")
 
 
+def test_a_new_table_reuses_the_cells_it_shares(small_run, monkeypatch, capsys, tmp_path):
+    out, _ = small_run
+    shutil.copytree(out / "cache", tmp_path / "cache")
+
+    def no_evaluation(*a, **k):
+        raise AssertionError("a cached cell was evaluated again")
+
+    monkeypatch.setattr("reload.evaluate.evaluate", no_evaluation)
+    Pipeline(tmp_path, [beyond_stage(True, [], CFG)], log=lambda s: None).run()
+    assert capsys.readouterr().err.count("done in an earlier run, read back") == 2
+    assert _res(tmp_path)["policies"] == ["handcrafted"]
+
+
 def test_a_killed_stage_resumes_from_its_finished_cells(small_run, tmp_path, monkeypatch,
                                                         capsys, ckpt):
     out, _ = small_run
-    work = tmp_path / "work"
-    shutil.copytree(out / "stages" / "beyond" / "cells", work / "cells")
+    cache = tmp_path / "cache"
+    shutil.copytree(out / "cache" / "beyond", cache)
 
     def no_evaluation(*a, **k):
         raise AssertionError("a finished cell was evaluated again")
 
     monkeypatch.setattr("reload.evaluate.evaluate", no_evaluation)
     (tmp_path / "tmp").mkdir()
-    run_beyond(tmp_path / "tmp", work, CFG, parse_checkpoints([f"mine={ckpt}"]))
+    run_beyond(tmp_path / "tmp", cache, CFG, parse_checkpoints([f"mine={ckpt}"]))
     assert capsys.readouterr().err.count("done in an earlier run, read back") == 4
     got = json.loads((tmp_path / "tmp" / "beyond.json").read_text())
     first = _res(out)

@@ -23,14 +23,18 @@ shows them) and ``cells/<world>/<policy>.npz`` (each cell's per-episode results)
 No ``episodes.csv``: the figures stage reads every ``episodes.csv`` below
 ``OUT/stages/`` and these are not the thesis's world.
 
-A killed stage resumes: each finished cell is kept in the stage's work folder and
-is not evaluated again.
+Cells are cached in ``OUT/cache/beyond/<world>/<policy>-<hash>.npz``, the hash of
+what decides their results: the world's options, the policy (its name, or the bytes of
+its checkpoint), the number of episodes, the seed and the package version. A killed
+stage resumes from the cells it had finished, and a table with one more checkpoint
+evaluates only that checkpoint. Delete ``OUT/cache/`` to evaluate everything again.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -124,9 +128,24 @@ def _cell_summary(s: dict) -> dict[str, Any]:
                                for m, v in s["by_num_targets"].items()}}
 
 
-def run_beyond(tmp: Path, work: Path, cfg: dict[str, Any],
+def _cell_file(cache: Path, world: str, name: str, spec: str, n: int, seed: int) -> Path:
+    from reload import __version__
+    from reload.reproduce.pipeline import _hash
+    from reload.reproduce.stages import _file_digest
+    from reload.train.checkpoint import pretrained_path
+
+    if name == spec:  # a built-in policy; the shipped one is known by its bytes
+        policy = [name, _file_digest(pretrained_path())] if name == "pretrained" else [name]
+    else:
+        policy = ["checkpoint", _file_digest(Path(spec))]
+    key = _hash({"world": WORLDS[world], "policy": policy, "episodes": n, "seed": seed,
+                 "version": __version__})
+    return cache / _world_slug(world) / f"{_file_slug(name)}-{key}.npz"
+
+
+def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
                checkpoints: list[tuple[str, str]]) -> dict[str, Any]:
-    """Evaluate every policy in every world (cells already in ``work`` are read back,
+    """Evaluate every policy in every world (cells already in ``cache`` are read back,
     not rerun), write ``beyond.json``, ``beyond.md`` and ``cells/`` into ``tmp``."""
     from reload.evaluate import evaluate, paired_comparison, summarize
     from reload.policies import get_policy
@@ -142,6 +161,7 @@ def run_beyond(tmp: Path, work: Path, cfg: dict[str, Any],
     cells: dict[str, dict[str, dict]] = {}
     paired: dict[str, dict[str, dict]] = {}
     wall: dict[str, dict[str, float]] = {}
+    files: dict[tuple[str, str], Path] = {}
     n_cells, k = len(worlds) * len(names), 0
     for world in worlds:
         params = _params(world)
@@ -149,11 +169,12 @@ def run_beyond(tmp: Path, work: Path, cfg: dict[str, Any],
         for name in names:
             k += 1
             n = cfg["planner_episodes"] if name == "planner" else cfg["episodes"]
-            f = work / "cells" / _world_slug(world) / f"{_file_slug(name)}.npz"
+            f = _cell_file(cache, world, name, specs[name], n, seed)
             head = f"  [beyond] {world}, {name} ({k}/{n_cells})"
             if f.is_file():
                 _say(f"{head}: done in an earlier run, read back")
                 results[name] = _load_cell(f, name, seed, world)
+                files[world, name] = f
                 continue
             pol = get_policy(specs[name])
             pol.name = name
@@ -165,11 +186,12 @@ def run_beyond(tmp: Path, work: Path, cfg: dict[str, Any],
             _save_cell(r, f)
             (f.with_suffix(".time")).write_text(f"{dt:.3f}\n")
             results[name] = r
+            files[world, name] = f
             _say(f"{head}: done in {dt:.1f} s, {summarize(r)['pct_max']:.2f}% of max")
         cells[world], paired[world], wall[world] = {}, {}, {}
         for name, r in results.items():
             cells[world][name] = _cell_summary(summarize(r))
-            t = work / "cells" / _world_slug(world) / f"{_file_slug(name)}.time"
+            t = files[world, name].with_suffix(".time")
             wall[world][name] = float(t.read_text()) if t.is_file() else float("nan")
             if name == BASELINE:
                 continue
@@ -192,11 +214,10 @@ def run_beyond(tmp: Path, work: Path, cfg: dict[str, Any],
 
     atomic_write_json(tmp / "beyond.json", out)
     atomic_write_text(tmp / "beyond.md", "\n".join(beyond_tables(out)) + "\n")
-    (tmp / "cells").mkdir(exist_ok=True)
-    for d in sorted((work / "cells").iterdir()):
-        for f in sorted(d.glob("*.npz")):
-            (tmp / "cells" / d.name).mkdir(exist_ok=True)
-            f.replace(tmp / "cells" / d.name / f.name)
+    for (world, name), f in files.items():
+        dest = tmp / "cells" / _world_slug(world) / f"{_file_slug(name)}.npz"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(f, dest)
     return {"worlds": list(worlds), "policies": names, "episodes": cfg["episodes"],
             "planner_episodes": cfg["planner_episodes"]}
 
@@ -292,7 +313,9 @@ def beyond_stage(quick: bool, checkpoints: list[tuple[str, str]] | None = None,
     command = beyond_command(quick, checkpoints)
 
     def run(tmp, deps, work):
-        return run_beyond(tmp, work, {**cfg, "command": command}, checkpoints)
+        # work is OUT/work/beyond-<key>; the cells outlive any one key
+        return run_beyond(tmp, work.parent.parent / "cache" / "beyond",
+                          {**cfg, "command": command}, checkpoints)
 
     return Stage("beyond", config, [], run)
 
