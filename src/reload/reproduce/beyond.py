@@ -54,7 +54,7 @@ WORLDS: dict[str, dict[str, Any]] = {
 #: the policies every table has (the learned ones given as checkpoints come after)
 POLICIES = ["handcrafted", "planner", "pretrained"]
 BASELINE = "handcrafted"  # the paired differences are against it
-BEYOND_FULL = {"episodes": 1000, "planner_episodes": 200, "seed": 0}
+BEYOND_FULL = {"episodes": 1000, "planner_episodes": 100, "seed": 0}
 BEYOND_QUICK = {"episodes": 16, "planner_episodes": 0, "seed": 0}
 
 
