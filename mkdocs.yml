@@ -20,6 +20,7 @@ nav:
       - Camera and learned detector: detector.md
       - Solid and unknown targets, scenarios: scenarios.md
       - Map-image observations: map-observation.md
+      - "Beyond the thesis: one table": beyond.md
       - Rendering, play, videos, figures: rendering.md
       - Reliability: reliability.md
       - Chapter 5 reproduced: report/report.md
