@@ -15,7 +15,7 @@ the first N of the same episode set (episode ``e`` is drawn from ``fold_in(seed,
 whatever the number of episodes), and its paired difference with the hand-crafted
 policy is over those N. ``--quick`` leaves it out (``planner_episodes`` 0): compiling
 it takes 20 to 70 s per world on a shared 2-core machine, where the hand-crafted and
-pretrained policies take 10 to 30 s per world in all (16 episodes each).
+pretrained policies take 8 to 30 s each per world (16 episodes).
 
 Output (``OUT/stages/beyond/``): ``beyond.json`` (each cell's summary and paired
 difference with the hand-crafted policy), ``beyond.md`` (the tables, as the report
