@@ -47,6 +47,10 @@ def _catalogue(d):
             ["--algo", "ppo", "--timesteps", "10", "--config", str(d / "list.yaml")],
             ["--algo", "ppo", "--timesteps", "10", "--config", str(d / "empty_dir")],
             ["--algo", "ppo", "--timesteps", "10", "--resume", "--out", str(d / "run")],
+            ["--algo", "ppo-set", "--timesteps", "10", "--world", "solid"],
+            ["--algo", "ppo-set", "--timesteps", "10", "--world", "max_targets=3"],
+            ["--algo", "ppo", "--timesteps", "10", "--world", "plain"],
+            ["--algo", "ppo-set", "--timesteps", "10", "--init", str(d / "garbage.ckpt")],
         ],
         "record": [
             [str(d / "x.avi"), "-p", "random"],

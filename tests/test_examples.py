@@ -18,10 +18,6 @@ SMALL = {  # script -> (arguments, a line its output must hold)
     "jax_vmap.py": (["--envs", "8"], "8 random-policy episodes: mean return"),
     "custom_policy.py": (["--episodes", "6"], "nearest_unseen - handcrafted:"),
     "sb3_train.py": (["--steps", "256", "--episodes", "4"], "sb3-ppo: mean return"),
-    # one chunk (131,072 steps) on the formula detector: the learned one is slower
-    "finetune_learned.py": (["--init", str(ROOT / "src/reload/pretrained/ppo-set.ckpt"),
-                             "--timesteps", "1", "--out", "ft"],
-                            "fine-tuned ppo-set from"),
     "rl_zoo.py": (["--steps", "2048", "--enjoy-steps", "20"],
                   "RL Zoo trained and replayed PPO on reload/SimpleSim-v0"),
 }

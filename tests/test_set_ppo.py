@@ -122,3 +122,117 @@ def test_search_over_a_set_network_acts_in_the_harness(set_run):
         SearchPolicy(pol, model_samples=0)
     with pytest.raises(ValueError, match="gumbel_scale"):
         SearchPolicy(pol, gumbel_scale=-1.0)
+
+
+# --------------------------------------------------------------- a mix of worlds
+MIX = [{}, {"solid_targets": True, "num_walls": 2}, {"known_targets": False}]
+
+
+def _mix_runner(worlds, num_envs=12, init_params=None):
+    from reload.train.config import EnvConfig, load_config
+    from reload.train.ppo_set import SetPPO
+
+    cfg = load_config("ppo-set", overrides={**TINY, "ppo": {**TINY["ppo"],
+                                                           "num_envs": num_envs}})
+    return SetPPO("ppo-set", cfg, EnvConfig.from_config(cfg),
+                  SimParams(observation="relative+counts"), 512, worlds=worlds,
+                  init_params=init_params)
+
+
+def test_a_mix_of_worlds_steps_each_group_of_envs_in_its_own_world():
+    r = _mix_runner(MIX)
+    assert r.groups == [(0, 4), (4, 8), (8, 12)]
+    assert [w.solid_targets for w in r.worlds] == [False, True, False]
+    assert not r.sim.known_targets  # the network skips the empty slots of unknown targets
+    ts = r.chunk(r.init_state([0]))
+    plain, solid, unknown = ts.env_state
+    # each group's state has its world's shapes and rules
+    assert plain.walls.shape[-2] == 0 and solid.walls.shape[-2] == 2
+    assert plain.target_known.all() and solid.target_known.all()
+    in_use = np.arange(5)[None, None, :] < np.asarray(unknown.num_targets)[..., None]
+    assert not np.asarray(unknown.target_known)[in_use].all()  # some targets not yet seen
+    sim_solid = r.worlds[1]
+    gap = np.linalg.norm(np.asarray(solid.target_pos) - np.asarray(solid.robot_pos)[:, :, None],
+                         axis=-1)
+    used = np.arange(5)[None, None, :] < np.asarray(solid.num_targets)[..., None]
+    assert gap[used].min() >= sim_solid.robot_radius + sim_solid.target_radius - 1e-3
+    # the training evaluation: each world's episodes, in the order of the worlds
+    rets = np.asarray(r.evaluate(ts))
+    assert rets.shape == (1, 3 * TINY["train"]["eval_episodes"])
+    alone = _mix_runner([{"known_targets": False}])
+    np.testing.assert_allclose(np.asarray(alone.evaluate(ts))[0], rets[0, 8:], rtol=1e-5)
+
+
+def test_worlds_that_change_what_the_network_reads_are_refused_naming_the_world():
+    from reload.train.ppo_set import mix_worlds, parse_world
+
+    sim = SimParams(observation="relative+counts")
+    with pytest.raises(ConfigError, match=r"world 2 \(max_targets=3\).*network reads"):
+        mix_worlds(sim, [{}, {"max_targets": 3}])
+    with pytest.raises(ConfigError, match=r"world 1 \(walls=2\).*unknown SimParams"):
+        mix_worlds(sim, [{"walls": 2}])
+    assert parse_world("plain") == {}
+    assert parse_world("solid_targets=true,num_walls=2") == {"solid_targets": True,
+                                                             "num_walls": 2}
+    with pytest.raises(ConfigError, match="--world 'solid'"):
+        parse_world("solid")
+    with pytest.raises(ConfigError, match="at least 3 envs"):
+        _mix_runner(MIX, num_envs=2)
+
+
+def test_init_starts_a_run_from_a_checkpoint_and_refuses_another_network(set_run, tmp_path):
+    from reload.ckpt import read_file
+
+    meta, arrays = read_file(set_run.best_checkpoint)
+    # the run's step-0 evaluation is the checkpoint's own (same network, same episodes)
+    ft = train("ppo-set", 256, config=TINY, out_dir=tmp_path / "ft", progress=False,
+               init=set_run.best_checkpoint)
+    first = float(curves(ft.curves_csv)[("0", 0)])
+    assert first == pytest.approx(meta["eval_return"], rel=1e-4)
+    ck, _ = read_file(ft.best_checkpoint)
+    assert ck["init"] == str(set_run.best_checkpoint)
+    with pytest.raises(ConfigError, match="'ppo-set' checkpoint; this run trains ppo-rnn"):
+        train("ppo-rnn", 256, config=TINY, out_dir=tmp_path / "a", progress=False,
+              init=set_run.best_checkpoint)
+    with pytest.raises(ConfigError, match="its network .* differs"):
+        train("ppo-set", 256, out_dir=tmp_path / "b", progress=False,
+              init=set_run.best_checkpoint)  # the packaged config: hidden 64, not 16
+    with pytest.raises(ConfigError, match="a training state"):
+        train("ppo-set", 256, config=TINY, out_dir=tmp_path / "c", progress=False,
+              init=tmp_path / "ft" / "state.ckpt")
+    with pytest.raises(ConfigError, match="not ppo with rejax"):
+        train("ppo", 256, out_dir=tmp_path / "d", progress=False, worlds=[{}])
+    # the same start with a mix of worlds: its checkpoints record the worlds
+    mix = train("ppo-set", 256, config=TINY, out_dir=tmp_path / "mix", progress=False,
+                init=set_run.best_checkpoint, worlds=[{}, {"known_targets": False}])
+    ck, _ = read_file(mix.best_checkpoint)
+    assert ck["worlds"] == [{}, {"known_targets": False}] and not ck["sim"]["known_targets"]
+    # shipped as pretrained-worlds (here into a temporary package directory), its
+    # provenance holds its evaluation in each of its worlds
+    import json
+
+    from reload.policies import trained
+    from reload.train.ship import ship
+
+    base = tmp_path / "pkg"
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(trained, "pretrained_dir",
+                   lambda variant=None: base if variant is None else base / variant)
+    try:
+        dest = ship(mix.best_checkpoint, "reload train ...", episodes=4, variant="worlds")
+        assert dest == base / "worlds" / "ppo-set.ckpt" and not list(base.glob("*.ckpt"))
+        prov = json.loads(dest.with_suffix(".json").read_text())
+        assert prov["worlds"] == ck["worlds"] and "mix of worlds" in prov["what"]
+        assert list(prov["evaluation_by_world"]) == ["plain", "known_targets=false"]
+        assert prov["evaluation_by_world"]["plain"]["pct_max"] == pytest.approx(
+            prov["evaluation"]["pct_max"])
+        pol = get_policy("pretrained-worlds")
+        assert pol.name == "pretrained-worlds" and pol.meta["worlds"] == ck["worlds"]
+    finally:
+        monkey.undo()
+    # a resume with other worlds is refused
+    from reload.ckpt import CheckpointError
+
+    with pytest.raises(CheckpointError, match="worlds"):
+        train("ppo-set", 512, config=TINY, out_dir=tmp_path / "mix", progress=False,
+              resume=True, init=set_run.best_checkpoint, worlds=[{}])

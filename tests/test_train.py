@@ -562,3 +562,21 @@ def test_pretrained_policy_loads_and_beats_random():
     prov = json.loads(ckpt.pretrained_path().with_suffix(".json").read_text())
     assert prov["evaluation"]["episodes"] == 1000 and prov["vs_handcrafted"]["ci95"][0] > 0
     assert pol.meta["sim_semantics"] == core.SEMANTICS_VERSION
+
+
+def test_pretrained_worlds_is_shipped_beside_pretrained_with_its_worlds():
+    import json
+
+    pol = get_policy("pretrained-worlds")
+    path = ckpt.pretrained_path("worlds")
+    assert pol.name == "pretrained-worlds" and path.parent.name == "worlds"
+    assert path.stat().st_size < 5 * 1024 * 1024 and path != ckpt.pretrained_path()
+    prov = json.loads(path.with_suffix(".json").read_text())
+    worlds = [{}, {"solid_targets": True}, {"known_targets": False}]
+    assert pol.meta["worlds"] == prov["worlds"] == worlds
+    assert pol.meta["sim_semantics"] == core.SEMANTICS_VERSION
+    by = prov["evaluation_by_world"]
+    assert list(by) == ["plain", "solid_targets=true", "known_targets=false"]
+    # ahead of the hand-crafted policy in each of its worlds (paired CI above 0)
+    assert all(w["episodes"] == 1000 and w["vs_handcrafted"]["ci95"][0] > 0
+               for w in by.values())

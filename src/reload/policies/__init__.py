@@ -22,6 +22,7 @@ _REGISTRY: dict[str, str | Callable[..., Policy]] = {
     "planner": "reload.policies.planner:PlannerPolicy",
     "oracle": "reload.policies.oracle:OraclePolicy",
     "pretrained": "reload.policies.trained:pretrained_policy",
+    "pretrained-worlds": "reload.policies.trained:pretrained_worlds_policy",
     "search": "reload.policies.search:search_policy",
 }
 

@@ -229,24 +229,44 @@ def load_policy(path: str | os.PathLike, name: str | None = None, **kw: Any) -> 
     return TrainedPolicy(net, meta, name=name or f"{meta['algo']}-{path.stem}")
 
 
-def pretrained_dir() -> Path:
-    return Path(str(resources.files("reload") / "pretrained"))
+#: the shipped policies beside the main one: subdirectory -> policy name
+PRETRAINED_VARIANTS = {"worlds": "pretrained-worlds"}
 
 
-def pretrained_path() -> Path:
-    """The shipped policy's checkpoint (the one ``*.ckpt`` in ``reload/pretrained``,
+def pretrained_dir(variant: str | None = None) -> Path:
+    """Where a shipped policy lies: ``reload/pretrained`` (the main one, the policy
+    ``pretrained``), or its subdirectory ``variant`` (``"worlds"``: the policy
+    ``pretrained-worlds``, the main one fine-tuned in a mix of worlds)."""
+    base = Path(str(resources.files("reload") / "pretrained"))
+    if variant is None:
+        return base
+    if variant not in PRETRAINED_VARIANTS:
+        raise ValueError(f"pretrained variant {variant!r}: one of {sorted(PRETRAINED_VARIANTS)}")
+    return base / variant
+
+
+def pretrained_path(variant: str | None = None) -> Path:
+    """A shipped policy's checkpoint (the one ``*.ckpt`` in :func:`pretrained_dir`,
     named after what it is, e.g. ``ppo-set.ckpt``; its provenance is the ``.json``
     beside it)."""
-    found = sorted(pretrained_dir().glob("*.ckpt"))
-    return found[0] if found else pretrained_dir() / PRETRAINED_FILE
+    found = sorted(pretrained_dir(variant).glob("*.ckpt"))
+    return found[0] if found else pretrained_dir(variant) / PRETRAINED_FILE
 
 
-def pretrained_policy(**kw: Any) -> TrainedPolicy:
-    """The policy shipped in the package (see its provenance JSON)."""
-    path = pretrained_path()
+def pretrained_policy(variant: str | None = None, **kw: Any) -> TrainedPolicy:
+    """The policy shipped in the package (see its provenance JSON); ``variant``: one
+    beside it (:func:`pretrained_dir`)."""
+    path = pretrained_path(variant)
+    name = "pretrained" if variant is None else PRETRAINED_VARIANTS[variant]
     if not path.is_file():
-        raise CheckpointError(f"checkpoint {str(path)!r}: the pretrained policy is missing "
+        raise CheckpointError(f"checkpoint {str(path)!r}: the {name} policy is missing "
                               "from this installation of reload")
     pol = load_policy(path)
-    pol.name = "pretrained"
+    pol.name = name
     return pol
+
+
+def pretrained_worlds_policy(**kw: Any) -> TrainedPolicy:
+    """``pretrained-worlds``: the shipped policy fine-tuned in the thesis's world, with
+    solid targets and with unknown targets at once (docs/beyond.md)."""
+    return pretrained_policy("worlds", **kw)

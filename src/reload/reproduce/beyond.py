@@ -13,9 +13,10 @@ set of :class:`~reload.sim.params.SimParams` overrides, applied as ``reload eval
 The planner is slow with walls, so it may run fewer episodes (``planner_episodes``):
 the first N of the same episode set (episode ``e`` is drawn from ``fold_in(seed, e)``
 whatever the number of episodes), and its paired difference with the hand-crafted
-policy is over those N. ``--quick`` leaves it out (``planner_episodes`` 0): compiling
-it takes 20 to 70 s per world on a shared 2-core machine, where the hand-crafted and
-pretrained policies take 8 to 30 s each per world (16 episodes).
+policy is over those N. ``--quick`` leaves it and ``pretrained-worlds`` out
+(``planner_episodes`` 0): compiling the planner takes 20 to 70 s per world on a shared
+2-core machine, where the hand-crafted and pretrained policies take 8 to 30 s each
+per world (16 episodes).
 
 Output (``OUT/stages/beyond/``): ``beyond.json`` (each cell's summary and paired
 difference with the hand-crafted policy), ``beyond.md`` (the tables, as the report
@@ -52,10 +53,13 @@ WORLDS: dict[str, dict[str, Any]] = {
     "unknown targets": {"known_targets": False},
 }
 #: the policies every table has (the learned ones given as checkpoints come after)
-POLICIES = ["handcrafted", "planner", "pretrained"]
+POLICIES = ["handcrafted", "planner", "pretrained", "pretrained-worlds"]
+#: the shipped policies, known by their files' bytes: name -> variant of pretrained_path
+SHIPPED = {"pretrained": None, "pretrained-worlds": "worlds"}
 BASELINE = "handcrafted"  # the paired differences are against it
 BEYOND_FULL = {"episodes": 1000, "planner_episodes": 100, "seed": 0}
-BEYOND_QUICK = {"episodes": 16, "planner_episodes": 0, "seed": 0}
+BEYOND_QUICK = {"episodes": 16, "planner_episodes": 0, "seed": 0,
+                "policies": ["handcrafted", "pretrained"]}
 
 
 def _world_slug(world: str) -> str:
@@ -134,8 +138,9 @@ def _cell_file(cache: Path, world: str, name: str, spec: str, n: int, seed: int)
     from reload.reproduce.stages import _file_digest
     from reload.train.checkpoint import pretrained_path
 
-    if name == spec:  # a built-in policy; the shipped one is known by its bytes
-        policy = [name, _file_digest(pretrained_path())] if name == "pretrained" else [name]
+    if name == spec:  # a built-in policy; the shipped ones are known by their bytes
+        policy = ([name, _file_digest(pretrained_path(SHIPPED[name]))] if name in SHIPPED
+                  else [name])
     else:
         policy = ["checkpoint", _file_digest(Path(spec))]
     key = _hash({"world": WORLDS[world], "policy": policy, "episodes": n, "seed": seed,
@@ -237,7 +242,9 @@ def beyond_tables(res: dict[str, Any]) -> list[str]:
 
     def label(name: str) -> str:
         ep = n_plan if name == "planner" else n
-        extra = {"pretrained": "shipped ppo-set, trained on the plain world"}.get(name)
+        extra = {"pretrained": "shipped ppo-set, trained on the plain world",
+                 "pretrained-worlds": "shipped: pretrained fine-tuned in the plain world, "
+                                      "with solid targets and with unknown targets"}.get(name)
         if name in res.get("checkpoints", {}):
             extra = "checkpoint"
         return f"{name} ({', '.join(x for x in (extra, f'{ep} episodes') if x)})"
@@ -307,6 +314,7 @@ def beyond_stage(quick: bool, checkpoints: list[tuple[str, str]] | None = None,
     cfg = dict(cfg or (BEYOND_QUICK if quick else BEYOND_FULL))
     config = {"worlds": WORLDS, "policies": POLICIES, **cfg,
               "pretrained": _file_digest(pretrained_path()),
+              "pretrained-worlds": _file_digest(pretrained_path("worlds")),
               # a checkpoint is known by its label and its bytes, not where it lies
               "checkpoints": [[label, _file_digest(Path(p))] for label, p in checkpoints],
               "format": 1}

@@ -59,6 +59,14 @@ def register(app: typer.Typer) -> None:
             None, "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable), "
             "e.g. -e num_walls=4 or -e known_targets=false; observation and action are set "
             "by --observation and --algo"),
+        world: list[str] | None = typer.Option(
+            None, "--world", help="train in a mix of worlds (repeatable; ppo-set, ppo-rnn, "
+            "ppo-cnn): each is 'plain' or KEY=VALUE[,KEY=VALUE...] on top of -e, e.g. "
+            "--world plain --world solid_targets=true --world known_targets=false; the "
+            "envs are split evenly among them"),
+        init: Path | None = typer.Option(
+            None, "--init", help="start from this policy checkpoint's network (same algo "
+            "and network; ppo-set, ppo-rnn, ppo-cnn): a fine-tune"),
         resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
                                     "its last checkpoint"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
@@ -67,10 +75,12 @@ def register(app: typer.Typer) -> None:
         from reload.cliutil import fail
         from reload.sim.params import ParamError, parse_options
         from reload.train import CheckpointError, ConfigError, train
+        from reload.train.ppo_set import parse_world
 
         try:
             env_options = parse_options(env_option, where="--env-option") or None
-        except ParamError as e:
+            worlds = [parse_world(w) for w in world] if world else None
+        except (ParamError, ConfigError) as e:
             fail(str(e))
         for key in ("observation", "action"):
             if key in (env_options or {}):
@@ -79,7 +89,7 @@ def register(app: typer.Typer) -> None:
             res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
                         observation=observation.value if observation else None,
                         backend=backend.value, resume=resume, progress=not quiet, seed=seed,
-                        env_options=env_options)
+                        env_options=env_options, worlds=worlds, init=init)
         except (ConfigError, CheckpointError, ParamError) as e:
             fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "

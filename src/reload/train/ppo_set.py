@@ -22,6 +22,16 @@ as the thesis's, see :mod:`reload.envs.reward`), scaled by a running standard
 deviation of the discounted return (as rejax's and SB3's reward normalisation).
 Episodes end by their budget, which the observation holds, so the end is
 treated as terminal for bootstrapping (as the gymnax env does).
+
+**A mix of worlds** (``worlds``, ``reload train --world``): the env batch is split
+into one contiguous group of envs per world (as evenly as the batch allows), each
+group stepped with its own :class:`SimParams`, so one network learns in several
+worlds at once (for example the thesis's, solid targets and unknown targets). A
+group keeps its world for the whole run; what the network reads (the observation's
+layout and scales) must be the same in every world, and the training evaluation is
+the mean over the worlds of their evaluation episodes. **A start** (``init``): the
+actor-critic parameters of a checkpoint of the same network replace the fresh ones
+(with a fresh optimiser, reward scale and learning-rate schedule): a fine-tune.
 """
 
 from __future__ import annotations
@@ -43,6 +53,10 @@ from reload.train.config import ConfigError, EnvConfig
 from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
 
 ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
+#: SimParams fields that change what the network reads (the observation's layout,
+#: scales and decoding): the worlds of a mix must agree on them (set them with -e)
+NETWORK_FIELDS = ("observation", "action", "max_targets", "num_classes", "world_size",
+                  "max_budget", "fov", "under_robot_eps", "robot_radius")
 #: ppo-cnn's convolutions, (features, kernel, stride) each (recorded in every checkpoint)
 CNN_CONVS = ((16, 4, 4), (32, 3, 2))
 
@@ -119,7 +133,7 @@ class RunningStats(NamedTuple):
 class TrainState(NamedTuple):
     params: Any
     opt_state: Any
-    env_state: core.SimState  # (N, ...)
+    env_state: Any  # core.SimState (N, ...); with a mix of worlds, a tuple, one per group
     env_key: jax.Array  # (N, 2) stream keys
     obs: jax.Array  # (N, obs_size)
     prev_done: jax.Array  # (N,) bool: the current obs starts an episode
@@ -172,15 +186,78 @@ def _one_or_vmap(f):
     return g
 
 
+def mix_worlds(sim: SimParams, worlds: list[dict[str, Any]] | None
+               ) -> tuple[SimParams, list[SimParams]]:
+    """``(network sim, [one SimParams per world])`` of a run: each world is ``sim``
+    with its overrides (``[]`` or None: the one world ``sim``). The network's sim is
+    ``sim`` with ``known_targets`` off if any world has it off (its decoding then
+    skips the empty slots of unknown targets; a known target's slot is never all
+    zeros, :func:`reload.sim.formats.known_slots`). Raises :class:`ConfigError`
+    naming the world whose options are invalid or change what the network reads."""
+    if not worlds:
+        return sim, [sim]
+    sims = []
+    for i, w in enumerate(worlds):
+        where = f"world {i + 1} ({format_world(w)})"
+        if not isinstance(w, dict):
+            raise ConfigError(f"{where}: must be a mapping of SimParams fields")
+        bad = [k for k in w if k in NETWORK_FIELDS and w[k] != getattr(sim, k, None)]
+        if bad:
+            raise ConfigError(f"{where}: {bad} change what the network reads; every world "
+                              "of a mix must agree on them (set them with -e for all)")
+        try:
+            sims.append(sim.replace(**w))
+        except ValueError as e:
+            raise ConfigError(f"{where}: {e}") from None
+    net = sim.replace(known_targets=all(s.known_targets for s in sims))
+    return net, sims
+
+
+def format_world(overrides: dict[str, Any]) -> str:
+    """A world's options as ``--world`` takes them: ``KEY=VALUE,...``, or ``plain``."""
+    if not overrides:
+        return "plain"
+    return ",".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}"
+                    for k, v in overrides.items())
+
+
+def parse_world(text: str) -> dict[str, Any]:
+    """``--world`` text -> SimParams overrides: ``plain`` (none), or
+    ``KEY=VALUE[,KEY=VALUE...]``; a :class:`ConfigError` names the bad item."""
+    from reload.sim.params import ParamError, parse_options
+
+    text = text.strip()
+    if text in ("", "plain"):
+        return {}
+    try:
+        return parse_options([t for t in text.split(",") if t.strip()],
+                             where=f"--world {text!r}: item")
+    except ParamError as e:
+        raise ConfigError(str(e)) from None
+
+
+def _groups(n: int, k: int) -> list[tuple[int, int]]:
+    """``k`` contiguous ``(start, end)`` slices of ``n`` envs, sizes differing by <= 1."""
+    if n < k:
+        raise ConfigError(f"ppo.num_envs={n}: a mix of {k} worlds needs at least {k} envs")
+    edges = [round(i * n / k) for i in range(k + 1)]
+    return list(zip(edges[:-1], edges[1:], strict=True))
+
+
 class SetPPO:
     """The jittable pieces of one run (``init``, ``chunk``, ``evaluate``, ``nets``)."""
 
     def __init__(self, algo: str, cfg: dict[str, Any], env: EnvConfig, sim: SimParams,
-                 total_timesteps: int):
+                 total_timesteps: int, worlds: list[dict[str, Any]] | None = None,
+                 init_params: Any = None):
         if algo not in ALGOS:
             raise ConfigError(f"SetPPO: algo {algo!r} must be one of {ALGOS}")
-        self.algo, self.sim, self.env = algo, sim, env
+        # self.sim: what the network reads; self.worlds: one SimParams per env group
+        self.sim, self.worlds = mix_worlds(sim, worlds)
+        self.algo, self.env = algo, env
+        self.init_params = init_params
         self.ppo = p = PPOConfig.from_config(cfg)
+        self.groups = _groups(p.num_envs, len(self.worlds))
         self.net_cfg = network_config(algo, p)
         self.module = networks.network_from_config(self.net_cfg)
         self.recurrent = self.net_cfg["recurrent"]
@@ -216,7 +293,18 @@ class SetPPO:
 
     # ------------------------------------------------------------------ setup
     def init_state(self, seeds: list[int]) -> TrainState:
-        return self.init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+        ts = self.init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+        if self.init_params is None:
+            return ts
+        # every seed starts from the given parameters (the seeds' axis is first)
+        try:
+            params = jax.tree.map(
+                lambda old, new: jnp.broadcast_to(jnp.asarray(new, old.dtype), old.shape),
+                ts.params, self.init_params)
+        except (ValueError, TypeError) as e:
+            raise ConfigError(f"init: the checkpoint's network does not fit this run's "
+                              f"({e})") from None
+        return ts._replace(params=params, opt_state=jax.jit(jax.vmap(self.tx.init))(params))
 
     def extra_meta(self, ts: TrainState) -> list[dict[str, Any]]:
         """Per seed: the reward scale its critic's values are in (``reward_std``: the
@@ -231,11 +319,18 @@ class SetPPO:
         return int(jnp.asarray(ts.global_step).reshape(-1)[0])
 
     def _init(self, key: jax.Array) -> TrainState:
-        p, sim = self.ppo, self.sim
+        p, sim = self.ppo, self.worlds[0]
         k_net, k_env, rng = jax.random.split(key, 3)
         params = networks.init_params(self.net_cfg, k_net, sim)
         env_keys = jax.random.split(k_env, p.num_envs)
-        env_key, obs, state = jax.vmap(lambda k: core.reset_stream(k, sim))(env_keys)
+        if len(self.worlds) == 1:
+            env_key, obs, state = jax.vmap(lambda k: core.reset_stream(k, sim))(env_keys)
+        else:  # the groups' states differ in shape (walls), so they stay apart
+            outs = [jax.vmap(lambda k, w=w: core.reset_stream(k, w))(env_keys[i:j])
+                    for w, (i, j) in zip(self.worlds, self.groups, strict=True)]
+            env_key = jnp.concatenate([o[0] for o in outs])
+            obs = jnp.concatenate([o[1] for o in outs])
+            state = tuple(o[2] for o in outs)
         zeros = jnp.zeros((p.num_envs,), jnp.float32)
         return TrainState(
             params=params, opt_state=self.tx.init(params), env_state=state, env_key=env_key,
@@ -251,18 +346,13 @@ class SetPPO:
 
     # --------------------------------------------------------------- rollout
     def _env_step(self, ts: TrainState, _):
-        p, sim = self.ppo, self.sim
+        p = self.ppo
         rng, k_act = jax.random.split(ts.rng)
         h_in = jnp.where(ts.prev_done[:, None], 0.0, ts.h)
         h, mu, log_std, value = self._apply(ts.params, h_in, ts.obs)
         action = mu + jnp.exp(log_std) * jax.random.normal(k_act, mu.shape)
         logp = _gauss_logp(action, mu, log_std)
-        before = ts.env_state
-        env_key, obs, state, reward, done, _ = jax.vmap(
-            lambda k, s, a: core.step_autoreset(k, s, a, sim))(ts.env_key, before, action)
-        if self.env.reward == "redistributed":
-            level = jax.vmap(lambda s: core.reward_level(s, sim))(before)
-            reward = redistribute(reward, level, before.budget - 1)
+        env_key, obs, state, reward, done = self._step_envs(ts.env_key, ts.env_state, action)
         disc = ts.disc_return * p.gamma * (1.0 - ts.prev_done) + reward
         stats = _update_stats(ts.stats, disc) if p.normalize_rewards else ts.stats
         scaled = reward / jnp.sqrt(stats.var + 1e-8) if p.normalize_rewards else reward
@@ -270,6 +360,24 @@ class SetPPO:
         ts = ts._replace(env_state=state, env_key=env_key, obs=obs, prev_done=done, h=h,
                          disc_return=disc, stats=stats, rng=rng)
         return ts, tr
+
+    def _step_envs(self, env_key, env_states, action):
+        """Every env's step (auto-reset), each group in its own world, with the
+        config's reward: ``(env_key, obs, states, reward, done)``."""
+        def one_world(sim, keys, before, act):
+            env_key, obs, state, reward, done, _ = jax.vmap(
+                lambda k, s, a: core.step_autoreset(k, s, a, sim))(keys, before, act)
+            if self.env.reward == "redistributed":
+                level = jax.vmap(lambda s: core.reward_level(s, sim))(before)
+                reward = redistribute(reward, level, before.budget - 1)
+            return env_key, obs, state, reward, done
+
+        if len(self.worlds) == 1:
+            return one_world(self.worlds[0], env_key, env_states, action)
+        outs = [one_world(w, env_key[i:j], st, action[i:j])
+                for w, (i, j), st in zip(self.worlds, self.groups, env_states, strict=True)]
+        cat = [jnp.concatenate([o[n] for o in outs]) for n in (0, 1, 3, 4)]
+        return cat[0], cat[1], tuple(o[2] for o in outs), cat[2], cat[3]
 
     def _gae(self, traj: Transition, last_value: jax.Array):
         p = self.ppo
@@ -414,25 +522,61 @@ class SetPPO:
     # ------------------------------------------------------------ evaluation
     def _evaluate(self, ts: TrainState) -> jax.Array:
         """(E,) returns of the deterministic policy on the training evaluation's
-        fixed episodes (the same keys as every other backend's)."""
+        fixed episodes (the same keys as every other backend's); with a mix of K
+        worlds, (K E,): the same episodes' keys in each world."""
         def act(k, obs, h, state):
             return networks.act(self.module, ts.params, self.recurrent, h, obs, self.sim)
 
-        return evaluation_returns(act, networks.initial_carry(self.net_cfg), self.sim,
-                                  self.eval_episodes)
+        carry = networks.initial_carry(self.net_cfg)
+        # a mix: each world's episodes, its own acting params (the network's decoding
+        # is the same in every world, mix_worlds)
+        return jnp.concatenate([evaluation_returns(act, carry, w, self.eval_episodes)
+                                for w in self.worlds])
 
 
 def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
                   env: EnvConfig, sim: SimParams, run_dir: Path, observation: str,
                   resume: bool, progress, run_args: dict[str, Any],
-                  on_eval=None) -> TrainResult:
-    """The ``ppo-set`` / ``ppo-rnn`` / ``ppo-cnn`` training of :func:`reload.train.train`."""
-    runner = SetPPO(algo, cfg, env, sim, timesteps)
+                  on_eval=None, worlds: list[dict[str, Any]] | None = None,
+                  init: str | Path | None = None) -> TrainResult:
+    """The ``ppo-set`` / ``ppo-rnn`` / ``ppo-cnn`` training of :func:`reload.train.train`
+    (``worlds`` and ``init``: the module docstring)."""
+    net_cfg = network_config(algo, PPOConfig.from_config(cfg))
+    start = None if init is None else init_network(init, algo, net_cfg)
+    runner = SetPPO(algo, cfg, env, sim, timesteps, worlds=worlds, init_params=start)
 
     def meta_of(**kw):
-        meta = policy_meta(algo, "jax", cfg, env, sim, activation=runner.ppo.activation,
+        meta = policy_meta(algo, "jax", cfg, env, runner.sim, activation=runner.ppo.activation,
                            head="gaussian_mean", **kw)
-        return dict(meta, network=runner.net_cfg)
+        extra = {"network": runner.net_cfg}
+        if worlds:
+            extra["worlds"] = [dict(w) for w in worlds]
+        if init is not None:
+            extra["init"] = str(init)
+        return dict(meta, **extra)
 
     return train_chunked(runner, algo, "jax", timesteps, seed_list, cfg, run_dir,
                          observation, resume, progress, run_args, meta_of, on_eval)
+
+
+def init_network(path: str | Path, algo: str, net_cfg: dict[str, Any]) -> Any:
+    """The network parameters of policy checkpoint ``path`` to start ``algo``'s run
+    from, or :class:`ConfigError` naming the file and what does not match (its
+    algorithm, or its network's kind, width, memory or activation)."""
+    from reload.ckpt import CheckpointError, read_file
+
+    where = f"--init {str(path)!r}"
+    try:
+        meta, arrays = read_file(path)
+    except CheckpointError as e:
+        raise ConfigError(f"{where}: {e}") from None
+    if meta.get("kind") == "train_state":
+        raise ConfigError(f"{where}: a training state; pass a policy checkpoint "
+                          "(RUN/best.ckpt or RUN/seedS/last.ckpt)")
+    if meta.get("algo") != algo:
+        raise ConfigError(f"{where}: a {meta.get('algo')!r} checkpoint; this run trains {algo}")
+    theirs = meta.get("network")
+    if theirs != net_cfg:
+        raise ConfigError(f"{where}: its network {theirs} differs from this run's {net_cfg} "
+                          "(the config's ppo.hidden and ppo.activation set it)")
+    return arrays

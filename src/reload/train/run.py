@@ -295,8 +295,8 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         if meta.get("kind") != "train_state":
             raise CheckpointError(f"{where}: not a training state")
         theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
-                                                   "env_options")}
-        mine = {k: run_args[k] for k in theirs}
+                                                   "env_options", "worlds", "init")}
+        mine = {k: run_args.get(k) for k in theirs}
         if theirs != mine or meta.get("config") != cfg:
             diff = [k for k in theirs if theirs[k] != mine[k]]
             if meta.get("config") != cfg:

@@ -1,4 +1,5 @@
-"""Shipping a trained policy as the packaged ``pretrained`` policy.
+"""Shipping a trained policy as the packaged ``pretrained`` policy (or, with
+``--variant worlds``, as ``pretrained-worlds``).
 
     python -m reload.train.ship runs/ppo/best.ckpt --command "reload train ..."
 
@@ -10,7 +11,9 @@ machine it ran on (read from the machine), library versions, and the
 evaluation over 1000 harness episodes (seed 0) with the same metrics as
 ``reload evaluate`` (bootstrap CIs, % of max available, the breakdown by number
 of targets) and its paired comparison with the hand-crafted policy on the same
-episodes. Any earlier shipped checkpoint is removed, so one policy is shipped.
+episodes. A policy trained in a mix of worlds (``reload train --world``) is also
+evaluated so in each of its worlds (``evaluation_by_world``). Any earlier checkpoint
+in the same place is removed, so one policy is shipped under each name.
 """
 
 from __future__ import annotations
@@ -40,13 +43,20 @@ def describe(meta: dict[str, Any]) -> str:
         kind = f"set network over the target slots ({memory}hidden {net['hidden']})"
     else:
         kind = "MLP policy"
-    return (f"{meta['algo'].upper()} ({kind}, {meta['backend']}) trained on reload's SimpleSim "
+    text = (f"{meta['algo'].upper()} ({kind}, {meta['backend']}) trained on reload's SimpleSim "
             f"with the {SimParams.from_dict(meta['sim']).observation} observation, simulator "
             f"semantics {meta.get('sim_semantics')}")
+    if meta.get("init"):
+        text += f", starting from {meta['init']}"
+    if meta.get("worlds"):
+        from reload.train.ppo_set import format_world
+
+        text += ", in a mix of worlds: " + "; ".join(format_world(w) for w in meta["worlds"])
+    return text
 
 
 def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
-         episodes: int = 1000) -> Path:
+         episodes: int = 1000, variant: str | None = None) -> Path:
     from reload.evaluate import run_evaluation
     from reload.evaluate.metrics import paired_comparison
     from reload.policies import trained
@@ -57,12 +67,24 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         raise ValueError(f"{checkpoint}: {len(data)} bytes; a shipped policy must be < 5 MB")
     pol.name = "pretrained"
     ev = run_evaluation(["handcrafted", pol], episodes, seed=0)
+    by_world = {}
+    for world in pol.meta.get("worlds") or []:
+        from reload.train.ppo_set import format_world
+
+        w = run_evaluation(["handcrafted", pol], episodes, seed=0, env_options=world)
+        s = w["pretrained"].summary
+        by_world[format_world(world)] = {
+            **{k: s[k] for k in ("episodes", "mean", "ci95", "pct_max", "pct_max_ci95")},
+            "handcrafted_pct_max": w["handcrafted"].summary["pct_max"],
+            "vs_handcrafted": paired_comparison(w["pretrained"].results,
+                                                w["handcrafted"].results)}
     meta = pol.meta
     run_dir = Path(checkpoint).parent
     result_json = run_dir / "result.json"
     if wall_time_s is None and result_json.is_file():
         wall_time_s = json.loads(result_json.read_text()).get("wall_time_s")
-    dest = trained.pretrained_dir() / f"{shipped_name(meta)}.ckpt"
+    dest = trained.pretrained_dir(variant) / f"{shipped_name(meta)}.ckpt"
+    dest.parent.mkdir(parents=True, exist_ok=True)
     summary = ev["pretrained"].summary
     prov = {
         "file": dest.name, "bytes": len(data), "what": describe(meta),
@@ -75,7 +97,10 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         "vs_handcrafted": paired_comparison(ev["pretrained"].results,
                                             ev["handcrafted"].results),
     }
-    for old in trained.pretrained_dir().glob("*.ckpt"):
+    if by_world:
+        prov["worlds"] = meta["worlds"]
+        prov["evaluation_by_world"] = by_world
+    for old in trained.pretrained_dir(variant).glob("*.ckpt"):
         if old.name != dest.name:
             old.unlink()
             old.with_suffix(".json").unlink(missing_ok=True)
@@ -95,6 +120,10 @@ def format_provenance(p: dict[str, Any]) -> str:
              f"of max, better in {100 * c['a_wins']:.0f}% of episodes"]
     for m, b in e["by_num_targets"].items():
         lines.append(f"  M={m}: {b['mean']:.1f} ({b['pct_max']:.2f}%, {b['episodes']} episodes)")
+    for world, w in p.get("evaluation_by_world", {}).items():
+        c = w["vs_handcrafted"]
+        lines.append(f"  world {world}: {w['pct_max']:.2f}% of max (hand-crafted "
+                     f"{w['handcrafted_pct_max']:.2f}%), {c['pct_max_difference']:+.2f} points")
     return "\n".join(lines)
 
 
@@ -103,8 +132,16 @@ def main() -> None:
     ap.add_argument("checkpoint")
     ap.add_argument("--command", required=True, help="the command that trained it")
     ap.add_argument("--wall-time", type=float, default=None)
+    ap.add_argument("--variant", choices=sorted(trained_variants()), default=None,
+                    help="ship beside the main policy (worlds: as pretrained-worlds)")
     a = ap.parse_args()
-    ship(a.checkpoint, a.command, a.wall_time)
+    ship(a.checkpoint, a.command, a.wall_time, variant=a.variant)
+
+
+def trained_variants() -> list[str]:
+    from reload.policies.trained import PRETRAINED_VARIANTS
+
+    return list(PRETRAINED_VARIANTS)
 
 
 if __name__ == "__main__":

@@ -57,6 +57,8 @@ def train(
     seed: int = 0,
     env_options: dict[str, Any] | None = None,
     on_eval: Callable[[int, float], None] | None = None,
+    worlds: list[dict[str, Any]] | None = None,
+    init: str | Path | None = None,
 ) -> TrainResult:
     """Train ``algo`` ("sac", "ppo", "dqn", "ppo-set", "ppo-rnn" or "ppo-cnn") for ``timesteps``
     env steps per seed.
@@ -70,7 +72,12 @@ def train(
     reload's own JAX PPO over target sets (without and with memory,
     :mod:`reload.train.ppo_set`), and "ppo-cnn" the same PPO with a CNN over the
     egocentric map image, whatever ``backend`` says but "sb3". ``env_options``
-    sets other SimParams fields. ``resume`` continues the run in ``out_dir`` from its
+    sets other SimParams fields. ``worlds`` (ppo-set, ppo-rnn, ppo-cnn) trains in a
+    mix of worlds, each a dict of SimParams overrides on top of ``env_options``
+    (``{}``: no override), the env batch split evenly among them
+    (:func:`reload.train.ppo_set.mix_worlds`). ``init`` (the same three) is a policy
+    checkpoint of the same algorithm and network to start from: a fine-tune.
+    ``resume`` continues the run in ``out_dir`` from its
     ``state.ckpt``. ``on_eval(step, mean)``, if given, is called after each training
     evaluation with the env steps per seed and the mean evaluation return over seeds
     (sb3: once every seed has that step). Returns a :class:`TrainResult` (paths to
@@ -111,20 +118,36 @@ def train(
     sim_kw = dict(env_options or {})
     sim_kw.update(observation=observation, action=ACTION_OF[algo])
     sim = SimParams().replace(**sim_kw)
+    if (worlds or init is not None) and backend != "jax":
+        raise ConfigError(f"worlds and init (--world, --init) train with reload's own PPO "
+                          f"(ppo-set, ppo-rnn, ppo-cnn), not {algo} with {backend}")
+    if backend == "jax":  # bad worlds or a bad start fail here, before the run directory
+        from reload.train.ppo_set import PPOConfig, init_network, mix_worlds, network_config
+
+        mix_worlds(sim, worlds)
+        if init is not None:
+            init_network(init, algo, network_config(algo, PPOConfig.from_config(cfg)))
     run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
     run_dir.mkdir(parents=True, exist_ok=True)
     # one writer per run directory: a second live train() into it raises RunDirBusy
     with lock_run_dir(run_dir):
         return _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
-                             resume, progress, seed, seeds, env_options, on_eval)
+                             resume, progress, seed, seeds, env_options, on_eval,
+                             worlds=worlds, init=init)
 
 
 def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend, resume,
-                  progress, seed, seeds, env_options, on_eval=None) -> TrainResult:
+                  progress, seed, seeds, env_options, on_eval=None, worlds=None,
+                  init=None) -> TrainResult:
     seed_list = [seed + i for i in range(seeds)]
     run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
                 "observation": observation, "backend": backend,
                 "env_options": env_options or {}}
+    # only when used, so that runs without them (and their state files) are unchanged
+    if worlds:
+        run_args["worlds"] = [dict(w) for w in worlds]
+    if init is not None:
+        run_args["init"] = str(init)
 
     state_file = run_dir / "state.ckpt"
     if (state_file.exists() or (run_dir / "result.json").exists()) and not resume:
@@ -138,7 +161,8 @@ def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
         from reload.train.ppo_set import train_set_ppo
 
         return train_set_ppo(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                             resume, progress, run_args, on_eval=on_eval)
+                             resume, progress, run_args, on_eval=on_eval, worlds=worlds,
+                             init=init)
     if backend == "sb3":
         from reload.train.sb3_backend import train_sb3
 
