@@ -198,9 +198,9 @@ def mix_worlds(sim: SimParams, worlds: list[dict[str, Any]] | None
         return sim, [sim]
     sims = []
     for i, w in enumerate(worlds):
-        where = f"world {i + 1} ({format_world(w)})"
         if not isinstance(w, dict):
-            raise ConfigError(f"{where}: must be a mapping of SimParams fields")
+            raise ConfigError(f"world {i + 1} ({w!r}): must be a mapping of SimParams fields")
+        where = f"world {i + 1} ({format_world(w)})"
         bad = [k for k in w if k in NETWORK_FIELDS and w[k] != getattr(sim, k, None)]
         if bad:
             raise ConfigError(f"{where}: {bad} change what the network reads; every world "
