@@ -5,3 +5,45 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 # the CLI keeps compiled programs on disk (reload.cli); tests that want it say so
 os.environ.setdefault("RELOAD_JAX_CACHE", "0")
+
+
+# ---------------------------------------------------------------- scheduling
+# With pytest-xdist (`-n auto --dist loadgroup`, the README's command) the tests run
+# on every core, each worker taking the next unit of work when it is free. Two
+# things keep the cores busy to the end: the slowest tests come first (longest
+# first: no worker is left alone with a long test at the end), and each module whose
+# tests share a module-scoped fixture is one unit (its fixture is built once). The
+# list is by measured duration (a CI run's --durations), slowest first; a test not
+# in it keeps its place after them.
+SLOW_FIRST = (
+    "tests/test_reproduce.py",  # the quick pipeline, about 3.5 min on a quiet machine
+    "tests/test_sweep.py::test_sweep_four_trials_exports_best",
+    "tests/test_sweep.py::test_sweep_killed_then_resumed_loses_nothing",
+    "tests/test_planner.py",
+    "tests/test_set_ppo.py",
+    "tests/test_kill.py",
+    "tests/test_behaviour.py",
+    "tests/test_detector.py",
+    "tests/test_beyond.py",
+    "tests/test_train.py",
+    "tests/test_render.py",
+    "tests/test_map_obs.py",
+)
+ONE_UNIT = {"test_reproduce.py", "test_planner.py", "test_set_ppo.py", "test_behaviour.py",
+            "test_beyond.py", "test_render.py", "test_packaging.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    import pytest
+
+    def rank(item):
+        for i, prefix in enumerate(SLOW_FIRST):
+            if item.nodeid.startswith(prefix):
+                return i
+        return len(SLOW_FIRST)
+
+    items.sort(key=rank)  # stable: within a rank, the collection's order
+    for item in items:
+        module = item.nodeid.split("::")[0].rsplit("/", 1)[-1]
+        if module in ONE_UNIT:
+            item.add_marker(pytest.mark.xdist_group(module))
