@@ -5,6 +5,15 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 # the CLI keeps compiled programs on disk (reload.cli); tests that want it say so
 os.environ.setdefault("RELOAD_JAX_CACHE", "0")
+# Most of the suite's time is XLA compiling the same programs again: in both xdist
+# workers, in each run of a test and its resume, and in every subprocess the tests
+# start (the CLI, Ray's trial workers, the examples). One persistent compilation
+# cache for all of them, through JAX's own environment variables (read when jax is
+# imported, here and in every child process), shares them. A cached program is the
+# same executable, so no result changes.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(
+    os.environ.get("TMPDIR", "/tmp"), "reload-test-jax-cache"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 
 
 # ---------------------------------------------------------------- scheduling

@@ -42,6 +42,7 @@ def test_python_dash_m_reload():
 
 def test_cli_keeps_compiled_programs_on_disk_and_results_do_not_change(tmp_path):
     env = dict(__import__("os").environ, RELOAD_JAX_CACHE="1", RELOAD_CACHE_DIR=str(tmp_path))
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)  # the suite's own cache (conftest.py)
     outs = []
     for i in range(2):
         out = tmp_path / f"run{i}"

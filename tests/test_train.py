@@ -17,11 +17,7 @@ import numpy as np
 import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-# the runs below compile the same programs more than once (a run, its resume, a
-# second run with the same seed): a persistent compilation cache shares them
-jax.config.update("jax_compilation_cache_dir", os.path.join(
-    os.environ.get("TMPDIR", "/tmp"), "reload-test-jax-cache"))
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# (the runs below share compiled programs through tests/conftest.py's persistent cache)
 
 from reload.envs.gymnax_env import SimpleSimGymnax  # noqa: E402
 from reload.evaluate.harness import evaluate  # noqa: E402
