@@ -67,10 +67,10 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         raise ValueError(f"{checkpoint}: {len(data)} bytes; a shipped policy must be < 5 MB")
     pol.name = "pretrained"
     ev = run_evaluation(["handcrafted", pol], episodes, seed=0)
-    by_world = {}
-    for world in pol.meta.get("worlds") or []:
-        from reload.train.ppo_set import format_world
+    from reload.train.ppo_set import format_world
 
+    by_world = {}  # a policy trained in a mix of worlds: its evaluation in each
+    for world in pol.meta.get("worlds") or []:
         w = run_evaluation(["handcrafted", pol], episodes, seed=0, env_options=world)
         s = w["pretrained"].summary
         by_world[format_world(world)] = {
