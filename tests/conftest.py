@@ -7,7 +7,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("RELOAD_JAX_CACHE", "0")
 # Most of the suite's time is XLA compiling the same programs again: in both xdist
 # workers, in each run of a test and its resume, and in every subprocess the tests
-# start (the CLI, Ray's trial workers, the examples). One persistent compilation
+# start (the CLI, the examples, Ray's trial workers as far as Ray passes the
+# environment on). One persistent compilation
 # cache for all of them, through JAX's own environment variables (read when jax is
 # imported, here and in every child process), shares them. A cached program is the
 # same executable, so no result changes.
