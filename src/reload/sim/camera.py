@@ -230,6 +230,23 @@ def render(u: Array, class_id: Array, distance: Array, alpha: Array,
     return jnp.clip(img, 0.0, 1.0)
 
 
+def sample_renders(key: Array, n: int, num_classes: int, max_distance: float,
+                   target_radius: float, min_distance: float = 10.0):
+    """``n`` renders of random targets, as ``reload detector train`` draws its data:
+    classes uniform, distances ``min + (max - min) U**2`` (near ones more often),
+    viewing angles uniform in [0, 180] and the camera's uniforms as the simulator
+    makes them. Returns ``(images (n, H, W), classes, distances, alphas, u)``."""
+    from reload.sim import core
+
+    kc, kd, ka, ku = jax.random.split(key, 4)
+    classes = jax.random.randint(kc, (n,), 0, num_classes)
+    dist = min_distance + (max_distance - min_distance) * jax.random.uniform(kd, (n,)) ** 2
+    alpha = jax.random.uniform(ka, (n,), minval=0.0, maxval=180.0)
+    u = core.bits_to_uniform(jax.random.bits(ku, (n, DRAWS_PER_IMAGE), jnp.uint32))
+    imgs = jax.vmap(render, in_axes=(0, 0, 0, 0, None))(u, classes, dist, alpha, target_radius)
+    return imgs, classes, dist, alpha, u
+
+
 def render_slots(u: Array, class_id: Array, distance: Array, alpha: Array,
                  target_radius: float = 25.0) -> Array:
     """:func:`render` for every slot: ``u`` (T * DRAWS_PER_IMAGE,) -> (T, H, W)."""

@@ -149,8 +149,8 @@ class YoloDetector(Detector):
 def write_dataset(out_dir: str | Path, n: int, seed: int = 0, *,
                   class_names: tuple[str, ...] | None = None, imgsz: int = DEFAULT_IMGSZ,
                   target_radius: float = 25.0, val_share: float = 0.25) -> Path:
-    """Render ``n`` camera frames (classes and angles uniform, distances
-    ``10 + 697 U²`` as ``reload detector train`` draws them) into an ultralytics
+    """Render ``n`` camera frames, drawn as ``reload detector train`` draws its data
+    (:func:`reload.sim.camera.sample_renders`), into an ultralytics
     dataset under ``out_dir``: ``images/{train,val}/*.png``, YOLO box labels
     ``labels/{train,val}/*.txt`` (the icon's box: its centre shifted as the camera
     shifts it, its half-height ``camera.half_size``, its half-width that times the
@@ -161,15 +161,9 @@ def write_dataset(out_dir: str | Path, n: int, seed: int = 0, *,
 
     names = tuple(class_names or SimParams().class_names)
     out = Path(out_dir)
-    key = jax.random.PRNGKey(seed)
-    kc, kd, ka, ku = jax.random.split(key, 4)
-    cls = np.asarray(jax.random.randint(kc, (n,), 0, len(names)))
-    dist = np.asarray(10.0 + 697.0 * jax.random.uniform(kd, (n,)) ** 2)
-    alpha = np.asarray(jax.random.uniform(ka, (n,), maxval=180.0))
-    u = core_uniforms(ku, n)
-    imgs = np.asarray(jax.jit(jax.vmap(camera.render, in_axes=(0, 0, 0, 0, None)))(
-        u, jnp.asarray(cls), jnp.asarray(dist), jnp.asarray(alpha), target_radius))
-    u = np.asarray(u)
+    draw = jax.jit(camera.sample_renders, static_argnums=(1, 2, 3, 4))
+    imgs, cls, dist, alpha, u = (np.asarray(x) for x in draw(
+        jax.random.PRNGKey(seed), n, len(names), SimParams().diagonal, target_radius))
     size = camera.IMAGE_SIZE
     half_h = np.asarray(camera.half_size(jnp.asarray(dist), target_radius))
     rad = np.deg2rad(alpha)
@@ -192,14 +186,6 @@ def write_dataset(out_dir: str | Path, n: int, seed: int = 0, *,
     data = out / "data.yaml"
     data.write_text("\n".join(lines) + "\n")
     return data
-
-
-def core_uniforms(key: Array, n: int) -> Array:
-    """``(n, DRAWS_PER_IMAGE)`` uniforms in (0, 1), as the simulator makes them."""
-    from reload.sim import core
-
-    bits = jax.random.bits(key, (n, camera.DRAWS_PER_IMAGE), jnp.uint32)
-    return core.bits_to_uniform(bits)
 
 
 def resolve(name: str) -> YoloDetector:

@@ -35,7 +35,7 @@ import optax
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes, atomic_write_json
-from reload.sim import camera, core
+from reload.sim import camera
 from reload.sim.learned import DEFAULT_FEATURES, Classifier, weights_bytes
 from reload.sim.params import SimParams
 
@@ -51,14 +51,10 @@ class DetectorTrainResult:
 
 
 def sample(key: jax.Array, n: int, params: SimParams = SimParams()):
-    """``n`` renders with their labels: ``(images (n, H, W), classes, distances, alphas)``."""
-    kc, kd, ka, ku = jax.random.split(key, 4)
-    classes = jax.random.randint(kc, (n,), 0, params.num_classes)
-    dist = MIN_DISTANCE + (params.diagonal - MIN_DISTANCE) * jax.random.uniform(kd, (n,)) ** 2
-    alpha = jax.random.uniform(ka, (n,), minval=0.0, maxval=180.0)
-    u = core.bits_to_uniform(jax.random.bits(ku, (n, camera.DRAWS_PER_IMAGE), jnp.uint32))
-    imgs = jax.vmap(camera.render, in_axes=(0, 0, 0, 0, None))(u, classes, dist, alpha,
-                                                               params.target_radius)
+    """``n`` renders with their labels: ``(images (n, H, W), classes, distances, alphas)``
+    (:func:`reload.sim.camera.sample_renders`, distances up to the world's diagonal)."""
+    imgs, classes, dist, alpha, _ = camera.sample_renders(
+        key, n, params.num_classes, params.diagonal, params.target_radius, MIN_DISTANCE)
     return imgs, classes, dist, alpha
 
 
