@@ -319,18 +319,12 @@ class SetPPO:
         return int(jnp.asarray(ts.global_step).reshape(-1)[0])
 
     def _init(self, key: jax.Array) -> TrainState:
-        p, sim = self.ppo, self.worlds[0]
+        p = self.ppo
         k_net, k_env, rng = jax.random.split(key, 3)
-        params = networks.init_params(self.net_cfg, k_net, sim)
+        params = networks.init_params(self.net_cfg, k_net, self.sim)
         env_keys = jax.random.split(k_env, p.num_envs)
-        if len(self.worlds) == 1:
-            env_key, obs, state = jax.vmap(lambda k: core.reset_stream(k, sim))(env_keys)
-        else:  # the groups' states differ in shape (walls), so they stay apart
-            outs = [jax.vmap(lambda k, w=w: core.reset_stream(k, w))(env_keys[i:j])
-                    for w, (i, j) in zip(self.worlds, self.groups, strict=True)]
-            env_key = jnp.concatenate([o[0] for o in outs])
-            obs = jnp.concatenate([o[1] for o in outs])
-            state = tuple(o[2] for o in outs)
+        env_key, obs, state = self._by_world(
+            lambda w, keys, _: jax.vmap(lambda k: core.reset_stream(k, w))(keys), env_keys)
         zeros = jnp.zeros((p.num_envs,), jnp.float32)
         return TrainState(
             params=params, opt_state=self.tx.init(params), env_state=state, env_key=env_key,
@@ -361,10 +355,23 @@ class SetPPO:
                          disc_return=disc, stats=stats, rng=rng)
         return ts, tr
 
+    def _by_world(self, f, *batched, states=None):
+        """``f(sim, *slices, state)`` for each world's group of envs (``batched``:
+        (N, ...) arrays, sliced to the group; ``states``: one env-state tree per
+        group, or None). The outputs are concatenated on the env axis, but for
+        output 2, the env states, which stay one tree per group (their shapes may
+        differ: walls). With one world, ``f`` runs on the whole batch as it is."""
+        if len(self.worlds) == 1:
+            return f(self.worlds[0], *batched, states)
+        outs = [f(w, *(a[i:j] for a in batched), None if states is None else states[g])
+                for g, (w, (i, j)) in enumerate(zip(self.worlds, self.groups, strict=True))]
+        return tuple(tuple(o[2] for o in outs) if n == 2
+                     else jnp.concatenate([o[n] for o in outs]) for n in range(len(outs[0])))
+
     def _step_envs(self, env_key, env_states, action):
         """Every env's step (auto-reset), each group in its own world, with the
         config's reward: ``(env_key, obs, states, reward, done)``."""
-        def one_world(sim, keys, before, act):
+        def one_world(sim, keys, act, before):
             env_key, obs, state, reward, done, _ = jax.vmap(
                 lambda k, s, a: core.step_autoreset(k, s, a, sim))(keys, before, act)
             if self.env.reward == "redistributed":
@@ -372,12 +379,7 @@ class SetPPO:
                 reward = redistribute(reward, level, before.budget - 1)
             return env_key, obs, state, reward, done
 
-        if len(self.worlds) == 1:
-            return one_world(self.worlds[0], env_key, env_states, action)
-        outs = [one_world(w, env_key[i:j], st, action[i:j])
-                for w, (i, j), st in zip(self.worlds, self.groups, env_states, strict=True)]
-        cat = [jnp.concatenate([o[n] for o in outs]) for n in (0, 1, 3, 4)]
-        return cat[0], cat[1], tuple(o[2] for o in outs), cat[2], cat[3]
+        return self._by_world(one_world, env_key, action, states=env_states)
 
     def _gae(self, traj: Transition, last_value: jax.Array):
         p = self.ppo
