@@ -313,8 +313,7 @@ def beyond_stage(quick: bool, checkpoints: list[tuple[str, str]] | None = None,
     checkpoints = list(checkpoints or [])
     cfg = dict(cfg or (BEYOND_QUICK if quick else BEYOND_FULL))
     config = {"worlds": WORLDS, "policies": POLICIES, **cfg,
-              "pretrained": _file_digest(pretrained_path()),
-              "pretrained-worlds": _file_digest(pretrained_path("worlds")),
+              **{name: _file_digest(pretrained_path(v)) for name, v in SHIPPED.items()},
               # a checkpoint is known by its label and its bytes, not where it lies
               "checkpoints": [[label, _file_digest(Path(p))] for label, p in checkpoints],
               "format": 1}
