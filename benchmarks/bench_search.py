@@ -1,12 +1,15 @@
-"""Search's gain and cost: a trained set network with and without Gumbel MuZero search.
+"""Search's gain and cost: a trained set network with and without search.
 
     python benchmarks/bench_search.py CHECKPOINT [--episodes 100] [--simulations 8 16]
+    python benchmarks/bench_search.py CHECKPOINT --planner-search 4 8 [--simulations]
 
 Runs the same harness episodes (seed 0) with the network alone and with
 :class:`reload.policies.search.SearchPolicy` at each number of simulations, and
-prints % of max available and the wall time per decision (episodes run batched;
-time per decision = warm wall time / (episodes x mean budget)). Figures, not
-assertions.
+(``--planner-search S ...``) the planner alone and
+:class:`reload.policies.search.OptionSearchPolicy` with S simulated futures per
+option. It prints % of max available and the wall time per decision (episodes
+run batched; time per decision = warm wall time / (episodes x mean budget)).
+Figures, not assertions.
 """
 
 from __future__ import annotations
@@ -19,13 +22,15 @@ import reload  # noqa: F401
 from reload.evaluate.harness import evaluate
 from reload.evaluate.metrics import summarize
 from reload.policies import get_policy
-from reload.policies.search import SearchPolicy
+from reload.policies.search import OptionSearchPolicy, SearchPolicy
 
 
 def timed(policy, episodes: int):
-    evaluate(policy, min(episodes, 8), 0, batch_size=min(episodes, 8))  # compile
+    # compile (and run) one batch of the width the timed run uses; a policy without
+    # a cache key compiles again in the timed run
+    evaluate(policy, min(episodes, policy.max_batch or 250, 250), 0)
     t0 = time.perf_counter()
-    r = evaluate(policy, episodes, 0, batch_size=min(episodes, 250))
+    r = evaluate(policy, episodes, 0)
     return r, time.perf_counter() - t0
 
 
@@ -33,13 +38,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoint")
     ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--simulations", type=int, nargs="+", default=[8, 16])
+    ap.add_argument("--simulations", type=int, nargs="*", default=[8, 16])
     ap.add_argument("--oracle", action="store_true",
                     help="also search with the targets' true facings (an oracle's model)")
     ap.add_argument("--gumbel-scale", type=float, nargs="+", default=[0.0],
                     help="root Gumbel noise scales to try (0: deterministic; 1: mctx's default)")
     ap.add_argument("--model-samples", type=int, default=1,
                     help="detector draws averaged at each expansion of the search")
+    ap.add_argument("--planner-search", type=int, nargs="*", default=[], metavar="S",
+                    help="also the planner and the search over the network and the planner "
+                         "with S simulated futures per option")
     args = ap.parse_args()
     base = get_policy(args.checkpoint)
     print(f"load average {os.getloadavg()[0]:.2f}; {args.episodes} episodes, seed 0; "
@@ -55,6 +63,10 @@ def main() -> None:
                       SearchPolicy(base, n, know_facings=True, gumbel_scale=g,
                                    model_samples=args.model_samples))
                      for n in args.simulations]
+    if args.planner_search:
+        rows += [("planner", get_policy("planner"))]
+        rows += [(f"planner-search x{n}", OptionSearchPolicy(base, n))
+                 for n in args.planner_search]
     for label, pol in rows:
         r, wall = timed(pol, args.episodes)
         s = summarize(r)

@@ -124,6 +124,120 @@ def test_search_over_a_set_network_acts_in_the_harness(set_run):
         SearchPolicy(pol, gumbel_scale=-1.0)
 
 
+def _small_state(params, seed=0):
+    env_key = jax.random.PRNGKey(seed)
+    _, obs, state = core.reset_stream(env_key, params)
+    return obs, state
+
+
+def test_option_search_follows_its_best_option_and_keeps_the_planners_memory(set_run):
+    """The option chosen at a decision is the argmax of the simulated means, it is kept
+    between decisions, and the planner's integrated heading follows the turns taken
+    whichever option acts."""
+    from reload.policies.search import NETWORK, PLANNER, OptionSearchPolicy
+
+    pol = get_policy(str(set_run.best_checkpoint))
+    search = OptionSearchPolicy(pol, samples=3, interval=4, horizon=6)
+    params = search.params_override(SimParams(max_budget=40, min_budget=40))
+    obs, state = _small_state(params)
+    heading0 = float(state.robot_heading)
+    carry = search.init(params)
+    act = jax.jit(lambda k, o, c, s: search.act(k, o, c, s, params))
+    step = jax.jit(lambda k, s, a: core.step(k, s, a, params))
+    options = []
+    for t in range(12):
+        key = jax.random.PRNGKey(100 + t)
+        action, new = act(key, obs, carry, state)
+        options.append(int(new.option))
+        if t % 4 == 0:  # a decision: the option of higher mean simulated value
+            _, plan = jax.jit(lambda o, c: _plan_act(o, c, params, search))(obs, carry.plan)
+            values = search.option_values(key, obs, state, carry.plan, plan.facing_ll, params)
+            assert values.shape == (2, 3) and np.all(np.isfinite(values))
+            assert options[-1] == int(np.argmax(np.asarray(values).mean(axis=1)))
+        else:
+            assert options[-1] == options[-2]
+        obs, state, *_ = step(jax.random.PRNGKey(t), state, action)
+        carry = new
+        turned = float(np.mod(state.robot_heading - heading0, 360.0))
+        assert abs((float(carry.plan.heading) - turned + 180.0) % 360.0 - 180.0) < 1e-3
+    assert set(options) <= {NETWORK, PLANNER} and int(carry.time) == 12
+    # the tiny network loses every comparison; made to win, it acts, and the planner's
+    # heading still follows the turns it takes
+    search.option_values = lambda *a: jnp.array([[1.0], [0.0]])
+    act = jax.jit(lambda k, o, c, s: search.act(k, o, c, s, params))
+    carry = carry._replace(time=jnp.zeros((), jnp.int32))
+    for t in range(6):
+        action, carry = act(jax.random.PRNGKey(t), obs, carry, state)
+        assert int(carry.option) == NETWORK
+        np.testing.assert_allclose(action, pol.act(None, obs, (), state, params)[0], atol=1e-6)
+        obs, state, *_ = step(jax.random.PRNGKey(50 + t), state, action)
+        turned = float(np.mod(state.robot_heading - heading0, 360.0))
+        assert abs((float(carry.plan.heading) - turned + 180.0) % 360.0 - 180.0) < 1e-3
+        assert int(carry.plan.goal) == -1
+
+
+def _plan_act(obs, plan, params, search):
+    from reload.policies import _plan
+
+    return _plan.act(obs, plan, params, search.planner.config)
+
+
+def test_option_search_batched_chooses_as_each_episode_alone(set_run):
+    """The custom batching rule (the simulations once for the batch) chooses what the
+    unbatched search chooses for each lane, and leaves lanes that do not decide alone."""
+    from reload.policies.search import OptionSearchPolicy
+
+    pol = get_policy(str(set_run.best_checkpoint))
+    search = OptionSearchPolicy(pol, samples=2)
+    params = search.params_override(SimParams(max_budget=30, min_budget=10))
+    lanes = [_small_state(params, seed) for seed in range(4)]
+    obs = jnp.stack([o for o, _ in lanes])
+    state = jax.tree.map(lambda *x: jnp.stack(x), *[s for _, s in lanes])
+    plan = jax.vmap(lambda _: search.init(params).plan)(jnp.arange(4))
+    ll = jax.random.normal(jax.random.PRNGKey(1), plan.facing_ll.shape)
+    keys = jax.random.split(jax.random.PRNGKey(2), 4)
+    decide = jnp.array([True, True, False, True])
+    old = jnp.array([1, 0, 1, 0], jnp.int32)
+    choose = search._choose_fn(params)
+    batched = jax.jit(jax.vmap(choose))(decide, keys, obs, state, plan, ll, old)
+    one = jax.jit(choose)
+    alone = [int(one(decide[i], keys[i], obs[i], jax.tree.map(lambda x, i=i: x[i], state),
+                     jax.tree.map(lambda x, i=i: x[i], plan), ll[i], old[i])) for i in range(4)]
+    assert [int(b) for b in batched] == alone and alone[2] == 1
+
+
+def test_option_search_draws_facings_from_the_planners_posterior(set_run):
+    from reload.policies.search import OptionSearchPolicy
+
+    search = OptionSearchPolicy(get_policy(str(set_run.best_checkpoint)), samples=64)
+    params = search.params_override(SimParams())
+    _, state = _small_state(params)
+    state = state._replace(robot_heading=jnp.float32(100.0))
+    plan = search.init(params).plan._replace(heading=jnp.float32(30.0))
+    ll = jnp.full(plan.facing_ll.shape, -1e9).at[:, 3].set(0.0)  # all weight on bin 3: 45 deg
+    f = np.asarray(search.sample_facings(jax.random.PRNGKey(0), state, plan, ll))
+    assert f.shape == (64, params.max_targets)
+    assert np.all(np.abs(f - (45.0 - 30.0 + 100.0)) <= 7.5) and f.std() > 1.0
+
+
+def test_option_search_in_the_harness_and_its_refusals(set_run):
+    from reload.policies.search import OptionSearchPolicy
+
+    pol = get_policy(str(set_run.best_checkpoint))
+    search = OptionSearchPolicy(pol, samples=2, interval=5)
+    assert search.uses_state and search.name.endswith("+planner-search2-i5")
+    r = evaluate(search, 3, seed=0, params=SimParams(max_budget=25), batch_size=3)
+    assert np.all(np.isfinite(r.episode_return)) and np.all(r.episode_return >= 0)
+    for kw, match in (({"samples": 0}, "samples=0"), ({"interval": 0}, "interval=0"),
+                      ({"horizon": 0}, "horizon=0")):
+        with pytest.raises(ValueError, match=match):
+            OptionSearchPolicy(pol, **kw)
+    with pytest.raises(ValueError, match="without walls"):
+        search.params_override(SimParams(num_walls=2))
+    with pytest.raises(ValueError, match="known_targets"):
+        search.params_override(SimParams(known_targets=False))
+
+
 # --------------------------------------------------------------- a mix of worlds
 MIX = [{}, {"solid_targets": True, "num_walls": 2}, {"known_targets": False}]
 

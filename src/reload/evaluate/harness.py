@@ -177,7 +177,8 @@ def evaluate(
 ) -> EpisodeResults:
     """Evaluate ``policy`` on ``num_episodes`` seeded episodes.
 
-    Episodes run ``batch_size`` at a time under ``vmap``. Keep the default
+    Episodes run ``batch_size`` at a time under ``vmap`` (at most the policy's
+    :attr:`~reload.policies.base.Policy.max_batch`). Keep the default
     (also the CLI's and ``reload reproduce``'s) to compare figures exactly: XLA
     vectorises a batch of another width differently, and the last bits of
     floating point that differ can steer a long episode of a learned policy
@@ -193,6 +194,7 @@ def evaluate(
     if not isinstance(num_episodes, int) or num_episodes < 1:
         raise ValueError(f"num_episodes={num_episodes!r}: must be an integer >= 1")
     params = pol.params_override(params)
+    batch_size = min(batch_size, pol.max_batch or batch_size)
     if pol.jittable:
         fn = _compiled_rollout(pol, params, record_paths > 0)
     all_env_k, all_pol_k = episode_keys(seed, 0, num_episodes)

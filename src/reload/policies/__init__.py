@@ -24,6 +24,7 @@ _REGISTRY: dict[str, str | Callable[..., Policy]] = {
     "pretrained": "reload.policies.trained:pretrained_policy",
     "pretrained-worlds": "reload.policies.trained:pretrained_worlds_policy",
     "search": "reload.policies.search:search_policy",
+    "planner-search": "reload.policies.search:option_search_policy",
 }
 
 

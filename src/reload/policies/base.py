@@ -50,6 +50,10 @@ class Policy:
     #: harness may group episodes by budget (checked for the built-in rules and
     #: planners; a network's matrix products are not assumed to be)
     lane_independent: bool = False
+    #: the most episodes the harness runs in one vmapped batch (``None``: as many as
+    #: it is asked to); a policy whose every step vmaps much more work per episode
+    #: (a search over simulated futures) caps it to keep the batch in cache
+    max_batch: int | None = None
 
     def init(self, params: SimParams) -> Any:
         """Memory at the start of an episode (a pytree; ``()`` if none)."""
