@@ -1,7 +1,7 @@
 """Search's gain and cost: a trained set network with and without search.
 
     python benchmarks/bench_search.py CHECKPOINT [--episodes 100] [--simulations 8 16]
-    python benchmarks/bench_search.py CHECKPOINT --planner-search 4 8 [--simulations]
+    python benchmarks/bench_search.py CHECKPOINT --simulations --planner-search 4 8 [--interval 100]
 
 Runs the same harness episodes (seed 0) with the network alone and with
 :class:`reload.policies.search.SearchPolicy` at each number of simulations, and
@@ -48,6 +48,9 @@ def main() -> None:
     ap.add_argument("--planner-search", type=int, nargs="*", default=[], metavar="S",
                     help="also the planner and the search over the network and the planner "
                          "with S simulated futures per option")
+    ap.add_argument("--interval", type=int, nargs="*", default=[], metavar="N",
+                    help="also the search over the network and the planner deciding again "
+                         "every N steps (with the largest S of --planner-search)")
     args = ap.parse_args()
     base = get_policy(args.checkpoint)
     print(f"load average {os.getloadavg()[0]:.2f}; {args.episodes} episodes, seed 0; "
@@ -67,6 +70,9 @@ def main() -> None:
         rows += [("planner", get_policy("planner"))]
         rows += [(f"planner-search x{n}", OptionSearchPolicy(base, n))
                  for n in args.planner_search]
+        s = max(args.planner_search)
+        rows += [(f"planner-search x{s} every {k}", OptionSearchPolicy(base, s, interval=k))
+                 for k in args.interval]
     for label, pol in rows:
         r, wall = timed(pol, args.episodes)
         s = summarize(r)

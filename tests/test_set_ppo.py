@@ -174,6 +174,13 @@ def test_option_search_follows_its_best_option_and_keeps_the_planners_memory(set
         turned = float(np.mod(state.robot_heading - heading0, 360.0))
         assert abs((float(carry.plan.heading) - turned + 180.0) % 360.0 - 180.0) < 1e-3
         assert int(carry.plan.goal) == -1
+    # an ended episode (the harness keeps its memory, its step count on a multiple of
+    # the interval) does not decide again
+    ended = carry._replace(time=jnp.array(8, jnp.int32), option=jnp.array(PLANNER, jnp.int32))
+    _, kept = act(jax.random.PRNGKey(9), obs, ended, state._replace(budget=jnp.int32(0)))
+    assert int(kept.option) == PLANNER
+    _, live = act(jax.random.PRNGKey(9), obs, ended, state)
+    assert int(live.option) == NETWORK
 
 
 def _plan_act(obs, plan, params, search):

@@ -379,8 +379,10 @@ class OptionSearchPolicy(Policy):
     def act(self, key, obs, carry: OptionCarry, state, params):
         plan_action, plan = _plan.act(obs, carry.plan, params, self.planner.config)
         net_action, _ = self._network(obs, params)
+        # an ended episode (no budget) never decides: the harness keeps its memory, so
+        # its step count stays where it ended, maybe on a multiple of the interval
         decide = (carry.time == 0 if self.interval is None
-                  else carry.time % self.interval == 0)
+                  else carry.time % self.interval == 0) & (state.budget > 0)
         option = self._choose_fn(params)(decide, key, obs, state, carry.plan, plan.facing_ll,
                                          carry.option)
         planner_acts = option == PLANNER
