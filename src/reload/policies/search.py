@@ -327,13 +327,24 @@ class OptionSearchPolicy(Policy):
                       params: SimParams):
         """(2, samples) the simulated returns of the network and the planner, sample
         ``s`` of both under the same facings and detector draws."""
-        k_face, k_sim = jax.random.split(key)
-        faces = self.sample_facings(k_face, state, plan, facing_ll)
-        keys = jax.random.split(k_sim, self.samples)
+        one = jax.tree.map(lambda x: x[None], (key, obs, state, plan, facing_ll))
+        return self._lane_values(*one, params)[0]
+
+    def _lane_values(self, key, obs, state, plan, facing_ll, params: SimParams):
+        """:meth:`option_values` of a batch of lanes (leading axis L): (L, 2, samples),
+        every lane's samples in one ``vmap`` (a vmap of a vmap would batch the
+        planner's own custom batching rule twice)."""
+        lanes, s = key.shape[0], self.samples
+        k_face, k_sim = jnp.moveaxis(jax.vmap(jax.random.split)(key), 1, 0)
+        faces = jax.vmap(self.sample_facings)(k_face, state, plan, facing_ll)
+        keys = jax.vmap(lambda k: jax.random.split(k, s))(k_sim)
+        flat = lambda x: x.reshape((lanes * s,) + x.shape[2:])  # noqa: E731
+        rep = lambda x: jnp.repeat(x, s, axis=0)  # noqa: E731
+        st = jax.tree.map(rep, state)._replace(target_heading=flat(faces))
+        o, pc, ks = rep(obs), jax.tree.map(rep, plan), flat(keys)
         return jnp.stack([jax.vmap(
-            lambda f, k, opt=opt: self.simulate(opt, k, obs, state._replace(target_heading=f),
-                                                plan, params))(faces, keys)
-            for opt in (NETWORK, PLANNER)])
+            lambda k, o_, st_, pc_, opt=opt: self.simulate(opt, k, o_, st_, pc_, params))(
+                ks, o, st, pc).reshape(lanes, s) for opt in (NETWORK, PLANNER)], axis=1)
 
     def _choose_fn(self, params: SimParams):
         """``choose(decide, key, obs, state, plan, facing_ll, option) -> option``: the
@@ -353,24 +364,10 @@ class OptionSearchPolicy(Policy):
             decide, *args = jax.tree.map(
                 lambda x, b: x if b else jnp.broadcast_to(x, (axis_size,) + jnp.shape(x)),
                 [decide, *args], list(in_batched))
-            key, obs, state, plan, facing_ll, option = args
-            s = self.samples
+            *lane_args, option = args
 
             def run():
-                # every lane's samples in one vmap (a vmap of a vmap would batch the
-                # planner's own custom batching rule twice)
-                k_face, k_sim = jnp.moveaxis(jax.vmap(jax.random.split)(key), 1, 0)
-                faces = jax.vmap(self.sample_facings)(k_face, state, plan, facing_ll)
-                keys = jax.vmap(lambda k: jax.random.split(k, s))(k_sim)
-                flat = lambda x: x.reshape((axis_size * s,) + x.shape[2:])  # noqa: E731
-                rep = lambda x: jnp.repeat(x, s, axis=0)  # noqa: E731
-                st = jax.tree.map(rep, state)._replace(target_heading=flat(faces))
-                o, pc, ks = rep(obs), jax.tree.map(rep, plan), flat(keys)
-                values = jnp.stack([jax.vmap(
-                    lambda k, o_, st_, pc_, opt=opt: self.simulate(opt, k, o_, st_, pc_, params))(
-                        ks, o, st, pc).reshape(axis_size, s) for opt in (NETWORK, PLANNER)],
-                    axis=1)
-                return jnp.where(decide, best(values), option)
+                return jnp.where(decide, best(self._lane_values(*lane_args, params)), option)
 
             return jax.lax.cond(jnp.any(decide), run, lambda: option), True
 
