@@ -5,6 +5,7 @@
     PYTHONPATH=src python benchmarks/bench_train.py --sb3 --algos sac
     PYTHONPATH=src python benchmarks/bench_train.py --algos ppo ppo-set ppo-rnn
     PYTHONPATH=src python benchmarks/bench_train.py --ppo-variants   # PPO speed vs its config
+    PYTHONPATH=src python benchmarks/bench_train.py --autoreset      # rejax's env stepping vs ours
 
 Prints, per algorithm and backend: steps per seed, seeds, wall time (compile
 included), env-steps/s over all seeds (compile excluded) and the training
@@ -28,7 +29,13 @@ def main() -> None:
     ap.add_argument("--sb3", action="store_true", help="also time the stable-baselines3 backend")
     ap.add_argument("--ppo-variants", action="store_true",
                     help="rejax PPO only, the packaged config and cheaper variants (issue 19)")
+    ap.add_argument("--autoreset", action="store_true",
+                    help="rejax PPO and SAC iterations with rejax's vmap(env.step) against "
+                         "SimpleSimGymnax.step_batch, interleaved in one run (issue 19)")
     args = ap.parse_args()
+    if args.autoreset:
+        autoreset()
+        return
     if args.ppo_variants:
         ppo_variants(args.ppo_steps)
         return
@@ -86,6 +93,55 @@ def ppo_variants(steps: int) -> None:
         print(f"ppo {name:<36} steps={res.steps:>10,} wall={wall:6.1f}s "
               f"env-steps/s={res.env_steps_per_s:>9,.0f} "
               f"best-train-eval={res.best_eval_return:7.1f}", flush=True)
+
+
+def autoreset(repeats: int = 5) -> None:
+    """Env-steps/s with rejax's own ``vmap(env.step)`` (a reset of every env at every
+    step) and with ``step_batch`` (resets of the ended envs only; the same bits), each
+    the best of ``repeats`` calls, the two interleaved so that both see the same
+    machine, compilation excluded, under a vmap over one seed as the trainer runs
+    them. PPO: its rollouts alone and whole iterations, 64k env steps per call. SAC:
+    its rollouts alone (256 envs x 64 iterations per call); its iterations are its
+    32 gradient steps per 256 env steps, which the env stepping does not change."""
+    import jax
+
+    from reload.sim.params import SimParams
+    from reload.train.config import EnvConfig, load_config
+    from reload.train.rejax_backend import make_algo
+
+    for algo in ("ppo", "sac"):
+        cfg = load_config(algo)
+        fns = {}
+        for batched in (False, True):
+            agent = make_algo(algo, cfg, EnvConfig.from_config(cfg), SimParams(), 4_000_000,
+                              batched=batched)
+            ts = jax.jit(jax.vmap(agent.init_state))(jax.random.PRNGKey(0)[None])
+            if algo == "ppo":
+                per_iter = agent.num_envs * agent.num_steps
+                parts = {"rollouts": lambda s, a=agent: a.collect_trajectories(s)[0],
+                         "iterations": agent.train_iteration}
+            else:
+                per_iter = agent.num_envs
+                parts = {"rollouts": lambda s, a=agent: a.collect_transitions(s)[0]}
+            iters = max(1, 65536 // per_iter) if algo == "ppo" else 64
+            for part, body in parts.items():
+                f = jax.jit(jax.vmap(lambda s, body=body, n=iters: jax.lax.fori_loop(
+                    0, n, lambda _, x: body(x), s)))
+                jax.block_until_ready(f(ts))
+                fns[(part, batched)] = (f, ts, iters * per_iter)
+        best = dict.fromkeys(fns, float("inf"))
+        for _ in range(repeats):
+            for k, (f, ts, _) in fns.items():
+                t0 = time.perf_counter()
+                jax.block_until_ready(f(ts))
+                best[k] = min(best[k], time.perf_counter() - t0)
+        for part in ("rollouts", "iterations"):
+            if (part, True) not in fns:
+                continue
+            rates = [fns[(part, b)][2] / best[(part, b)] for b in (False, True)]
+            print(f"{algo} {part:<10} vmap(env.step) {rates[0]:>10,.0f} env-steps/s   "
+                  f"step_batch {rates[1]:>10,.0f} env-steps/s   x{rates[1] / rates[0]:.2f}",
+                  flush=True)
 
 
 if __name__ == "__main__":

@@ -88,6 +88,67 @@ def test_gymnax_env_matches_core_and_autoresets():
     assert int(state.budget) >= 1 and int(state.time) <= 1  # ... and a new one began
 
 
+@pytest.mark.parametrize(("max_resets", "seeds"), [(None, 0), (1, 0), (None, 3)])
+def test_gymnax_step_batch_is_vmap_of_step_to_the_bit(max_resets, seeds):
+    # short budgets, so that many episodes end in one step: with max_resets=1 the
+    # loop takes several rounds; seeds > 0 puts it under a further vmap, as the
+    # trainers do, where lanes need different numbers of rounds
+    env = SimpleSimGymnax(SimParams(max_budget=5), features="near", reward="redistributed")
+    params = env.default_params
+    n = 32
+    ref = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    new = lambda k, s, a: env.step_batch(k, s, a, params, max_resets)  # noqa: E731
+    if seeds:
+        ref, new = jax.vmap(ref, in_axes=(0, 0, 0, None)), jax.vmap(new)
+    ref, new = jax.jit(ref), jax.jit(new)
+    shape = (seeds, n) if seeds else (n,)
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds * n or n).reshape(shape + (2,))
+    reset = jax.vmap(env.reset, in_axes=(0, None))
+    if seeds:
+        reset = jax.vmap(reset, in_axes=(0, None))
+    _, s1 = reset(keys, params)
+    s2 = s1
+    ended = 0
+    for t in range(12):
+        kt = jax.random.split(jax.random.PRNGKey(10 + t), seeds * n or n).reshape(shape + (2,))
+        a = jax.random.uniform(jax.random.PRNGKey(100 + t), shape + (2,), minval=-1, maxval=1)
+        o1, s1, r1, d1, i1 = ref(kt, s1, a, params)
+        o2, s2, r2, d2, i2 = new(kt, s2, a)
+        ended += int(d1.sum())
+        for x, y in zip(jax.tree.leaves((o1, s1, r1, d1, i1)), jax.tree.leaves((o2, s2, r2, d2, i2)),
+                        strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert ended > 2 * n  # episodes did end, several in one step
+
+
+def test_rejax_trains_to_the_bit_as_with_its_own_env_stepping():
+    # rejax's algorithms step their envs with step_batch (rejax_backend.batched_autoreset):
+    # a PPO iteration gives the same weights to the bit as rejax's vmap(env.step)
+    import rejax
+
+    from reload.train.config import EnvConfig
+    from reload.train.rejax_backend import batched_autoreset, make_algo
+
+    cfg = load_config("ppo", overrides={"rejax": {"num_envs": 16, "num_steps": 32,
+                                                  "agent_kwargs": {"hidden_layer_sizes": [16]}}})
+    sim = SimParams(max_budget=8)
+    fast = make_algo("ppo", cfg, EnvConfig.from_config(cfg), sim, 16 * 32 * 2)
+    assert type(fast) is batched_autoreset(rejax.PPO) and type(fast).__name__ == "PPO"
+    plain = make_algo("ppo", cfg, EnvConfig.from_config(cfg), sim, 16 * 32 * 2, batched=False)
+    assert type(plain) is rejax.PPO
+
+    def two_iterations(agent):
+        ts = agent.init_state(jax.random.PRNGKey(0))
+        return jax.jit(lambda s: agent.train_iteration(agent.train_iteration(s)))(ts)
+
+    a, b = two_iterations(fast), two_iterations(plain)
+    assert int(a.global_step) == 2 * 16 * 32
+    for x, y in zip(jax.tree.leaves((a.actor_ts.params, a.critic_ts.params, a.env_state)),
+                    jax.tree.leaves((b.actor_ts.params, b.critic_ts.params, b.env_state)),
+                    strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
 def ckpt_scale(sim):
     from reload.sim.formats import observation_format
 

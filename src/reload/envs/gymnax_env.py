@@ -117,6 +117,48 @@ class SimpleSimGymnax(environment.Environment):
             reward = redistribute(reward, core.reward_level(before, self.sim), state.budget)
         return self._obs(obs), state, reward, done, info
 
+    def step_batch(self, keys: jax.Array, state: core.SimState, action: Any,
+                   params: EnvParams | None = None, max_resets: int | None = None):
+        """``jax.vmap(self.step, in_axes=(0, 0, 0, None))`` over a batch of envs (the
+        leading axis of ``keys``, ``state`` and ``action``), with the same results to
+        the last bit, but drawing new episodes only for the envs whose episode ended.
+
+        gymnax's ``step`` resets every env at every step and keeps the reset where
+        ``done``; under ``vmap`` that is a whole batch of resets per step, for the
+        1 env in about 200 whose episode ends. Here the ended envs are gathered, at
+        most ``max_resets`` at a time (by default a 16th of the batch), reset from
+        the same keys ``step`` would use, and scattered back, in a ``while_loop``
+        that runs until none is left. A loop rather than
+        :func:`reload.sim.core.step_autoreset_batch`'s ``lax.cond``: under a further
+        ``vmap`` (the trainers' seeds) a cond runs both branches, a loop only as many
+        rounds as its busiest lane needs. rejax's algorithms step through it
+        (:mod:`reload.train.rejax_backend`).
+        """
+        if params is None:
+            params = self.default_params
+        n = keys.shape[0]
+        k = max(1, n // 16) if max_resets is None else int(max_resets)
+        pairs = jax.vmap(jax.random.split)(keys)  # what gymnax's step splits each key into
+        key_step, key_reset = pairs[:, 0], pairs[:, 1]
+        obs, state, reward, done, info = jax.vmap(self.step_env, in_axes=(0, 0, 0, None))(
+            key_step, state, action, params)
+
+        def reset_some(carry):
+            obs, state, pending = carry
+            idx = jnp.nonzero(pending, size=k, fill_value=n)[0]  # n: nothing to do
+            obs_re, state_re = jax.vmap(self.reset_env, in_axes=(0, None))(
+                key_reset[jnp.minimum(idx, n - 1)], params)
+
+            def put(a, b):
+                return a.at[idx].set(b, mode="drop")
+
+            return (put(obs, obs_re), jax.tree.map(put, state, state_re),
+                    pending.at[idx].set(False, mode="drop"))
+
+        obs, state, _ = jax.lax.while_loop(lambda c: jnp.any(c[2]), reset_some,
+                                           (obs, state, done))
+        return obs, state, reward, done, info
+
     def is_terminal(self, state: core.SimState, params: EnvParams) -> jax.Array:
         return state.budget <= 0
 

@@ -34,9 +34,31 @@ def _tuples(x: Any) -> Any:
     return x
 
 
+_BATCHED: dict[type, type] = {}
+
+
+def batched_autoreset(cls: type) -> type:
+    """The rejax algorithm class ``cls`` stepping its envs with
+    :meth:`SimpleSimGymnax.step_batch <reload.envs.gymnax_env.SimpleSimGymnax.step_batch>`
+    instead of ``vmap(env.step)``: the same results to the last bit (the test
+    trains a chunk both ways), without resetting every env at every step. rejax
+    0.1.3 gives no other hook for how its envs are stepped; its ``vmap_step`` is a
+    property of the algorithm, so this subclass overrides that property alone.
+    Measured: rejax PPO's rollouts x1.6 (docs/speed.md)."""
+    if cls not in _BATCHED:
+        def vmap_step(self):
+            return self.env.step_batch
+
+        # the same name: rejax names its train-state class after the algorithm's
+        _BATCHED[cls] = type(cls.__name__, (cls,), {"vmap_step": property(vmap_step),
+                                                    "__module__": __name__})
+    return _BATCHED[cls]
+
+
 def make_algo(algo: str, cfg: dict[str, Any], env_cfg: EnvConfig, sim: SimParams,
-              total_timesteps: int):
-    """The rejax algorithm object for ``algo`` on SimpleSim."""
+              total_timesteps: int, batched: bool = True):
+    """The rejax algorithm object for ``algo`` on SimpleSim; with ``batched=False``
+    rejax's own class, stepping its envs with ``vmap(env.step)`` (benchmarks, tests)."""
     try:
         env = SimpleSimGymnax(sim, normalize=env_cfg.normalize, features=env_cfg.features,
                               reward=env_cfg.reward)
@@ -46,7 +68,8 @@ def make_algo(algo: str, cfg: dict[str, Any], env_cfg: EnvConfig, sim: SimParams
     kw.update(env=env, env_params=env.default_params, total_timesteps=int(total_timesteps),
               eval_freq=int(cfg["train"]["chunk_steps"]), skip_initial_evaluation=True)
     try:
-        return rejax.get_algo(algo).create(**kw)
+        cls = rejax.get_algo(algo)
+        return (batched_autoreset(cls) if batched else cls).create(**kw)
     except TypeError as e:
         raise ConfigError(f"config section 'rejax' for {algo}: {e}") from None
 
