@@ -377,24 +377,31 @@ def test_same_key_same_episode():
     assert not np.array_equal(rollout(4), rollout(5))
 
 
-@pytest.mark.parametrize(("max_resets", "walls"), [(None, 0), (1, 0), (None, 2)])
-def test_step_autoreset_batch_is_vmap_of_step_autoreset(max_resets, walls):
-    # short budgets, so that many episodes end at once: max_resets=1 takes the
-    # fallback (reset every env) on most steps, the default the gathered path
+@pytest.mark.parametrize(("max_resets", "walls", "seeds"),
+                         [(None, 0, 0), (1, 0, 0), (None, 2, 0), (2, 0, 3)])
+def test_step_autoreset_batch_is_vmap_of_step_autoreset(max_resets, walls, seeds):
+    # short budgets, so that many episodes end at once: max_resets=1 or 2 takes
+    # several rounds of resets on most steps, the default one; seeds > 0 puts it
+    # under a further vmap (the trainers' seeds), where lanes need different rounds
     p = SimParams(max_budget=6, num_walls=walls)
     n = 64
-    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n))
-    k1, _, s1 = jax.vmap(lambda k: core.reset_stream(k, p))(keys)
+    shape = (seeds, n) if seeds else (n,)
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(seeds * n or n)).reshape(shape + (2,))
+    reset = jax.vmap(lambda k: core.reset_stream(k, p))
+    ref = jax.vmap(lambda k, s, a: core.step_autoreset(k, s, a, p))
+    new = lambda k, s, a: core.step_autoreset_batch(k, s, a, p, max_resets)  # noqa: E731
+    if seeds:
+        reset, ref, new = jax.vmap(reset), jax.vmap(ref), jax.vmap(new)
+    k1, _, s1 = reset(keys)
     k2, s2 = k1, s1
-    ref = jax.jit(jax.vmap(lambda k, s, a: core.step_autoreset(k, s, a, p)))
-    new = jax.jit(lambda k, s, a: core.step_autoreset_batch(k, s, a, p, max_resets))
+    ref, new = jax.jit(ref), jax.jit(new)
     ended = 0
     for t in range(20):
-        a = jax.random.uniform(jax.random.PRNGKey(100 + t), (n, 2), minval=-1, maxval=1)
+        a = jax.random.uniform(jax.random.PRNGKey(100 + t), shape + (2,), minval=-1, maxval=1)
         k1, o1, s1, r1, d1, i1 = ref(k1, s1, a)
         k2, o2, s2, r2, d2, i2 = new(k2, s2, a)
         ended += int(d1.sum())
         for x, y in zip(jax.tree.leaves((k1, o1, s1, r1, d1, i1)),
                         jax.tree.leaves((k2, o2, s2, r2, d2, i2)), strict=True):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    assert ended > n  # episodes did end, several per step
+    assert ended > (seeds or 1) * n  # episodes did end, several per step

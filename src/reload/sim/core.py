@@ -554,39 +554,34 @@ def step_autoreset_batch(
     resetting only the envs whose episode ended.
 
     Under ``vmap`` :func:`step_autoreset` draws a new episode for every env at every
-    step and keeps it where ``done``; here the ended envs (at most ``max_resets``,
-    by default a 16th of the batch) are gathered, reset, and scattered back, and a
-    step where more episodes end than that falls back to resetting all (one
-    ``lax.cond`` at batch level); with ``max_resets >= n`` it is ``vmap(step_autoreset)``
-    itself. Call it on the batch itself: under a further
-    ``vmap`` (seeds, say) the cond becomes a select and both branches run.
+    step and keeps it where ``done``, for the 1 env in about 200 whose episode ends.
+    Here the ended envs are gathered, at most ``max_resets`` at a time (by default a
+    16th of the batch), reset, and scattered back, in a ``while_loop`` that runs
+    until none is left: no round at a step where no episode ends, one at nearly
+    every other. A loop rather than a ``lax.cond`` between "reset the few" and
+    "reset all": under a further ``vmap`` (the trainers' seeds) a cond runs both
+    branches, a loop only as many rounds as its busiest lane needs.
     """
     n = keys.shape[0]
     k = max(1, n // 16) if max_resets is None else int(max_resets)
-    if k >= n:
-        return jax.vmap(lambda kk, s, a: step_autoreset(kk, s, a, params))(keys, state, action)
+    k = min(k, n)
     keys, obs, state, reward, done, info = jax.vmap(
         lambda kk, s, a: step_stream(kk, s, a, params))(keys, state, action)
     info = dict(info, final_obs=obs, final_return=state.episode_return)
+    stepped = keys  # the key each ended env resets from
 
-    def reset_all(_):
-        k_re, o_re, s_re = jax.vmap(lambda kk: reset_stream(kk, params))(keys)
-
-        def sel(a, b):
-            return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
-
-        return sel(k_re, keys), sel(o_re, obs), jax.tree.map(sel, s_re, state)
-
-    def reset_ended(_):
-        idx = jnp.nonzero(done, size=k, fill_value=n)[0]  # n: a slot with nothing to do
+    def reset_some(carry):
+        keys, obs, state, pending = carry
+        idx = jnp.nonzero(pending, size=k, fill_value=n)[0]  # n: a slot with nothing to do
         k_re, o_re, s_re = jax.vmap(lambda kk: reset_stream(kk, params))(
-            keys[jnp.minimum(idx, n - 1)])
+            stepped[jnp.minimum(idx, n - 1)])
 
         def put(a, b):
             return a.at[idx].set(b, mode="drop")
 
-        return put(keys, k_re), put(obs, o_re), jax.tree.map(put, state, s_re)
+        return (put(keys, k_re), put(obs, o_re), jax.tree.map(put, state, s_re),
+                pending.at[idx].set(False, mode="drop"))
 
-    keys, obs, state = jax.lax.cond(jnp.sum(done) <= k, reset_ended, reset_all, None)
+    keys, obs, state, _ = jax.lax.while_loop(lambda c: jnp.any(c[3]), reset_some,
+                                             (keys, obs, state, done))
     return keys, obs, state, reward, done, info
-

@@ -372,8 +372,9 @@ class SetPPO:
         """Every env's step (auto-reset), each group in its own world, with the
         config's reward: ``(env_key, obs, states, reward, done)``."""
         def one_world(sim, keys, act, before):
-            env_key, obs, state, reward, done, _ = jax.vmap(
-                lambda k, s, a: core.step_autoreset(k, s, a, sim))(keys, before, act)
+            # the same bits as vmap(core.step_autoreset), resetting only the ended envs
+            env_key, obs, state, reward, done, _ = core.step_autoreset_batch(
+                keys, before, act, sim)
             if self.env.reward == "redistributed":
                 level = jax.vmap(lambda s: core.reward_level(s, sim))(before)
                 reward = redistribute(reward, level, before.budget - 1)
