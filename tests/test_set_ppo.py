@@ -79,6 +79,25 @@ def test_ppo_rnn_resume_equals_an_uninterrupted_run(tmp_path):
     assert h1.shape == h0.shape and not np.allclose(h0, h1)
 
 
+def test_ppo_set_resets_only_ended_envs_to_the_bit(tmp_path, monkeypatch):
+    # ppo-set steps its envs with core.step_autoreset_batch, under the vmap over its 2
+    # seeds (the flattening rule); with vmap(step_autoreset) the run is the same to the bit
+    from reload.train.checkpoint import read_file
+
+    def run(name):
+        train("ppo-set", 512, seeds=2, config=TINY, out_dir=tmp_path / name, progress=False,
+              env_options={"max_budget": 6})
+        return jax.tree.leaves(read_file(tmp_path / name / "state.ckpt")[1])
+
+    fast = run("fast")
+    monkeypatch.setattr(core, "step_autoreset_batch", lambda k, s, a, p: jax.vmap(
+        lambda kk, ss, aa: core.step_autoreset(kk, ss, aa, p))(k, s, a))
+    plain = run("plain")
+    assert len(fast) == len(plain) > 0
+    for x, y in zip(fast, plain, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
 def test_bad_set_configs_are_refused_naming_the_key(tmp_path):
     with pytest.raises(ConfigError, match="ppo.hiden"):
         train("ppo-set", 256, config={"ppo": {"hiden": 3}}, out_dir=tmp_path / "a",

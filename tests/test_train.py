@@ -115,8 +115,8 @@ def test_gymnax_step_batch_is_vmap_of_step_to_the_bit(max_resets, seeds):
         o1, s1, r1, d1, i1 = ref(kt, s1, a, params)
         o2, s2, r2, d2, i2 = new(kt, s2, a)
         ended += int(d1.sum())
-        for x, y in zip(jax.tree.leaves((o1, s1, r1, d1, i1)), jax.tree.leaves((o2, s2, r2, d2, i2)),
-                        strict=True):
+        for x, y in zip(jax.tree.leaves((o1, s1, r1, d1, i1)),
+                        jax.tree.leaves((o2, s2, r2, d2, i2)), strict=True):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     assert ended > 2 * n  # episodes did end, several in one step
 

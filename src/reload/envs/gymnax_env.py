@@ -124,15 +124,15 @@ class SimpleSimGymnax(environment.Environment):
         the last bit, but drawing new episodes only for the envs whose episode ended.
 
         gymnax's ``step`` resets every env at every step and keeps the reset where
-        ``done``; under ``vmap`` that is a whole batch of resets per step, for the
-        1 env in about 200 whose episode ends. Here the ended envs are gathered, at
-        most ``max_resets`` at a time (by default a 16th of the batch), reset from
-        the same keys ``step`` would use, and scattered back, in a ``while_loop``
-        that runs until none is left. A loop rather than
-        :func:`reload.sim.core.step_autoreset_batch`'s ``lax.cond``: under a further
-        ``vmap`` (the trainers' seeds) a cond runs both branches, a loop only as many
-        rounds as its busiest lane needs. rejax's algorithms step through it
-        (:mod:`reload.train.rejax_backend`).
+        ``done``: under ``vmap``, a whole batch of resets per step for the 1 env in
+        about 200 whose episode ends. Here the ended envs are gathered, at most
+        ``max_resets`` at a time (by default a 16th of the batch), reset from the
+        keys ``step`` would use, and scattered back, in a ``while_loop`` that runs
+        until none is left (under a further ``vmap``, the trainers' seeds, as many
+        rounds as the busiest lane needs). Not :func:`reload.sim.core.reset_where_done`:
+        inside rejax's training step its ``cond`` compiled the reset observation's
+        features to other last bits, which the test that trains both ways caught.
+        rejax's algorithms step through it (:mod:`reload.train.rejax_backend`).
         """
         if params is None:
             params = self.default_params

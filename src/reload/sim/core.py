@@ -555,33 +555,65 @@ def step_autoreset_batch(
 
     Under ``vmap`` :func:`step_autoreset` draws a new episode for every env at every
     step and keeps it where ``done``, for the 1 env in about 200 whose episode ends.
-    Here the ended envs are gathered, at most ``max_resets`` at a time (by default a
-    16th of the batch), reset, and scattered back, in a ``while_loop`` that runs
-    until none is left: no round at a step where no episode ends, one at nearly
-    every other. A loop rather than a ``lax.cond`` between "reset the few" and
-    "reset all": under a further ``vmap`` (the trainers' seeds) a cond runs both
-    branches, a loop only as many rounds as its busiest lane needs.
+    Here only the ended envs are reset, by :func:`reset_where_done` (at most
+    ``max_resets`` gathered, by default a 16th of the batch; more fall back to
+    resetting all); with ``max_resets >= n`` it is ``vmap(step_autoreset)`` itself.
+    It stays cheap under a further ``vmap`` (the trainers' seeds).
     """
     n = keys.shape[0]
-    k = max(1, n // 16) if max_resets is None else int(max_resets)
-    k = min(k, n)
+    if max_resets is not None and int(max_resets) >= n:
+        return jax.vmap(lambda kk, s, a: step_autoreset(kk, s, a, params))(keys, state, action)
     keys, obs, state, reward, done, info = jax.vmap(
         lambda kk, s, a: step_stream(kk, s, a, params))(keys, state, action)
     info = dict(info, final_obs=obs, final_return=state.episode_return)
-    stepped = keys  # the key each ended env resets from
-
-    def reset_some(carry):
-        keys, obs, state, pending = carry
-        idx = jnp.nonzero(pending, size=k, fill_value=n)[0]  # n: a slot with nothing to do
-        k_re, o_re, s_re = jax.vmap(lambda kk: reset_stream(kk, params))(
-            stepped[jnp.minimum(idx, n - 1)])
-
-        def put(a, b):
-            return a.at[idx].set(b, mode="drop")
-
-        return (put(keys, k_re), put(obs, o_re), jax.tree.map(put, state, s_re),
-                pending.at[idx].set(False, mode="drop"))
-
-    keys, obs, state, _ = jax.lax.while_loop(lambda c: jnp.any(c[3]), reset_some,
-                                             (keys, obs, state, done))
+    keys, obs, state = reset_where_done(lambda kk: reset_stream(kk, params), keys,
+                                        (keys, obs, state), done, max_resets)
     return keys, obs, state, reward, done, info
+
+
+def reset_where_done(reset_fn, keys: Array, current: Any, done: Array,
+                     max_resets: int | None = None) -> Any:
+    """``current`` (a pytree of arrays over a batch of envs, the leading axis) with
+    each env where ``done`` replaced by ``reset_fn(keys[i])``, to the last bit what
+    ``jnp.where(done, vmap(reset_fn)(keys), current)`` gives, but calling
+    ``reset_fn`` only for the ended envs.
+
+    The ended envs (at most ``max_resets``, by default a 16th of the batch) are
+    gathered, reset and scattered back; a call where more envs ended than that
+    resets all of them and selects (one ``lax.cond``). Under a further ``vmap``
+    (the trainers' seeds) a cond would become a select that runs both branches, so
+    this is a ``custom_vmap`` whose batching rule flattens the outer axis into the
+    batch: the cond is that of all the envs together (nested ``vmap`` flattens
+    again). :func:`step_autoreset_batch` uses it.
+    """
+
+    @jax.custom_batching.custom_vmap
+    def resets(keys, current, done):
+        n = keys.shape[0]
+        k = min(n, max(1, n // 16) if max_resets is None else int(max_resets))
+
+        def reset_all(_):
+            fresh = jax.vmap(reset_fn)(keys)
+
+            def sel(a, b):
+                return jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b)
+
+            return jax.tree.map(sel, fresh, current)
+
+        def reset_ended(_):
+            idx = jnp.nonzero(done, size=k, fill_value=n)[0]  # n: a slot with nothing to do
+            fresh = jax.vmap(reset_fn)(keys[jnp.minimum(idx, n - 1)])
+            return jax.tree.map(lambda a, b: a.at[idx].set(b, mode="drop"), current, fresh)
+
+        return jax.lax.cond(jnp.sum(done) <= k, reset_ended, reset_all, None)
+
+    @resets.def_vmap
+    def _flattened(axis_size, in_batched, keys, current, done):
+        args = jax.tree.map(lambda a, b: a if b else jnp.broadcast_to(a, (axis_size,) + a.shape),
+                            (keys, current, done), tuple(in_batched))
+        n = args[0].shape[1]
+        flat = jax.tree.map(lambda a: a.reshape((axis_size * n,) + a.shape[2:]), args)
+        out = jax.tree.map(lambda a: a.reshape((axis_size, n) + a.shape[1:]), resets(*flat))
+        return out, jax.tree.map(lambda _: True, out)
+
+    return resets(keys, current, done)
