@@ -15,8 +15,7 @@ each missed target.
   the jitted step alone and one JAX dispatch, the floor of one call per step.
 - ppo: ``reload.train.train("ppo", 4M)`` with the packaged config, wall time
   with compilation, evaluations and checkpoints; once with rejax's own
-  ``vmap(env.step)`` and once with ``step_batch`` (the same bits), and once with
-  the ``ppo-fast`` config (src/reload/configs/ppo-fast.yaml).
+  ``vmap(env.step)`` and once with ``step_batch`` (the same bits).
 - handcrafted, planner: ``evaluate(policy, 1000, 0)``, cold and warm.
 """
 
@@ -77,15 +76,12 @@ def ppo(quick: bool) -> None:
     finally:
         rb.batched_autoreset = batched
     w1, r1 = run()
-    w2, r2 = run("ppo-fast")
 
     def fig(w, r):
         return f"{r.steps / w:,.0f}/s ({w:.1f} s, eval {r.best_eval_return:.0f})"
 
     line("ppo", fig(w0, r0), fig(w1, r1), f"{steps:,} steps in < {30 * steps / 4e6:.0f} s",
          w1 < 30 * steps / 4e6)
-    line("ppo-fast", fig(w0, r0), fig(w2, r2), f"{steps:,} steps in < {30 * steps / 4e6:.0f} s",
-         w2 < 30 * steps / 4e6)
 
 
 def evaluation(policy: str, quick: bool) -> None:
@@ -99,8 +95,8 @@ def evaluation(policy: str, quick: bool) -> None:
     evaluate(policy, n, 0)
     warm = time.perf_counter() - t0
     limit = (2.0 if policy == "handcrafted" else 15.0) * n / 1000
-    line(policy, f"{cold:.1f} s cold", f"{warm:.1f} s warm", f"{n} episodes < {limit:g} s",
-         warm < limit)
+    line(policy, "(no other code path)", f"{warm:.1f} s warm, {cold:.1f} s cold",
+         f"{n} episodes < {limit:g} s", warm < limit)
 
 
 def main() -> None:

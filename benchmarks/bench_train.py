@@ -71,14 +71,30 @@ def main() -> None:
                   f"{4_000_000 / rate:.0f} s at {rate:,.0f} env-steps/s")
 
 
-# What rejax PPO's speed depends on: the packaged config (64 envs, an MLP of 128 x 128
-# for actor and critic, 4 epochs) against variants with fewer FLOPs per env step.
+# What rejax PPO's speed depends on: the packaged config (64 envs x 128 steps, an MLP of
+# 128 x 128 for actor and critic, 4 epochs of 8 minibatches) against variants with fewer
+# FLOPs per env step, and what each learns (docs/speed.md has the table at 4M steps).
+_SMALL = {"agent_kwargs": {"hidden_layer_sizes": [64, 64]}}
 PPO_VARIANTS = {
     "packaged (64 envs, 128x128, 4 epochs)": {},
-    "256 envs": {"rejax": {"num_envs": 256, "num_steps": 32}},
-    "64x64 MLP": {"rejax": {"agent_kwargs": {"hidden_layer_sizes": [64, 64]}}},
-    "64x64 MLP, 256 envs, 2 epochs": {"rejax": {"num_envs": 256, "num_steps": 32, "num_epochs": 2,
-                                                "agent_kwargs": {"hidden_layer_sizes": [64, 64]}}},
+    "64x64, 256x32, 2 epochs, 4 mb": {"rejax": {"num_envs": 256, "num_steps": 32, "num_epochs": 2,
+                                               "num_minibatches": 4, **_SMALL}},
+    "64x64, 256x32, 1 epoch, 4 mb": {"rejax": {"num_envs": 256, "num_steps": 32, "num_epochs": 1,
+                                              "num_minibatches": 4, **_SMALL}},
+    "128x128, 256x32, 1 epoch, 4 mb": {"rejax": {"num_envs": 256, "num_steps": 32,
+                                                "num_epochs": 1, "num_minibatches": 4}},
+    "64x64, 512x32, 2 epochs, 4 mb, lr 1e-3": {"rejax": {
+        "num_envs": 512, "num_steps": 32, "num_epochs": 2, "num_minibatches": 4,
+        "learning_rate": 0.001, **_SMALL}},
+    "64x64, 1024x16, 2 epochs, 4 mb, lr 1e-3": {"rejax": {
+        "num_envs": 1024, "num_steps": 16, "num_epochs": 2, "num_minibatches": 4,
+        "learning_rate": 0.001, **_SMALL}},
+    "64x64, 512x32, 2 epochs, 2 mb, lr 1e-3": {"rejax": {
+        "num_envs": 512, "num_steps": 32, "num_epochs": 2, "num_minibatches": 2,
+        "learning_rate": 0.001, **_SMALL}},
+    "64x64, 512x32, 1 epoch, 2 mb, lr 2e-3": {"rejax": {
+        "num_envs": 512, "num_steps": 32, "num_epochs": 1, "num_minibatches": 2,
+        "learning_rate": 0.002, **_SMALL}},
 }
 
 
@@ -90,7 +106,7 @@ def ppo_variants(steps: int) -> None:
             t0 = time.perf_counter()
             res = train("ppo", steps, 1, config=overrides or None, out_dir=d, progress=False)
             wall = time.perf_counter() - t0
-        print(f"ppo {name:<36} steps={res.steps:>10,} wall={wall:6.1f}s "
+        print(f"ppo {name:<42} steps={res.steps:>10,} wall={wall:6.1f}s "
               f"env-steps/s={res.env_steps_per_s:>9,.0f} "
               f"best-train-eval={res.best_eval_return:7.1f}", flush=True)
 
