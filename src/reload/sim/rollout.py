@@ -33,6 +33,7 @@ jitted steps (a batch of episodes at a time).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -58,8 +59,13 @@ def episode_key(seed: int, episode: int) -> tuple[Array, Array]:
 def episode_keys(seed: int, start: int, count: int) -> tuple[Array, Array]:
     """``(env_keys, policy_keys)``, each ``(count, 2)``, of episodes
     ``start .. start + count - 1`` of seed ``seed`` (as :func:`episode_key`)."""
-    base = jax.random.PRNGKey(seed)
-    ek = jax.vmap(lambda e: jax.random.fold_in(base, e))(jnp.arange(start, start + count))
+    # one jitted call: eagerly, each fold_in compiled on its own (0.5 s of a cold evaluate)
+    return _episode_keys(jax.random.PRNGKey(seed), jnp.int32(start), int(count))
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _episode_keys(base: Array, start: Array, count: int) -> tuple[Array, Array]:
+    ek = jax.vmap(lambda e: jax.random.fold_in(base, e))(start + jnp.arange(count))
     env_k = jax.vmap(lambda k: jax.random.fold_in(k, 0))(ek)
     pol_k = jax.vmap(lambda k: jax.random.fold_in(k, 1))(ek)
     return env_k, pol_k
