@@ -43,8 +43,8 @@ def batched_autoreset(cls: type) -> type:
     instead of ``vmap(env.step)``: the same results to the last bit (the test
     trains a chunk both ways), without resetting every env at every step. rejax
     0.1.3 gives no other hook for how its envs are stepped; its ``vmap_step`` is a
-    property of the algorithm, so this subclass overrides that property alone.
-    Measured: rejax PPO's rollouts x1.6 (docs/speed.md)."""
+    property of the algorithm, so this subclass overrides that property alone
+    (its speed: docs/speed.md)."""
     if cls not in _BATCHED:
         def vmap_step(self):
             return self.env.step_batch
