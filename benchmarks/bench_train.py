@@ -6,6 +6,7 @@
     PYTHONPATH=src python benchmarks/bench_train.py --algos ppo ppo-set ppo-rnn
     PYTHONPATH=src python benchmarks/bench_train.py --ppo-variants   # PPO speed vs its config
     PYTHONPATH=src python benchmarks/bench_train.py --autoreset      # rejax's env stepping vs ours
+    PYTHONPATH=src python benchmarks/bench_train.py --ppo-profile    # where a PPO iteration goes
 
 Prints, per algorithm and backend: steps per seed, seeds, wall time (compile
 included), env-steps/s over all seeds (compile excluded) and the training
@@ -32,7 +33,13 @@ def main() -> None:
     ap.add_argument("--autoreset", action="store_true",
                     help="rejax PPO and SAC iterations with rejax's vmap(env.step) against "
                          "SimpleSimGymnax.step_batch, interleaved in one run (issue 19)")
+    ap.add_argument("--ppo-profile", action="store_true",
+                    help="rejax PPO's packaged config: rollouts against updates, the cost of a "
+                         "minibatch step, and this machine's matmul speed (issue 19)")
     args = ap.parse_args()
+    if args.ppo_profile:
+        ppo_profile()
+        return
     if args.autoreset:
         autoreset()
         return
@@ -158,6 +165,66 @@ def autoreset(repeats: int = 5) -> None:
             print(f"{algo} {part:<10} vmap(env.step) {rates[0]:>10,.0f} env-steps/s   "
                   f"step_batch {rates[1]:>10,.0f} env-steps/s   x{rates[1] / rates[0]:.2f}",
                   flush=True)
+
+
+def ppo_profile(repeats: int = 3) -> None:
+    """Where an iteration of rejax PPO's packaged config goes: its rollouts alone
+    against whole iterations, whole iterations with 2, 8 (packaged) and 32 minibatches
+    per epoch (the slope is the cost of a minibatch step), the update's matmul FLOPs
+    per env step, and this machine's jitted matmul speed at the update's shapes. Best
+    of ``repeats``, compilation excluded, 64k env steps per call."""
+    import jax
+    import jax.numpy as jnp
+
+    from reload.sim.params import SimParams
+    from reload.train.config import EnvConfig, load_config
+    from reload.train.rejax_backend import make_algo
+
+    def best_time(f, x):
+        jax.block_until_ready(f(x))
+        t = float("inf")
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(x))
+            t = min(t, time.perf_counter() - t0)
+        return t
+
+    rows = {}
+    for mb in (2, 8, 32):
+        cfg = load_config("ppo", overrides={"rejax": {"num_minibatches": mb}})
+        agent = make_algo("ppo", cfg, EnvConfig.from_config(cfg), SimParams(), 4_000_000)
+        ts = jax.jit(jax.vmap(agent.init_state))(jax.random.PRNGKey(0)[None])
+        per_iter = agent.num_envs * agent.num_steps
+        iters = max(1, 65536 // per_iter)
+        loop = (lambda body, n=iters: jax.jit(jax.vmap(lambda s: jax.lax.fori_loop(
+            0, n, lambda _, x: body(x), s))))
+        if mb == 8:
+            t_roll = best_time(loop(lambda s, a=agent: a.collect_trajectories(s)[0]), ts)
+            rows["rollouts"] = t_roll / iters
+        rows[mb] = best_time(loop(agent.train_iteration), ts) / iters
+    obs = 52  # the packaged observation ("near" features)
+    macs = sum(a * b for a, b in ((obs, 128), (128, 128), (128, 2))) + sum(
+        a * b for a, b in ((obs, 128), (128, 128), (128, 1)))
+    flop_per_step = 4 * 3 * 2 * macs  # 4 epochs, forward and backward, 2 FLOP per MAC
+    print(f"ppo packaged, 8192 env steps per iteration: rollouts {8192 / rows['rollouts']:,.0f} "
+          f"env-steps/s ({1e6 * rows['rollouts'] / 8192:.1f} us/step); whole iterations "
+          f"{8192 / rows[8]:,.0f} env-steps/s ({1e6 * rows[8] / 8192:.1f} us/step)")
+    print("  update per iteration with 2 / 8 / 32 minibatches per epoch: "
+          + " / ".join(f"{1e3 * (rows[m] - rows['rollouts']):.1f}" for m in (2, 8, 32))
+          + f" ms; a minibatch step's overhead about "
+          f"{1e3 * (rows[32] - rows[2]) / (4 * 30):.2f} ms")
+    print(f"  update matmuls: {macs:,} MACs per sample forward, {flop_per_step / 1e6:.2f} MFLOP "
+          f"per env step over 4 epochs")
+    for m, k, n in ((1024, 128, 128), (1024, 64, 64)):
+        a, b = jnp.ones((m, k)), jnp.ones((k, n))
+        f = jax.jit(lambda ab: jax.lax.fori_loop(
+            0, 200, lambda i, acc, ab=ab: acc + (ab[0] * (1 + i * 1e-9)) @ ab[1],
+            jnp.zeros((ab[0].shape[0], ab[1].shape[1]))))
+        t = best_time(f, (a, b))
+        rate = 200 * 2 * m * k * n / t
+        print(f"  matmul {m}x{k} @ {k}x{n}: {rate / 1e9:.1f} GFLOP/s"
+              + (f"; the update's matmuls alone then cap PPO at "
+                 f"{rate / flop_per_step:,.0f} env-steps/s" if k == 128 else ""))
 
 
 if __name__ == "__main__":
