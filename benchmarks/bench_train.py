@@ -81,28 +81,49 @@ def main() -> None:
 # What rejax PPO's speed depends on: the packaged config (64 envs x 128 steps, an MLP of
 # 128 x 128 for actor and critic, 4 epochs of 8 minibatches) against variants with fewer
 # FLOPs per env step, and what each learns (docs/speed.md has the table at 4M steps).
-_SMALL = {"agent_kwargs": {"hidden_layer_sizes": [64, 64]}}
+def _variant(envs: int, steps: int, epochs: int, minibatches: int, lr: float | None = None,
+             hidden: int = 64) -> dict:
+    rejax = {"num_envs": envs, "num_steps": steps, "num_epochs": epochs,
+             "num_minibatches": minibatches}
+    if lr is not None:
+        rejax["learning_rate"] = lr
+    if hidden != 128:
+        rejax["agent_kwargs"] = {"hidden_layer_sizes": [hidden, hidden]}
+    return {"rejax": rejax}
+
+
 PPO_VARIANTS = {
     "packaged (64 envs, 128x128, 4 epochs)": {},
-    "64x64, 256x32, 2 epochs, 4 mb": {"rejax": {"num_envs": 256, "num_steps": 32, "num_epochs": 2,
-                                               "num_minibatches": 4, **_SMALL}},
-    "64x64, 256x32, 1 epoch, 4 mb": {"rejax": {"num_envs": 256, "num_steps": 32, "num_epochs": 1,
-                                              "num_minibatches": 4, **_SMALL}},
-    "128x128, 256x32, 1 epoch, 4 mb": {"rejax": {"num_envs": 256, "num_steps": 32,
-                                                "num_epochs": 1, "num_minibatches": 4}},
-    "64x64, 512x32, 2 epochs, 4 mb, lr 1e-3": {"rejax": {
-        "num_envs": 512, "num_steps": 32, "num_epochs": 2, "num_minibatches": 4,
-        "learning_rate": 0.001, **_SMALL}},
-    "64x64, 1024x16, 2 epochs, 4 mb, lr 1e-3": {"rejax": {
-        "num_envs": 1024, "num_steps": 16, "num_epochs": 2, "num_minibatches": 4,
-        "learning_rate": 0.001, **_SMALL}},
-    "64x64, 512x32, 2 epochs, 2 mb, lr 1e-3": {"rejax": {
-        "num_envs": 512, "num_steps": 32, "num_epochs": 2, "num_minibatches": 2,
-        "learning_rate": 0.001, **_SMALL}},
-    "64x64, 512x32, 1 epoch, 2 mb, lr 2e-3": {"rejax": {
-        "num_envs": 512, "num_steps": 32, "num_epochs": 1, "num_minibatches": 2,
-        "learning_rate": 0.002, **_SMALL}},
+    "64x64, 256x32, 2 epochs, 4 mb": _variant(256, 32, 2, 4),
+    "64x64, 256x32, 1 epoch, 4 mb": _variant(256, 32, 1, 4),
+    "128x128, 256x32, 1 epoch, 4 mb": _variant(256, 32, 1, 4, hidden=128),
+    "64x64, 512x32, 2 epochs, 4 mb, lr 1e-3": _variant(512, 32, 2, 4, lr=0.001),
+    "64x64, 1024x16, 2 epochs, 4 mb, lr 1e-3": _variant(1024, 16, 2, 4, lr=0.001),
+    "64x64, 512x32, 2 epochs, 2 mb, lr 1e-3": _variant(512, 32, 2, 2, lr=0.001),
+    "64x64, 512x32, 1 epoch, 2 mb, lr 2e-3": _variant(512, 32, 1, 2, lr=0.002),
 }
+
+
+def _rejax_run(algo: str, overrides: dict | None = None, batched: bool = True):
+    """A rejax agent on the default world and its initial state for one seed, under
+    the seeds vmap the trainer uses."""
+    import jax
+
+    from reload.sim.params import SimParams
+    from reload.train.config import EnvConfig, load_config
+    from reload.train.rejax_backend import make_algo
+
+    cfg = load_config(algo, overrides=overrides)
+    agent = make_algo(algo, cfg, EnvConfig.from_config(cfg), SimParams(), 4_000_000,
+                      batched=batched)
+    return agent, jax.jit(jax.vmap(agent.init_state))(jax.random.PRNGKey(0)[None])
+
+
+def _looped(body, n: int):
+    """``body`` applied ``n`` times to a train state, jitted under the seeds vmap."""
+    import jax
+
+    return jax.jit(jax.vmap(lambda s: jax.lax.fori_loop(0, n, lambda _, x: body(x), s)))
 
 
 def ppo_variants(steps: int) -> None:
@@ -128,17 +149,10 @@ def autoreset(repeats: int = 5) -> None:
     32 gradient steps per 256 env steps, which the env stepping does not change."""
     import jax
 
-    from reload.sim.params import SimParams
-    from reload.train.config import EnvConfig, load_config
-    from reload.train.rejax_backend import make_algo
-
     for algo in ("ppo", "sac"):
-        cfg = load_config(algo)
         fns = {}
         for batched in (False, True):
-            agent = make_algo(algo, cfg, EnvConfig.from_config(cfg), SimParams(), 4_000_000,
-                              batched=batched)
-            ts = jax.jit(jax.vmap(agent.init_state))(jax.random.PRNGKey(0)[None])
+            agent, ts = _rejax_run(algo, batched=batched)
             if algo == "ppo":
                 per_iter = agent.num_envs * agent.num_steps
                 parts = {"rollouts": lambda s, a=agent: a.collect_trajectories(s)[0],
@@ -148,8 +162,7 @@ def autoreset(repeats: int = 5) -> None:
                 parts = {"rollouts": lambda s, a=agent: a.collect_transitions(s)[0]}
             iters = max(1, 65536 // per_iter) if algo == "ppo" else 64
             for part, body in parts.items():
-                f = jax.jit(jax.vmap(lambda s, body=body, n=iters: jax.lax.fori_loop(
-                    0, n, lambda _, x: body(x), s)))
+                f = _looped(body, iters)
                 jax.block_until_ready(f(ts))
                 fns[(part, batched)] = (f, ts, iters * per_iter)
         best = dict.fromkeys(fns, float("inf"))
@@ -176,10 +189,6 @@ def ppo_profile(repeats: int = 3) -> None:
     import jax
     import jax.numpy as jnp
 
-    from reload.sim.params import SimParams
-    from reload.train.config import EnvConfig, load_config
-    from reload.train.rejax_backend import make_algo
-
     def best_time(f, x):
         jax.block_until_ready(f(x))
         t = float("inf")
@@ -191,17 +200,12 @@ def ppo_profile(repeats: int = 3) -> None:
 
     rows = {}
     for mb in (2, 8, 32):
-        cfg = load_config("ppo", overrides={"rejax": {"num_minibatches": mb}})
-        agent = make_algo("ppo", cfg, EnvConfig.from_config(cfg), SimParams(), 4_000_000)
-        ts = jax.jit(jax.vmap(agent.init_state))(jax.random.PRNGKey(0)[None])
-        per_iter = agent.num_envs * agent.num_steps
-        iters = max(1, 65536 // per_iter)
-        loop = (lambda body, n=iters: jax.jit(jax.vmap(lambda s: jax.lax.fori_loop(
-            0, n, lambda _, x: body(x), s))))
+        agent, ts = _rejax_run("ppo", {"rejax": {"num_minibatches": mb}})
+        iters = max(1, 65536 // (agent.num_envs * agent.num_steps))
         if mb == 8:
-            t_roll = best_time(loop(lambda s, a=agent: a.collect_trajectories(s)[0]), ts)
+            t_roll = best_time(_looped(lambda s, a=agent: a.collect_trajectories(s)[0], iters), ts)
             rows["rollouts"] = t_roll / iters
-        rows[mb] = best_time(loop(agent.train_iteration), ts) / iters
+        rows[mb] = best_time(_looped(agent.train_iteration, iters), ts) / iters
     obs = 52  # the packaged observation ("near" features)
     macs = sum(a * b for a, b in ((obs, 128), (128, 128), (128, 2))) + sum(
         a * b for a, b in ((obs, 128), (128, 128), (128, 1)))

@@ -59,7 +59,7 @@ def episode_key(seed: int, episode: int) -> tuple[Array, Array]:
 def episode_keys(seed: int, start: int, count: int) -> tuple[Array, Array]:
     """``(env_keys, policy_keys)``, each ``(count, 2)``, of episodes
     ``start .. start + count - 1`` of seed ``seed`` (as :func:`episode_key`)."""
-    # one jitted call: eagerly, each fold_in compiled on its own (0.5 s of a cold evaluate)
+    # one jitted call: eagerly, each fold_in would compile on its own (docs/speed.md)
     return _episode_keys(jax.random.PRNGKey(seed), jnp.int32(start), int(count))
 
 
