@@ -377,29 +377,6 @@ def test_same_key_same_episode():
     assert not np.array_equal(rollout(4), rollout(5))
 
 
-@pytest.mark.parametrize("n", [1, 2, 27, 59, 61, 300])
-def test_random_bits_are_jax_threefry_bits(n):
-    """The core's written-out threefry gives JAX's bits, jitted, vmapped, and under
-    a vmap of a vmap (the trainers' seeds over envs), for keys at the edges too."""
-    keys = jax.random.split(jax.random.PRNGKey(7), 64)
-    edges = jnp.array([[0, 0], [0xFFFFFFFF, 0xFFFFFFFF], [0x80000000, 1], [1, 0x1BD11BDA]],
-                      jnp.uint32)
-    keys = jnp.concatenate([keys, edges])
-    want = np.asarray(jax.vmap(lambda k: jax.random.bits(k, (n,), jnp.uint32))(keys))
-    got = jax.jit(jax.vmap(lambda k: core.random_bits(k, n)))(keys)
-    np.testing.assert_array_equal(np.asarray(got), want)
-    one = jax.jit(lambda k: core.random_bits(k, n))(keys[-1])
-    np.testing.assert_array_equal(np.asarray(one), want[-1])
-    nested = jax.vmap(jax.vmap(lambda k: core.random_bits(k, n)))(keys.reshape(4, 17, 2))
-    np.testing.assert_array_equal(np.asarray(nested).reshape(want.shape), want)
-
-
-def test_random_bits_fall_back_to_jax_for_other_keys():
-    """A typed key is not a uint32 pair: its bits are JAX's own."""
-    key = jax.random.key(3)
-    np.testing.assert_array_equal(np.asarray(core.random_bits(key, 9)),
-                                  np.asarray(jax.random.bits(key, (9,), jnp.uint32)))
-
 @pytest.mark.parametrize(("max_resets", "walls", "seeds"),
                          [(None, 0, 0), (1, 0, 0), (None, 2, 0), (2, 0, 3)])
 def test_step_autoreset_batch_is_vmap_of_step_autoreset(max_resets, walls, seeds):

@@ -231,44 +231,6 @@ def bits_to_uniform(bits: Array) -> Array:
     return ((bits >> 9).astype(jnp.float32) + 0.5) * (1.0 / (1 << 23))
 
 
-_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
-
-
-def _threefry_bits(key: Array, n: int) -> Array:
-    """Threefry-2x32 of the counters 0..n-1 under ``key``, written out round by
-    round: the bits of ``jax.random.bits(key, (n,), jnp.uint32)`` (JAX's
-    partitionable threefry, its default), as integer arithmetic, so exactly.
-
-    Why not JAX's own: on the CPU JAX lowers threefry as a rolled loop of 5
-    iterations, whose per-iteration kernels and loop-carry copies made it 2 to 4
-    times slower here at every batch size (docs/speed.md); JAX has no public
-    switch for it. ``tests/test_sim.py`` checks these bits against JAX's."""
-    u = jnp.uint32
-    k0, k1 = key[0], key[1]
-    ks = (k0, k1, k0 ^ k1 ^ u(0x1BD11BDA))
-    x0 = jnp.zeros((n,), u) + ks[0]  # the counters' high words are 0
-    x1 = jnp.arange(n, dtype=u) + ks[1]
-    for i in range(5):
-        for r in _ROTATIONS[i % 2]:
-            x0 = x0 + x1
-            x1 = ((x1 << u(r)) | (x1 >> u(32 - r))) ^ x0
-        x0 = x0 + ks[(i + 1) % 3]
-        x1 = x1 + ks[(i + 2) % 3] + u(i + 1)
-    return x0 ^ x1
-
-
-def random_bits(key: Array, n: int) -> Array:
-    """``jax.random.bits(key, (n,), jnp.uint32)``, to the bit: by
-    :func:`_threefry_bits` for the raw threefry keys the simulator uses (uint32
-    pairs, JAX's default partitionable threefry), else by JAX itself."""
-    key = jnp.asarray(key)
-    if (key.dtype == jnp.uint32 and key.shape == (2,)
-            and jax.config.jax_default_prng_impl == "threefry2x32"
-            and jax.config.jax_threefry_partitionable):
-        return _threefry_bits(key, n)
-    return jax.random.bits(key, (n,), jnp.uint32)
-
-
 def _uniform_draws(key: Array, n: int, with_key: bool) -> tuple[Array | None, Array]:
     """One RNG call: ``n`` uniforms in (0, 1), and (if ``with_key``) the next
     stream key from the same call. Each RNG call costs several small kernels on
@@ -276,7 +238,7 @@ def _uniform_draws(key: Array, n: int, with_key: bool) -> tuple[Array | None, Ar
     the next key from the generator's output is what ``jax.random.split`` does."""
     extra = 2 if with_key else 0
     with jax.named_scope("random_bits"):  # named scopes only label profiles (benchmarks/)
-        bits = random_bits(key, n + extra)
+        bits = jax.random.bits(key, (n + extra,), jnp.uint32)
     nxt = bits[:2] if with_key else None
     return nxt, bits_to_uniform(bits[extra:])
 
