@@ -17,7 +17,10 @@ core, the compiled program's shape, the single env's costs, and experiments.
     one JAX dispatch costs here, the floor of any one-call-per-step env).
 (4) **Experiments**, each against the baseline in one run (best of 5,
     interleaved), with whether it gives the same bits: resetting only the ended
-    envs (``core.step_autoreset_batch``, adopted), and two that change the
+    envs (``core.step_autoreset_batch``, adopted), threefry written out round
+    by round (the same random bits as ``jax.random.bits``, and here the same
+    results, but not adopted: inside the trainers' programs the detector's
+    floats compiled to other last bits; docs/speed.md), and two that change the
     numbers and so are not adopted (docs/speed.md says why): entropy as
     ``p * log(p)`` with a safe log, and a cheap counter hash instead of
     threefry.
@@ -189,12 +192,47 @@ def _hash_draws(key, n, with_key):
     return (bits[:2] if with_key else None), core.bits_to_uniform(bits[extra:])
 
 
+_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
+
+
+def threefry_bits(key, n):
+    """``jax.random.bits(key, (n,), jnp.uint32)`` for a raw key (JAX's default
+    partitionable threefry-2x32 of the counters 0..n-1), written out as integer
+    arithmetic: the same bits (:func:`experiments` checks them against JAX's
+    first), without the rolled loop that JAX lowers threefry to on the CPU."""
+    u = jnp.uint32
+    k0, k1 = key[0], key[1]
+    ks = (k0, k1, k0 ^ k1 ^ u(0x1BD11BDA))
+    x0 = jnp.zeros((n,), u) + ks[0]  # the counters' high words are 0
+    x1 = jnp.arange(n, dtype=u) + ks[1]
+    for i in range(5):
+        for r in _ROTATIONS[i % 2]:
+            x0 = x0 + x1
+            x1 = ((x1 << u(r)) | (x1 >> u(32 - r))) ^ x0
+        x0 = x0 + ks[(i + 1) % 3]
+        x1 = x1 + ks[(i + 2) % 3] + u(i + 1)
+    return x0 ^ x1
+
+
+def _written_out_draws(key, n, with_key):
+    extra = 2 if with_key else 0
+    bits = threefry_bits(key, n + extra)
+    return (bits[:2] if with_key else None), core.bits_to_uniform(bits[extra:])
+
+
 def experiments(n: int, length: int) -> None:
     p = SimParams()
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n))
+    for m in (1, 27, 59):
+        want = jax.vmap(lambda k, m=m: jax.random.bits(k, (m,), jnp.uint32))(keys)
+        if not np.array_equal(np.asarray(jax.vmap(lambda k, m=m: threefry_bits(k, m))(keys)),
+                              np.asarray(want)):
+            raise AssertionError(f"threefry_bits gives other bits than jax.random.bits ({m})")
     variants = {
         "baseline (vmap of step_autoreset)": ({}, False),
         "reset only ended envs (step_autoreset_batch)": ({}, True),
+        "threefry written out (the same random bits)": ({"_uniform_draws": _written_out_draws},
+                                                        False),
         "entropy with a safe log": ({"entropy": _entropy_safe_log}, False),
         "counter hash instead of threefry": ({"_uniform_draws": _hash_draws}, False),
         "all three": ({"entropy": _entropy_safe_log, "_uniform_draws": _hash_draws}, True),
