@@ -138,11 +138,14 @@ def test_rejax_trains_to_the_bit_as_with_its_own_env_stepping():
     assert type(plain) is rejax.PPO
 
     def two_iterations(agent):
-        ts = agent.init_state(jax.random.PRNGKey(0))
-        return jax.jit(lambda s: agent.train_iteration(agent.train_iteration(s)))(ts)
+        # as the trainer runs it (rejax_backend.RejaxRunner): 2 seeds under vmap, the
+        # iterations in a fori_loop, the program in which XLA's float code is compiled
+        ts = jax.vmap(agent.init_state)(jax.random.split(jax.random.PRNGKey(0), 2))
+        return jax.jit(jax.vmap(lambda s: jax.lax.fori_loop(
+            0, 2, lambda _, x: agent.train_iteration(x), s)))(ts)
 
     a, b = two_iterations(fast), two_iterations(plain)
-    assert int(a.global_step) == 2 * 16 * 32
+    assert np.asarray(a.global_step).tolist() == [2 * 16 * 32] * 2
     for x, y in zip(jax.tree.leaves((a.actor_ts.params, a.critic_ts.params, a.env_state)),
                     jax.tree.leaves((b.actor_ts.params, b.critic_ts.params, b.env_state)),
                     strict=True):
