@@ -63,10 +63,10 @@ def ppo(quick: bool) -> None:
 
     steps = 262_144 if quick else 4_000_000
 
-    def run(config=None):
+    def run():
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
-            res = train("ppo", steps, 1, config=config, out_dir=d, progress=False)
+            res = train("ppo", steps, 1, out_dir=d, progress=False)
             return time.perf_counter() - t0, res
 
     batched = rb.batched_autoreset
