@@ -139,6 +139,8 @@ class RunDirLock:
         self._key = ""
 
     def acquire(self) -> RunDirLock:
+        if self.dir.exists() and not self.dir.is_dir():
+            raise NotADirectoryError(f"run directory '{self.dir}' is a file, not a directory")
         self.dir.mkdir(parents=True, exist_ok=True)
         self._key = str(self.lock.resolve())
         if self._held.get(self._key):
@@ -164,8 +166,12 @@ class RunDirLock:
                     f"(pid {pid}: {cmd or '?'}); wait for it to finish or write to "
                     f"another directory (remove {self.lock} only if that process is gone)"
                 ) from None
-            with os.fdopen(fd, "w") as f:
-                f.write(f"{os.getpid()}\n{self.what}\n")
+            try:
+                with os.fdopen(fd, "w") as f:
+                    f.write(f"{os.getpid()}\n{self.what}\n")
+            except OSError:  # e.g. a full disk: leave no empty lock behind
+                self.lock.unlink(missing_ok=True)
+                raise
             self._held[self._key] = 1
             return self
         raise RunDirBusy(f"run directory '{self.dir}': could not take {self.lock}")

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from reload.evaluate.harness import BATCH_SIZE, EpisodeResults, PolicyError, evaluate
-from reload.evaluate.io import load_results, save_results
+from reload.evaluate.io import input_files, load_results, save_results
 from reload.evaluate.metrics import paired_comparison, summarize
 from reload.fileio import atomic_write_json, lock_run_dir
 from reload.sim.params import SimParams, parse_options
@@ -40,10 +40,43 @@ class OutDirMismatch(ValueError):
 
 
 IDENTITY_FILE = "evaluation.json"
+#: the environment fields a policy may run differently from the ones asked for
+#: (:meth:`reload.policies.base.Policy.params_override`), recorded per policy
+RAN_FIELDS = ("observation", "action", "detector")
 
 
-def _identity(seed: int, episodes: int, params: SimParams) -> dict:
-    return {"seed": int(seed), "episodes": int(episodes), "params": params.to_dict()}
+def policy_record(pol: Any, ran: SimParams) -> dict[str, Any]:
+    """What ``evaluation.json`` records of one policy: the observation, action and
+    detector it actually ran with (``ran``, after its ``params_override``) and, for a
+    checkpoint, its path and content hash."""
+    from reload import provenance
+
+    rec: dict[str, Any] = {f: getattr(ran, f) for f in RAN_FIELDS}
+    src = getattr(pol, "source", None) or getattr(getattr(pol, "trained", None), "source", None)
+    if src is not None:
+        rec["checkpoint"] = str(src)
+        rec["checkpoint_sha256"] = provenance.sha256_file(src)
+    return rec
+
+
+def check_overrides(explicit: dict[str, Any], pols: Sequence[Any], ran: dict[str, SimParams]
+                    ) -> None:
+    """Refuse an explicitly asked-for observation or action that a policy would not run
+    (a trained network acts only in the formats it was trained on): the results
+    would be of another environment than the one asked for."""
+    for pol in pols:
+        for f in RAN_FIELDS:
+            if f in explicit and getattr(ran[pol.name], f) != explicit[f]:
+                raise ValueError(
+                    f"policy {pol.name!r} runs {f} {getattr(ran[pol.name], f)!r}, not the "
+                    f"{explicit[f]!r} asked for by -e {f}={explicit[f]} (it can act only in "
+                    f"its own); drop -e {f} or evaluate a policy that runs {explicit[f]!r}")
+
+
+def _identity(seed: int, episodes: int, params: SimParams,
+              policies: dict[str, dict] | None = None) -> dict:
+    return {"seed": int(seed), "episodes": int(episodes), "params": params.to_dict(),
+            "inputs": input_files(params), "policies": dict(policies or {})}
 
 
 def _existing_identity(out: Path) -> dict | None:
@@ -55,7 +88,8 @@ def _existing_identity(out: Path) -> dict | None:
             except (OSError, ValueError):
                 return {"seed": "?", "episodes": "?", "params": None}
             return {"seed": d.get("seed"), "episodes": d.get("episodes"),
-                    "params": d.get("params")}
+                    "params": d.get("params"), "inputs": d.get("inputs"),
+                    "policies": d.get("policies")}
     return None
 
 
@@ -68,27 +102,66 @@ def _same_params(recorded: Any, params: SimParams) -> bool:
         return False
 
 
+def _difference(old: dict, mine: dict, params: SimParams) -> str | None:
+    """The first difference between a recorded evaluation and this one, in words."""
+    from reload import provenance
+
+    same_env = old["params"] is None or _same_params(old["params"], params)
+    if old["seed"] != mine["seed"] or old["episodes"] != mine["episodes"] or not same_env:
+        what = f"seed {old['seed']}, {old['episodes']} episodes"
+        if not same_env:
+            what += ", other environment options"
+        return (f"another evaluation ({what}); this one is seed {mine['seed']}, "
+                f"{mine['episodes']} episodes")
+    if old.get("inputs") is not None:  # results written before inputs were recorded: unknown
+        diff = provenance.input_difference(old["inputs"], mine["inputs"])
+        if diff is not None:
+            return f"another evaluation: {diff}"
+    for name, rec in (old.get("policies") or {}).items():
+        now = mine["policies"].get(name)
+        if now is not None and now != rec:
+            key = next(k for k in sorted(set(rec) | set(now)) if rec.get(k) != now.get(k))
+            return (f"another evaluation of policy {name!r}: its {key} was "
+                    f"{rec.get(key)!r}, now {now.get(key)!r}")
+    return None
+
+
+def _clear_results(out: Path) -> None:
+    """Remove the evaluation results in ``out`` (``--overwrite``): its identity and
+    comparison files and each policy's result directory, nothing else."""
+    import shutil
+
+    for name in (IDENTITY_FILE, "comparison.json"):
+        (out / name).unlink(missing_ok=True)
+    for d in out.iterdir():
+        if d.is_dir() and (d / "summary.json").is_file() and (d / "episodes.csv").is_file():
+            shutil.rmtree(d)
+
+
 def claim_out_dir(out_dir: str | os.PathLike, seed: int, episodes: int,
-                  params: SimParams) -> None:
+                  params: SimParams, policies: dict[str, dict] | None = None,
+                  overwrite: bool = False) -> None:
     """Refuse (:class:`OutDirMismatch`) an ``out_dir`` that holds the results of an
-    evaluation with another seed, number of episodes or environment; otherwise
-    record this evaluation's identity in ``out_dir/evaluation.json``. The same
-    evaluation again (or with other policies) may write into it: its results are
-    the same episodes."""
+    evaluation with another seed, number of episodes, environment, content of an
+    input file, or policy of the same name (another checkpoint, or one that ran
+    another observation, action or detector); otherwise record this evaluation's
+    identity in ``out_dir/evaluation.json``. The same evaluation again (or with
+    other policies) may write into it: its results are the same episodes.
+    ``overwrite`` removes the old results instead of refusing."""
     out = Path(out_dir)
-    mine = _identity(seed, episodes, params)
+    mine = _identity(seed, episodes, params, policies)
     old = _existing_identity(out)
     if old is not None:
-        same_env = old["params"] is None or _same_params(old["params"], params)
-        same = old["seed"] == mine["seed"] and old["episodes"] == mine["episodes"] and same_env
-        if not same:
-            what = f"seed {old['seed']}, {old['episodes']} episodes"
-            if not same_env:
-                what += ", other environment options"
+        diff = _difference(old, mine, params)
+        if diff is not None and not overwrite:
             raise OutDirMismatch(
-                f"--out '{out}' already holds the results of another evaluation ({what}); "
-                f"this one is seed {seed}, {episodes} episodes. Results of two "
-                f"evaluations are never mixed: pass a new --out or delete '{out}'")
+                f"--out '{out}' already holds the results of {diff}. Results of two "
+                f"evaluations are never mixed: pass a new --out, --overwrite, or delete "
+                f"'{out}'")
+        if diff is not None:
+            _clear_results(out)
+        else:
+            mine["policies"] = {**(old.get("policies") or {}), **mine["policies"]}
     atomic_write_json(out / IDENTITY_FILE, mine)
 
 
@@ -101,25 +174,36 @@ def run_evaluation(
     progress: bool = False,
     record_paths: int = 0,
     batch_size: int = BATCH_SIZE,
+    overwrite: bool = False,
 ) -> dict[str, Evaluation]:
     """Evaluate each policy on the same ``episodes`` seeded episodes; write
     ``out_dir/<policy>/`` for each if ``out_dir`` is given.
 
-    With ``out_dir``, the run holds ``out_dir/.reload.lock`` (a second live writer
-    gets :class:`reload.fileio.RunDirBusy`) and refuses, with
-    :class:`OutDirMismatch`, a directory holding another evaluation's results
-    (another seed, number of episodes or environment); see :func:`claim_out_dir`."""
-    params = SimParams().replace(**parse_env_options(env_options))
+    An observation or action given in ``env_options`` that a policy would not run
+    is refused (:func:`check_overrides`). With ``out_dir``, the run holds
+    ``out_dir/.reload.lock`` (a second live writer gets
+    :class:`reload.fileio.RunDirBusy`), refuses, with :class:`OutDirMismatch`, a
+    directory holding another evaluation's results (see :func:`claim_out_dir`;
+    ``overwrite`` replaces them) and records in ``evaluation.json`` the content
+    hash of each input file and what each policy ran (:func:`policy_record`)."""
+    explicit = parse_env_options(env_options)
+    params = SimParams().replace(**explicit)
     from reload.policies import get_policy
 
     pols = [get_policy(p) for p in policies]
     names = [p.name for p in pols]
     if len(set(names)) != len(names):
         raise ValueError(f"run_evaluation: policy names must be unique, got {names}")
+    ran = {p.name: p.params_override(params) for p in pols}
+    check_overrides(explicit, pols, ran)
+    from reload.sim.scenarios import check_unchanged
+
+    check_unchanged(input_files(params))
     if out_dir is None:
         return _run(pols, episodes, seed, params, None, progress, record_paths, batch_size)
     with lock_run_dir(out_dir):
-        claim_out_dir(out_dir, seed, episodes, params)
+        claim_out_dir(out_dir, seed, episodes, params,
+                      {p.name: policy_record(p, ran[p.name]) for p in pols}, overwrite)
         return _run(pols, episodes, seed, params, out_dir, progress, record_paths,
                     batch_size)
 

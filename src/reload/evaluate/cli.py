@@ -47,7 +47,12 @@ def register(app: typer.Typer) -> None:
         out: Annotated[Path | None, typer.Option(help="write OUT/<policy>/episodes.csv, "
                                                  "summary.json, paths.npz; an OUT holding "
                                                  "another evaluation (other seed, episodes "
-                                                 "or -e) is refused")] = None,
+                                                 "or -e, an edited scenario file, another "
+                                                 "checkpoint under a policy's name) is "
+                                                 "refused unless --overwrite")] = None,
+        overwrite: Annotated[bool, typer.Option(help="replace the results of another "
+                                                "evaluation in --out instead of refusing")
+                             ] = False,
         record_paths: Annotated[int, typer.Option(help="keep the paths of the first K "
                                                   "episodes (for figures)")] = 0,
         quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
@@ -78,20 +83,21 @@ def register(app: typer.Typer) -> None:
                 fail(str(e))
         try:
             _evaluate_and_report(policy, episodes, seed, env_option, out, quiet,
-                                 record_paths, console)
+                                 record_paths, console, overwrite)
         finally:
             if out is not None:
                 lock.release()
 
     def _evaluate_and_report(policy, episodes, seed, env_option, out, quiet,
-                             record_paths, console) -> None:
+                             record_paths, console, overwrite=False) -> None:
         from reload.cliutil import fail
         from reload.evaluate import paired_comparison, run_evaluation
         from reload.evaluate.harness import PolicyError
 
         try:
             evals = run_evaluation(policy, episodes, seed, env_option, out,
-                                   progress=not quiet, record_paths=record_paths)
+                                   progress=not quiet, record_paths=record_paths,
+                                   overwrite=overwrite)
         except (ValueError, PolicyError, FileNotFoundError) as e:
             fail(str(e))
         summary_tables(evals, console)
@@ -106,9 +112,14 @@ def register(app: typer.Typer) -> None:
                 f"{other} better in {100 * c['a_wins']:.0f}% of episodes, "
                 f"Wilcoxon p = {c['wilcoxon_p']:.2g}")
         if out is not None:
+            from reload.evaluate.io import input_files
             from reload.fileio import atomic_write_json
 
+            first = evals[names[0]].results.params
             atomic_write_json(Path(out) / "comparison.json", {
                 "seed": seed, "episodes": episodes, "policies": names,
+                "inputs": input_files(first),
+                "ran": {n: {f: getattr(evals[n].results.params, f)
+                            for f in ("observation", "action", "detector")} for n in names},
                 "summaries": {n: evals[n].summary for n in names}, "paired": comparisons})
             console.print(f"results written to {out}/")

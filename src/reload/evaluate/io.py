@@ -27,6 +27,14 @@ from reload.fileio import atomic_write, atomic_write_json
 from reload.sim.params import SimParams
 
 
+def input_files(params: SimParams) -> dict[str, str]:
+    """sha256 of each file the environment ``params`` reads (its scenario files), by
+    resolved path: what a result file records so that an edited file is told apart."""
+    from reload.sim.scenarios import scenario_files
+
+    return provenance.input_hashes(scenario_files(params))
+
+
 def to_frame(r: EpisodeResults) -> pd.DataFrame:
     """One row per episode, in the shared ``episodes.csv`` format."""
     cols: dict[str, Any] = {
@@ -63,7 +71,7 @@ def save_results(r: EpisodeResults, out_dir: str | os.PathLike,
         atomic_write(out / "paths.npz", write_npz)
     summary = summary if summary is not None else summarize(r)
     meta = {"params": r.params.to_dict(), "versions": provenance.versions(),
-            "num_episodes": r.num_episodes}
+            "num_episodes": r.num_episodes, "inputs": input_files(r.params)}
     atomic_write_json(out / "summary.json", {**summary, **meta})
     return out
 

@@ -88,6 +88,7 @@ class TrainedPolicy(Policy):
         self.normalize = bool(meta.get("normalize", True))
         self.features = meta.get("features", "raw")
         self.name = name or f"{meta.get('algo', 'trained')}"
+        self.source: Path | None = None  # the checkpoint file, if read from one
         # a set network (reload.policies.networks) reads any number of target slots;
         # an MLP reads the flat layout it was trained on
         self.network = meta.get("network")
@@ -226,7 +227,9 @@ def load_policy(path: str | os.PathLike, name: str | None = None, **kw: Any) -> 
             path = path / "best.ckpt"
     meta, net = read_file(path)
     _check_policy(path, meta, net)
-    return TrainedPolicy(net, meta, name=name or f"{meta['algo']}-{path.stem}")
+    pol = TrainedPolicy(net, meta, name=name or f"{meta['algo']}-{path.stem}")
+    pol.source = path  # the file it was read from (result files record its hash)
+    return pol
 
 
 #: the shipped policies beside the main one: subdirectory -> policy name

@@ -322,7 +322,11 @@ def parse_options(items: Any, where: str = "env option") -> dict[str, Any]:
         if not isinstance(item, str) or "=" not in item:
             raise ParamError(f"{where} {item!r}: expected KEY=VALUE")
         k, v = item.split("=", 1)
-        out[k.strip()] = coerce_option(k.strip(), v.strip())
+        k = k.strip()
+        if k in out:  # the last one silently winning would hide a typo or a clash
+            raise ParamError(f"{where} {item!r}: {k} is given twice ({k}={out[k]!r} before); "
+                             "give each KEY once")
+        out[k] = coerce_option(k, v.strip())
     return out
 
 

@@ -131,15 +131,25 @@ def find(name: str | Path) -> Path:
                         f"(built in: {', '.join(builtin_names())})")
 
 
+#: sha256 of each scenario file's content as this process read it (resolved path ->
+#: hash): a generator, once resolved, keeps the worlds it read (so do the programs
+#: compiled with it), so a file edited since cannot take effect in this process
+_READ: dict[str, str] = {}
+
+
 def load_scenario(name: str | Path) -> Scenario:
     """Read and check one scenario file (a path, or a built-in name)."""
+    import hashlib
+
     import yaml
 
     path = find(name)
     try:
-        text = path.read_text()
-    except OSError as e:
-        raise ScenarioError(f"scenario {path}: cannot read: {e.strerror}") from e
+        data_bytes = path.read_bytes()
+        text = data_bytes.decode()
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"scenario {path}: cannot read: {getattr(e, 'strerror', e)}") from e
+    _READ.setdefault(str(path.resolve()), hashlib.sha256(data_bytes).hexdigest())
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:
@@ -324,6 +334,25 @@ def split_names(spec: str | Sequence[str | Path]) -> list[str]:
     if not names:
         raise ScenarioError("no scenario named")
     return names
+
+
+def scenario_files(params: SimParams) -> list[Path]:
+    """The scenario files ``params`` runs (its generator ``scenario:A[,B...]``, each
+    name a path or a built-in scenario), or ``[]`` for another generator: the
+    inputs whose content a result file records (:func:`reload.provenance.input_hashes`)."""
+    if not params.generator.startswith(PREFIX):
+        return []
+    return [find(n) for n in split_names(params.generator)]
+
+
+def check_unchanged(hashes: dict[str, str]) -> None:
+    """Refuse (:class:`ScenarioError`) to run scenario files (``{resolved path:
+    sha256 now}``) edited since this process read them: it would run, and record,
+    the old worlds under the new content's hash. A new process reads them anew."""
+    for path, sha in hashes.items():
+        if _READ.get(path, sha) != sha:
+            raise ScenarioError(f"scenario {path}: edited since this process read it; its "
+                                "old worlds would run: run it in a new process")
 
 
 def generator_name(spec: str | Sequence[str | Path]) -> str:

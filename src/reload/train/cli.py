@@ -63,7 +63,7 @@ def register(app: typer.Typer) -> None:
             None, "--world", help="train in a mix of worlds (repeatable; ppo-set, ppo-rnn, "
             "ppo-cnn): each is 'plain' or KEY=VALUE[,KEY=VALUE...] on top of -e, e.g. "
             "--world plain --world solid_targets=true --world known_targets=false; the "
-            "envs are split evenly among them"),
+            "envs are split evenly among them; an empty --world '' is an error"),
         init: Path | None = typer.Option(
             None, "--init", help="start from this policy checkpoint's network (same algo "
             "and network; ppo-set, ppo-rnn, ppo-cnn): a fine-tune"),

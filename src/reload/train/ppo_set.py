@@ -223,11 +223,14 @@ def format_world(overrides: dict[str, Any]) -> str:
 
 def parse_world(text: str) -> dict[str, Any]:
     """``--world`` text -> SimParams overrides: ``plain`` (none), or
-    ``KEY=VALUE[,KEY=VALUE...]``; a :class:`ConfigError` names the bad item."""
+    ``KEY=VALUE[,KEY=VALUE...]``; a :class:`ConfigError` names the bad item (an
+    empty text is one: the plain world is written ``plain``)."""
     from reload.sim.params import ParamError, parse_options
 
     text = text.strip()
-    if text in ("", "plain"):
+    if not text:  # an unset shell variable, most likely: not silently the plain world
+        raise ConfigError("--world '': empty; pass --world plain for the world of -e alone")
+    if text == "plain":
         return {}
     try:
         return parse_options([t for t in text.split(",") if t.strip()],

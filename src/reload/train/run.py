@@ -25,6 +25,7 @@ import jax
 import numpy as np
 from flax import serialization
 
+from reload import provenance
 from reload.ckpt import CheckpointError, read_file, write_file
 from reload.fileio import atomic_write, atomic_write_bytes
 from reload.policies.trained import HEAD_OF, net_action
@@ -295,14 +296,18 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         if meta.get("kind") != "train_state":
             raise CheckpointError(f"{where}: not a training state")
         theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
-                                                   "env_options", "worlds", "init")}
+                                                   "env_options", "worlds", "init",
+                                                   "inputs")}
         mine = {k: run_args.get(k) for k in theirs}
         if theirs != mine or meta.get("config") != cfg:
             diff = [k for k in theirs if theirs[k] != mine[k]]
             if meta.get("config") != cfg:
                 diff.append("config")
+            why = ""
+            if "inputs" in diff:  # name the file whose content changed
+                why = f": {provenance.input_difference(theirs['inputs'], mine['inputs'])}"
             raise CheckpointError(f"{where}: incompatible with this run: {diff} differ "
-                                  "from the saved run's (resume with the same arguments)")
+                                  f"from the saved run's{why} (resume with the same arguments)")
         try:
             ts = serialization.from_state_dict(ts, arrays)
         except Exception as e:

@@ -129,16 +129,51 @@ def train(
             init_network(init, algo, network_config(algo, PPOConfig.from_config(cfg)))
     run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
     run_dir.mkdir(parents=True, exist_ok=True)
+    check_run_dir(run_dir, resume)
+    inputs = _input_hashes(config, sim, worlds, init)
     # one writer per run directory: a second live train() into it raises RunDirBusy
     with lock_run_dir(run_dir):
         return _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
                              resume, progress, seed, seeds, env_options, on_eval,
-                             worlds=worlds, init=init)
+                             worlds=worlds, init=init, inputs=inputs)
+
+
+#: the files of a training run directory (and of its seeds' subdirectories)
+RUN_FILES = ("config.yaml", "state.ckpt", "result.json")
+
+
+def check_run_dir(run_dir: Path, resume: bool) -> None:
+    """Refuse a run directory that holds results of another kind (an evaluation, a
+    reproduce pipeline, anything but a training run): ``--resume`` would otherwise
+    start a new run beside them, and a new run would mix with them."""
+    if not run_dir.is_dir() or any((run_dir / f).exists() for f in RUN_FILES):
+        return
+    others = sorted(p.name for p in run_dir.iterdir() if not p.name.startswith("."))
+    if others:
+        shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+        what = "--resume: " if resume else ""
+        raise ConfigError(f"{what}{str(run_dir)!r} is not a training run (no "
+                          f"{' or '.join(RUN_FILES)}; it holds {shown}): pass the --out of a "
+                          "training run, or a new or empty directory")
+
+
+def _input_hashes(config, sim: SimParams, worlds, init) -> dict[str, str]:
+    """sha256 of each file the run reads: the ``--config`` file, the scenario files
+    of its worlds and the ``--init`` checkpoint (a resume refuses an edited one)."""
+    from reload import provenance
+    from reload.sim.scenarios import scenario_files
+
+    files: list[Any] = [config] if isinstance(config, (str, Path)) else []
+    for w in [{}] + list(worlds or []):
+        files += scenario_files(sim.replace(**w))
+    if init is not None:
+        files.append(init)
+    return provenance.input_hashes(files)
 
 
 def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend, resume,
                   progress, seed, seeds, env_options, on_eval=None, worlds=None,
-                  init=None) -> TrainResult:
+                  init=None, inputs=None) -> TrainResult:
     seed_list = [seed + i for i in range(seeds)]
     run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
                 "observation": observation, "backend": backend,
@@ -148,6 +183,8 @@ def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
         run_args["worlds"] = [dict(w) for w in worlds]
     if init is not None:
         run_args["init"] = str(init)
+    if inputs:
+        run_args["inputs"] = dict(inputs)
 
     state_file = run_dir / "state.ckpt"
     if (state_file.exists() or (run_dir / "result.json").exists()) and not resume:
