@@ -356,6 +356,24 @@ class SimpleSimEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
 
+    # Pickling (libraries that ship envs to workers: SB3's SubprocVecEnv with spawn,
+    # RLlib, Ray): the jitted functions are closures over compiled programs and do
+    # not pickle, so the env pickles as its constructor's arguments and the episode
+    # where it stands, and is rebuilt around them (gymnasium.utils.EzPickle keeps the
+    # arguments only; a round trip here goes on stepping the same episode).
+    def __getstate__(self) -> dict[str, Any]:
+        return {"render_mode": self.render_mode, "params": self.params,
+                "carry": None if self._carry is None else np.asarray(self._carry),
+                "ended": self._ended, "trail": list(self._trail),
+                "env": {k: self.__dict__[k] for k in _ENV_ATTRS if k in self.__dict__}}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(render_mode=state["render_mode"], params=state["params"])
+        self.__dict__.update(state["env"])
+        if state["carry"] is not None:
+            self._carry = jnp.asarray(state["carry"])
+        self._ended, self._trail = state["ended"], state["trail"]
+
 
 class SimpleSimVectorEnv(VectorEnv):
     """``num_envs`` SimpleSim environments stepped together in one jitted call.
@@ -457,3 +475,22 @@ class SimpleSimVectorEnv(VectorEnv):
         if self._single is not None:
             self._single.close()
             self._single = None
+
+    def __getstate__(self) -> dict[str, Any]:  # as SimpleSimEnv's
+        return {"args": dict(num_envs=self.num_envs, render_mode=self.render_mode,
+                             params=self.params, max_episode_steps=self.max_episode_steps),
+                "keys": None if self._keys is None else np.asarray(self._keys),
+                "state": None if self.state is None else jax.device_get(self.state),
+                "env": {k: self.__dict__[k] for k in _ENV_ATTRS if k in self.__dict__}}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["args"])
+        self.__dict__.update(state["env"])
+        if state["keys"] is not None:
+            self._keys = jnp.asarray(state["keys"])
+            self.state = jax.tree.map(jnp.asarray, state["state"])
+
+
+#: what gymnasium's Env and VectorEnv keep beside a constructor's arguments (the
+#: spec ``make`` sets, the seeded ``np_random``), kept across pickling
+_ENV_ATTRS = ("spec", "_np_random", "_np_random_seed", "metadata")
