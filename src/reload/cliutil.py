@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import signal
+import threading
 from collections.abc import Callable
 from typing import NoReturn
 
@@ -37,16 +40,60 @@ def _message(e: BaseException) -> str:
     return str(e) or type(e).__name__
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGINT (Ctrl-C) arrived: raised in the main thread so that the
+    command unwinds as from Ctrl-C (its ``finally`` blocks and locks release, a
+    write cut short leaves only its temporary file, which is removed)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+INTERRUPTED = ("{name}: stopped; every checkpoint and result file written is whole (rerun "
+               "the same command to continue: train and sweep with --resume, reproduce and "
+               "evaluate as they were)")
+
+
+def _raise_interrupted(signum, frame):
+    # one interruption: a second signal while the command unwinds is ignored, so
+    # that the cleanup itself is not cut short (SIGKILL still ends it)
+    for s in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(s, signal.SIG_IGN)
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def interruptible():
+    """Within: SIGTERM and SIGINT raise :class:`Interrupted` (main thread only;
+    elsewhere nothing changes); the old handlers are restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def guard(fn: Callable) -> Callable:
     """Wrap a command so that an expected error (see :func:`expected_errors`) ends it
-    with ``error: ...`` on stderr and exit code 2; anything else keeps its traceback."""
+    with ``error: ...`` on stderr and exit code 2, and SIGTERM or Ctrl-C with one line
+    and exit code 128 + the signal's number (143, 130); anything else keeps its
+    traceback."""
     if getattr(fn, "_reload_guarded", False):
         return fn
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
-            return fn(*args, **kwargs)
+            with interruptible():
+                return fn(*args, **kwargs)
+        except KeyboardInterrupt as e:
+            signum = getattr(e, "signum", signal.SIGINT)
+            fail(INTERRUPTED.format(name=signal.Signals(signum).name), 128 + signum)
         except Exception as e:
             if isinstance(e, expected_errors()):
                 fail(_message(e))

@@ -8,6 +8,7 @@ figure or video.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -37,10 +38,23 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], Any], *,
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
         os.replace(tmp, path)
+    except OSError as e:
+        if e.errno == errno.ENOSPC:  # name the file the full disk refused
+            raise DiskFull(e.errno, f"no space left on device: '{path}' was not written "
+                           "(its last whole version, if any, is kept); free space and rerun "
+                           "(train and sweep: with --resume)") from None
+        raise
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+class DiskFull(OSError):
+    """A write refused by a full disk (``ENOSPC``), naming the file not written."""
+
+    def __str__(self) -> str:
+        return str(self.args[1])
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -169,8 +183,11 @@ class RunDirLock:
             try:
                 with os.fdopen(fd, "w") as f:
                     f.write(f"{os.getpid()}\n{self.what}\n")
-            except OSError:  # e.g. a full disk: leave no empty lock behind
+            except OSError as e:  # e.g. a full disk: leave no empty lock behind
                 self.lock.unlink(missing_ok=True)
+                if e.errno == errno.ENOSPC:
+                    raise DiskFull(e.errno, f"no space left on device: cannot write the "
+                                   f"lock {self.lock}; nothing was written") from None
                 raise
             self._held[self._key] = 1
             return self

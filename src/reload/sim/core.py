@@ -44,6 +44,7 @@ Semantics decided here where docs/semantics.md leaves a choice:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -185,13 +186,31 @@ def push_out_of_targets(pos: Array, target_pos: Array, mask: Array, min_dist: fl
     """Push a robot centre that is closer than ``min_dist`` to a target in use
     (``mask``) radially out to exactly ``min_dist``, target after target (in slot
     order); ``back``, a unit vector, is the direction used when the centres coincide."""
-    for i in range(target_pos.shape[0]):  # T is static and small
+    def push(i, pos):
         d = pos - target_pos[i]
         dist = jnp.sqrt(jnp.sum(d**2))
         direction = jnp.where(dist > 1e-6, d / jnp.maximum(dist, 1e-6), back)
         overlap = mask[i] & (dist < min_dist)
-        pos = jnp.where(overlap, target_pos[i] + min_dist * direction, pos)
-    return pos
+        return jnp.where(overlap, target_pos[i] + min_dist * direction, pos)
+
+    return in_order(target_pos.shape[0], push, pos)
+
+
+#: up to this many walls or targets, :func:`in_order` writes its loop out (the
+#: program every figure so far was computed with); above it, a ``fori_loop``: a
+#: written-out chain of 64 pushes took XLA minutes to compile (docs/reliability.md)
+UNROLL_MAX = 16
+
+
+def in_order(n: int, body: Callable[[int, Array], Array], x: Array) -> Array:
+    """``x = body(i, x)`` for ``i`` in ``0 .. n-1`` (``n`` static): written out for
+    ``n <= UNROLL_MAX``, else a ``lax.fori_loop`` (the same operations in the same
+    order, compiled once: its compile time does not grow with ``n``)."""
+    if n <= UNROLL_MAX:
+        for i in range(n):
+            x = body(i, x)
+        return x
+    return jax.lax.fori_loop(0, n, body, x)
 
 
 def overlaps_targets(pos: Array, target_pos: Array, mask: Array, min_dist: float,
@@ -204,8 +223,8 @@ def overlaps_targets(pos: Array, target_pos: Array, mask: Array, min_dist: float
 
 def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
     """Push a robot that overlaps a wall out along the axis of larger centre
-    offset (semantics §1). The robot is taken as its bounding square."""
-    for i in range(walls.shape[0]):  # W is static and small
+    offset (semantics §1), wall after wall. The robot is taken as its bounding square."""
+    def push(i, pos):
         xmin, ymin, xmax, ymax = walls[i, 0], walls[i, 1], walls[i, 2], walls[i, 3]
         cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
         hw, hh = 0.5 * (xmax - xmin) + radius, 0.5 * (ymax - ymin) + radius
@@ -217,8 +236,9 @@ def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
         pushed = jnp.where(
             along_x, jnp.stack([cx + sx * hw, pos[1]]), jnp.stack([pos[0], cy + sy * hh])
         )
-        pos = jnp.where(overlap, pushed, pos)
-    return pos
+        return jnp.where(overlap, pushed, pos)
+
+    return in_order(walls.shape[0], push, pos)
 
 
 # ---------------------------------------------------------------------------

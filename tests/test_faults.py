@@ -1,0 +1,251 @@
+"""Faults made to happen: a full disk (a small tmpfs, filled mid-run) and SIGTERM /
+Ctrl-C (SIGINT) during train, evaluate and reproduce. Each command stops with one
+line, leaves every checkpoint and result file whole (no temporary file, no lock)
+and a training run resumes to exactly the evaluations of an uninterrupted one."""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from reload.cli import _register_all, app
+from reload.train import checkpoint as ckpt
+from reload.train import train
+
+_register_all()
+TINY_PPO = {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
+            "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
+                      "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}}
+TOTAL = 512 * 40  # long enough that the fault lands mid-run
+ENV = dict(os.environ, JAX_PLATFORMS="cpu")
+
+
+def _curves(path):
+    with open(path, newline="") as f:
+        return {(int(r["step"]), r["seed"]): r["eval_return"] for r in csv.DictReader(f)}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny config and an uninterrupted run of it (what every resume must equal)."""
+    d = tmp_path_factory.mktemp("tiny")
+    cfg = d / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(TINY_PPO))
+    straight = train("ppo", TOTAL, seeds=1, config=cfg, out_dir=d / "straight", progress=False)
+    return cfg, _curves(straight.curves_csv)
+
+
+def _train_cmd(cfg, out):
+    return [sys.executable, "-m", "reload", "train", "--algo", "ppo", "--timesteps", str(TOTAL),
+            "--seeds", "1", "--config", str(cfg), "--out", str(out), "--quiet"]
+
+
+def _wait_for_step(proc, state, step, timeout=300):
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if state.is_file():
+            try:
+                if ckpt.read_file(state)[0]["step"] >= step:
+                    return
+            except ckpt.CheckpointError:  # being replaced right now: read again
+                pass
+        time.sleep(0.05)
+    raise AssertionError(f"the run ended or stalled before step {step}: "
+                         f"{proc.poll()} {proc.stderr.read() if proc.poll() is not None else ''}")
+
+
+def _one_error_line(stderr):
+    lines = [ln for ln in stderr.strip().splitlines() if ln.strip()]
+    assert lines and lines[-1].startswith("error: "), stderr[-2000:]
+    assert "Traceback" not in stderr, stderr[-3000:]
+    return lines[-1]
+
+
+def _whole(run_dir):
+    """Every file is whole: checkpoints load, JSON parses, no temporary file or lock."""
+    for f in run_dir.glob("**/*.ckpt"):
+        ckpt.read_file(f)
+    for f in run_dir.glob("**/*.json"):
+        json.loads(f.read_text())
+    left = [p.name for p in run_dir.rglob(".*") if p.is_file()]
+    assert not left, f"left behind: {left}"
+
+
+# --------------------------------------------------------------- SIGTERM, Ctrl-C
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_during_train_stops_cleanly_and_resumes(tiny, tmp_path, sig):
+    cfg, straight = tiny
+    out = tmp_path / "run"
+    proc = subprocess.Popen(_train_cmd(cfg, out), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        _wait_for_step(proc, out / "state.ckpt", 2048)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)  # a guard against a hang, not a speed test
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + sig, err[-2000:]
+    line = _one_error_line(err)
+    assert line.startswith(f"error: {signal.Signals(sig).name}: stopped;"), line
+    _whole(out)  # the lock was released, not left for a stale-lock takeover
+    saved = ckpt.read_file(out / "state.ckpt")[0]["step"]
+    assert 2048 <= saved < TOTAL
+    resumed = train("ppo", TOTAL, seeds=1, config=cfg, out_dir=out, resume=True,
+                    progress=False)
+    assert _curves(resumed.curves_csv) == straight
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_during_evaluate_keeps_the_finished_policies(tmp_path, sig):
+    out = tmp_path / "ev"
+    cmd = [sys.executable, "-m", "reload", "evaluate", "-p", "random", "-p", "handcrafted",
+           "--episodes", "300", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=ENV)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None:
+            if (out / "random" / "summary.json").is_file():
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read()[-2000:]
+        proc.send_signal(sig)  # while handcrafted compiles or runs
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + sig, err[-2000:]
+    assert _one_error_line(err).startswith(f"error: {signal.Signals(sig).name}: stopped;")
+    _whole(out)
+    assert not (out / "handcrafted" / "summary.json").exists()
+    first = (out / "random" / "episodes.csv").read_bytes()
+    # the same evaluation again is accepted into it and gives the same episodes
+    res = CliRunner().invoke(app, ["evaluate", "-p", "random", "--episodes", "300", "--out",
+                                   str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert (out / "random" / "episodes.csv").read_bytes() == first
+
+
+def test_sigterm_during_reproduce_leaves_no_half_written_stage(tmp_path):
+    out = tmp_path / "rep"
+    cmd = [sys.executable, "-m", "reload", "reproduce", "--quick", "--stage", "eval-baselines",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=ENV)
+    tmp_stage = out / "stages" / ".eval-baselines.tmp"
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None and not tmp_stage.exists():
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read()[-2000:]
+        time.sleep(1.0)  # into the stage's evaluations
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err[-2000:]
+    assert _one_error_line(err).startswith("error: SIGTERM: stopped;")
+    assert not (out / "stages" / "eval-baselines").exists()  # never a half-written stage
+    assert not (out / ".reload.lock").exists()
+
+
+# --------------------------------------------------------------- a full disk
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 4 MiB tmpfs, mounted for the test (root only; skipped where mounting is
+    not allowed)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    try:
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)],
+                           capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        pytest.skip(f"cannot mount a tmpfs to fill: {e}")
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs to fill (needs root): {r.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
+
+
+def _fill(disk, leave_pages=0):
+    """Fill ``disk`` to ENOSPC with a filler file, then free ``leave_pages`` pages."""
+    filler = disk / "filler"
+    with open(filler, "wb", buffering=0) as f:
+        try:
+            while True:
+                f.write(b"\0" * 4096)
+        except OSError as e:
+            assert e.errno == errno.ENOSPC
+    size = filler.stat().st_size
+    os.truncate(filler, max(size - leave_pages * 4096, 0))
+    return filler
+
+
+def test_a_full_disk_during_train_exits_2_and_resumes(tiny, small_disk):
+    cfg, straight = tiny
+    out = small_disk / "run"
+    proc = subprocess.Popen(_train_cmd(cfg, out), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        _wait_for_step(proc, out / "state.ckpt", 1024)
+        filler = _fill(small_disk)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 2, err[-2000:]
+    line = _one_error_line(err)
+    assert "no space left on device" in line, line
+    _whole(out)
+    saved = ckpt.read_file(out / "state.ckpt")[0]["step"]
+    assert 1024 <= saved < TOTAL
+    filler.unlink()  # space freed: the run goes on from its last whole state
+    res = subprocess.run(_train_cmd(cfg, out) + ["--resume"], capture_output=True, text=True,
+                         env=ENV, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert _curves(out / "curves.csv") == straight
+
+
+@pytest.mark.parametrize("leave_pages", [0, 1, 2, 3])
+def test_a_full_disk_during_evaluate_exits_2_leaving_whole_files(small_disk, leave_pages):
+    out = small_disk / "ev"
+    filler = _fill(small_disk, leave_pages)
+    args = ["evaluate", "-p", "random", "-p", "handcrafted", "--episodes", "4", "--out",
+            str(out), "--quiet", "-e", "max_budget=30"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 2, res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert "no space left on device" in res.output.lower(), res.output
+    if out.exists():
+        _whole(out)
+    filler.unlink()
+    res = CliRunner().invoke(app, args)  # with space, the same evaluation completes
+    assert res.exit_code == 0, res.output
+    _whole(out)
+    assert (out / "handcrafted" / "summary.json").is_file()
+
+
+def test_a_full_disk_during_reproduce_exits_2(small_disk):
+    out = small_disk / "rep"
+    _fill(small_disk, 1)
+    res = subprocess.run([sys.executable, "-m", "reload", "reproduce", "--quick", "--stage",
+                          "eval-baselines", "--out", str(out)], capture_output=True, text=True,
+                         env=ENV, timeout=600)
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert "no space left on device" in _one_error_line(res.stderr).lower()
+    assert not (out / "stages" / "eval-baselines").exists()
+    assert not (out / ".reload.lock").exists()
