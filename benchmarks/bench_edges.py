@@ -3,7 +3,8 @@ evaluation: one row per edge, the seconds of the first evaluation (compilation
 included, what ``reload evaluate -e KEY=VALUE --episodes 2`` costs) and of the
 same evaluation again (compiled), and whether every return is finite.
 
-    python benchmarks/bench_edges.py [--policy handcrafted] [--episodes 2] [--only KEY]
+    python benchmarks/bench_edges.py [--policy handcrafted] [--episodes 2] [--only TEXT]
+                                     [--skip TEXT] [--from LABEL]
 
 Timings are of one run on a shared machine: give ``uptime``'s load with them
 (docs/reliability.md has the table).
@@ -75,15 +76,23 @@ def main() -> None:
     ap.add_argument("--policy", default="handcrafted")
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--only", default=None, help="only rows whose label contains this")
+    ap.add_argument("--skip", default=None, help="leave out rows whose label contains this")
+    ap.add_argument("--from", dest="start", default=None, help="start at this row's label")
     args = ap.parse_args()
     print(f"load before: {os.getloadavg()[0]:.1f} (1-min); policy {args.policy}, "
           f"{args.episodes} episodes")
     print("| edge | first evaluation (s, compile included) | again (s) | returns finite |")
     print("|---|---:|---:|---|")
-    for label, opts in EDGES:
-        if args.only and args.only not in label:
+    labels = [label for label, _ in EDGES]
+    rows = EDGES[labels.index(args.start):] if args.start else EDGES
+    for label, opts in rows:
+        if (args.only and args.only not in label) or (args.skip and args.skip in label):
             continue
-        first, again, finite = run_edge(args.policy, opts, args.episodes)
+        try:
+            first, again, finite = run_edge(args.policy, opts, args.episodes)
+        except Exception as e:  # a row that fails says so; the others still run
+            print(f"| `{label}` | failed: {type(e).__name__}: {e} | | |", flush=True)
+            continue
         print(f"| `{label}` | {first:.1f} | {again:.2f} | {'yes' if finite else 'NO'} |",
               flush=True)
     print(f"load after: {os.getloadavg()[0]:.1f} (1-min)")

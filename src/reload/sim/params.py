@@ -277,7 +277,18 @@ class SimParams:
             raise ParamError(
                 f"unknown SimParams field(s) {sorted(unknown)}; valid fields: {field_names()}"
             )
+        if ("num_classes" in changes and "class_names" not in changes
+                and self.class_names == _generated_names(self.num_classes)):
+            # names this instance generated for its own number of classes are not
+            # the user's: the new number of classes generates its own
+            changes["class_names"] = None
         return dataclasses.replace(self, **changes)
+
+
+def _generated_names(n: int) -> tuple[str, ...]:
+    """The class names ``SimParams`` gives ``n`` classes when none are given."""
+    return DEFAULT_CLASS_NAMES if n == len(DEFAULT_CLASS_NAMES) else tuple(
+        f"class-{i}" for i in range(n))
 
 
 def field_names() -> list[str]:
