@@ -152,3 +152,19 @@ def test_resume_refuses_an_edited_config_file_naming_it(tmp_path):
                "--resume")
     assert res.exit_code == 2, res.output
     assert f"the content of '{cfg.resolve()}' changed" in res.output
+
+
+def test_an_init_network_that_does_not_fit_names_the_layer():
+    import numpy as np
+
+    from reload.train.ppo_set import _check_fits
+
+    mine = {"params": {"Dense_0": {"kernel": np.zeros((2, 12, 8)), "bias": np.zeros((2, 8))}}}
+    _check_fits(mine, {"params": {"Dense_0": {"kernel": np.zeros((12, 8)),
+                                              "bias": np.zeros(8)}}})
+    with pytest.raises(ConfigError, match=r"layer \['params'\]\['Dense_0'\]\['kernel'\] has "
+                                          r"shape \(14, 8\), this run's network needs \(12, 8\)"):
+        _check_fits(mine, {"params": {"Dense_0": {"kernel": np.zeros((14, 8)),
+                                                  "bias": np.zeros(8)}}})
+    with pytest.raises(ConfigError, match="lacks layer"):
+        _check_fits(mine, {"params": {"Dense_0": {"kernel": np.zeros((12, 8))}}})

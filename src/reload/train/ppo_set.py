@@ -43,6 +43,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from reload.envs.reward import redistribute
@@ -239,6 +240,24 @@ def parse_world(text: str) -> dict[str, Any]:
         raise ConfigError(str(e)) from None
 
 
+def _check_fits(params: Any, init: Any) -> None:
+    """Refuse (:class:`ConfigError`, naming the first layer that differs) ``--init``
+    parameters that do not fit this run's network (``params``, seeds' axis first)."""
+    path_str = jax.tree_util.keystr
+    mine = dict(jax.tree_util.tree_flatten_with_path(params)[0])
+    theirs = dict(jax.tree_util.tree_flatten_with_path(init)[0])
+    for key in sorted(set(mine) | set(theirs), key=path_str):
+        if key not in theirs or key not in mine:
+            side = "lacks" if key not in theirs else "has an extra"
+            raise ConfigError(f"init: the checkpoint's network {side} layer "
+                              f"{path_str(key)} of this run's")
+        want, got = tuple(mine[key].shape[1:]), tuple(np.shape(theirs[key]))
+        if want != got:
+            raise ConfigError(f"init: the checkpoint's layer {path_str(key)} has shape {got}, "
+                              f"this run's network needs {want} (another observation or "
+                              "network: train from a checkpoint of the same observation)")
+
+
 def _groups(n: int, k: int) -> list[tuple[int, int]]:
     """``k`` contiguous ``(start, end)`` slices of ``n`` envs, sizes differing by <= 1."""
     if n < k:
@@ -299,14 +318,11 @@ class SetPPO:
         ts = self.init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
         if self.init_params is None:
             return ts
+        _check_fits(ts.params, self.init_params)
         # every seed starts from the given parameters (the seeds' axis is first)
-        try:
-            params = jax.tree.map(
-                lambda old, new: jnp.broadcast_to(jnp.asarray(new, old.dtype), old.shape),
-                ts.params, self.init_params)
-        except (ValueError, TypeError) as e:
-            raise ConfigError(f"init: the checkpoint's network does not fit this run's "
-                              f"({e})") from None
+        params = jax.tree.map(
+            lambda old, new: jnp.broadcast_to(jnp.asarray(new, old.dtype), old.shape),
+            ts.params, self.init_params)
         return ts._replace(params=params, opt_state=jax.jit(jax.vmap(self.tx.init))(params))
 
     def extra_meta(self, ts: TrainState) -> list[dict[str, Any]]:
