@@ -10,6 +10,7 @@ theme:
   navigation_depth: 3
 nav:
   - Home: index.md
+  - Quickstart and usage: quickstart.md
   - Guides:
       - Simulator semantics: semantics.md
       - Architecture: architecture.md
@@ -26,6 +27,8 @@ nav:
       - "Speed: where a step's time goes": speed.md
       - Chapter 5 reproduced: report/report.md
       - Changelog: changelog.md
+  - Results: results.md
+  - Development: development.md
   - API reference:
       - reload.sim: api/sim.md
       - reload.envs: api/envs.md

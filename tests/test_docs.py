@@ -50,3 +50,51 @@ def test_mkdocs_builds_strictly_offline(tmp_path):
     assert ":class:" not in envs and 'href="../sim/#reload.sim.params.SimParams"' in envs
     changelog = (site / "changelog" / "index.html").read_text()
     assert "0.2.0" in changelog and "Conformance test" in changelog
+
+
+# ----------------------------------------------------------------- the README
+README = ROOT / "README.md"
+README_MAX_BYTES = 12_000  # user documentation; figures live in docs/results.md (issue #32)
+
+
+def test_the_readme_is_user_documentation_of_at_most_12000_bytes():
+    text = README.read_text()
+    assert len(text.encode()) <= README_MAX_BYTES, len(text.encode())
+    for heading in ("## Install", "## Quickstart", "## Commands", "## Policies",
+                    "## Citation"):
+        assert f"\n{heading}\n" in text, heading
+    # it links the manual's pages that took its figures, timings and caveats
+    for page in ("docs/results.md", "docs/development.md", "docs/quickstart.md"):
+        assert f"]({page})" in text and (ROOT / page).is_file(), page
+    cfg = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
+    for page in ("quickstart.md", "results.md", "development.md"):
+        assert page in _nav_pages(cfg["nav"]), page
+
+
+def test_the_readme_cites_the_package_version_and_its_commands_are_short():
+    import re
+
+    import reload
+
+    text = README.read_text()
+    assert re.findall(r"version = \{([^}]*)\}", text) == [reload.__version__]
+    # an example command that evaluates or records says how many episodes (the
+    # default, 1000, takes minutes for the planner)
+    for line in re.findall(r"reload (?:evaluate|record)[^\n`|]*", text):
+        assert "--episodes" in line, line
+
+
+def test_the_committed_report_is_of_this_version():
+    # docs/report/ is the full `reload reproduce` run the README links; it must be
+    # regenerated for each release (issue #32 item 4)
+    import re
+
+    import reload
+
+    text = (ROOT / "docs" / "report" / "report.md").read_text()
+    made = re.search(r"by `reload reproduce( --quick)?` \(reload ([^)\s]+)\)", text)
+    assert made, "the report does not say which reload made it"
+    assert made.group(1) is None, "docs/report/ is a --quick run"
+    assert made.group(2) == reload.__version__, (
+        f"docs/report/ was made by reload {made.group(2)}, the package is "
+        f"{reload.__version__}: rerun `reload reproduce --out DIR` and commit its report")

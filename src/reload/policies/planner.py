@@ -64,7 +64,7 @@ The action is the twist (v, w) = (drive / 20, turn / 20), always inside
 and the action is their index (the approach table then uses those moves).
 Everything is pure JAX at act time: ``act`` is jittable and vmappable. The
 approach tables are computed once per :class:`SimParams` with NumPy.
-Measured figures: README.md and docs/planner.md.
+Measured figures: docs/results.md and docs/planner.md.
 
 With walls (``num_walls > 0``) the planner runs in the map observation
 (``relative+counts+map``; :meth:`PlannerPolicy.params_override` switches to it)

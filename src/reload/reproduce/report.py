@@ -314,7 +314,7 @@ def _differences_section(run: _Run) -> list[str]:
         "false classes; ours are probability vectors, which changes entropies slightly.",
         "- **Training budget.** We train for far fewer steps than the thesis's 4M SAC steps, on "
         f"this machine ({provenance.machine()}), with hyperparameters tuned for this environment "
-        "(see the README); the learning algorithms are rejax's JAX implementations, not "
+        "(see docs/training.md); the learning algorithms are rejax's JAX implementations, not "
         "stable-baselines3's.",
         "- **Training reward and inputs.** The packaged configs train on the thesis's reward "
         "paid when it is earned (each change of the per-step reward times the steps it will be "

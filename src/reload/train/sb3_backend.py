@@ -12,8 +12,8 @@ off-policy run resumes with an empty buffer.
 
 Torch threads: torch's default (one intra-op thread per core) fights JAX's own
 thread pools for the same cores and slows small-network SB3 training many
-times over (measured: README.md, "Install"). Training therefore runs with
-:func:`torch_threads` threads, 1 unless the config's
+times over (measured: docs/training.md, "stable-baselines3 and torch threads").
+Training therefore runs with :func:`torch_threads` threads, 1 unless the config's
 ``sb3.torch_threads``, the ``RELOAD_TORCH_THREADS`` environment variable or
 ``OMP_NUM_THREADS`` says otherwise, and torch's count is restored afterwards.
 """
