@@ -27,17 +27,29 @@ def wheel(tmp_path_factory):
                     ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     # no build isolation: setuptools is installed already, and CI has no need to fetch it
     res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
-                          "--no-build-isolation", "-q", "-w", str(out), str(src)],
+                          "--no-build-isolation", "-v", "-w", str(out), str(src)],
                          capture_output=True, text=True, timeout=300)
     if res.returncode != 0 and "No module named" in res.stderr:
         pytest.skip(f"cannot build a wheel here: {res.stderr.strip().splitlines()[-1]}")
     assert res.returncode == 0, res.stderr
     (whl,) = out.glob("reload-*.whl")
     with zipfile.ZipFile(whl) as z:
-        return set(z.namelist())
+        names = set(z.namelist())
+        (meta,) = (n for n in names if n.endswith(".dist-info/METADATA"))
+        return names, z.read(meta).decode(), res.stdout + res.stderr
+
+
+def test_the_licence_is_an_spdx_expression_and_the_build_warns_of_nothing(wheel):
+    # PEP 639: `license = "MIT"`; the TOML table form made setuptools print a
+    # SetuptoolsDeprecationWarning on every install (issue #32)
+    _, meta, log = wheel
+    assert "\nLicense-Expression: MIT\n" in meta, meta[:600]
+    assert "DeprecationWarning" not in log, [
+        line for line in log.splitlines() if "Deprecat" in line][:5]
 
 
 def test_the_wheel_ships_py_typed_the_licence_and_the_package_data(wheel):
+    wheel, _, _ = wheel
     assert "reload/py.typed" in wheel
     assert "reload/__main__.py" in wheel
     assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE")
