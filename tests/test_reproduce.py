@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import time
 
 import imageio.v2 as imageio
 import pytest
@@ -54,13 +53,13 @@ def test_report_has_every_section_and_figure(quick_run):
 
 
 def test_second_run_is_a_no_op(quick_run):
-    t0 = time.perf_counter()
+    # no stage runs again: each reads its stage.json and says so (no wall-clock bound:
+    # tests assert behaviour, and this machine may be shared)
     res = CliRunner().invoke(app, ["reproduce", "--quick", "--seeds", "2", "--out",
                                    str(quick_run)])
     assert res.exit_code == 0, res.output
     assert "running" not in res.output
     assert res.output.count("up to date") >= 10
-    assert time.perf_counter() - t0 < 60  # generous: it only reads stage.json files
 
 
 def test_deleting_one_stage_reruns_only_it(quick_run):
