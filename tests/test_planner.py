@@ -321,8 +321,9 @@ def test_batched_look_values_are_the_dense_ones_to_the_bit(monkeypatch):
     count, reproducing the dense computation's rounding and summation order
     (:func:`reload.policies._plan._look_entropy_fn`). On the decisions of real
     episodes, its look values, and so its decisions, are the dense ones to the bit on
-    an AVX2-only CPU, where the emulation was matched (on others, to 1e-5). (A JAX/XLA
-    upgrade that changes how the dense sum is compiled fails here.)"""
+    an AVX2-only CPU, where the emulation was matched (a JAX/XLA upgrade that changes
+    how the dense sum is compiled fails here). On other CPUs the look values agree to
+    the bound of :data:`LOOK_VALUE_ATOL` and the decisions exactly."""
     from reload.policies.base import view
     from reload.sim.rollout import episode_keys, step_alive
 
@@ -359,21 +360,53 @@ def test_batched_look_values_are_the_dense_ones_to_the_bit(monkeypatch):
     dense = run()
     monkeypatch.undo()
     _plan._look_entropy_fn.cache_clear()
-    for a, b in zip(sparse, dense, strict=True):
-        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-            if _AVX512:  # not the CPU the emulated rounding was matched on: close only
-                np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
-            else:
-                np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    for (look_s, decision_s), (look_d, decision_d) in zip(sparse, dense, strict=True):
+        if _MATCHED_CPU:
+            np.testing.assert_array_equal(np.asarray(look_s), np.asarray(look_d))
+        else:  # not the CPU the emulated rounding was matched on: within the bound only
+            np.testing.assert_allclose(np.asarray(look_s), np.asarray(look_d), rtol=0,
+                                       atol=LOOK_VALUE_ATOL)
+        # the decision (a move of the candidate grid, its discrete index, the carry
+        # that follows from it) is an argmax over candidates' scores: it could change
+        # only where two of them lie within 2 * LOOK_VALUE_ATOL (1.4e-2 entropy-steps),
+        # which none of these 320 decisions does, on either kind of CPU (on issue
+        # #32's AVX-512 machine every decision was the dense one; 7 look values were
+        # off, by at most 1.46e-5 relative)
+        for x, y in zip(jax.tree.leaves(decision_s), jax.tree.leaves(decision_d), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def _cpu_has_avx512() -> bool:
-    # XLA's CPU code for the dense sum may differ with other vector instructions; the
-    # emulation was matched, and the harness checked to the bit, on an AVX2-only CPU
+# How far the sparse look values may be from the dense ones on a CPU where the dense
+# sum compiles to another order than the one emulated (U = 2**-24, float32):
+# - a look's expected entropy sums K = FACING_BINS products h_k w_k of one sign
+#   (h_k <= 1, sum_k w_k = 1), each h_k a bilinear interpolation (4 products, 3
+#   sums, fused or not): either order is within (K - 1 + 3) U of the exact sum, so
+#   the two are within 2 (K + 2) U of each other;
+# - everything after it is the same compiled code in both runs (only the
+#   lax.switch's branch differs), so that difference propagates with
+#   look_values' derivative, at most the budget B in size (v = B (Hbar - new mean),
+#   new mean = (n Hbar + h) / (n + 1)), and each of its ~6 later roundings may fall
+#   otherwise, U of values of at most B each;
+# - a candidate's value sums the T targets' values.
+# So |sparse - dense| <= T B (2 (K + 2) + 6) U: 6.9e-3 entropy-steps for B = 400,
+# T = 5, K = 24; the values themselves run to hundreds, and an indexing mistake
+# (another lane's posterior, another target) moves them by far more.
+LOOK_VALUE_ATOL = (P.max_targets * P.max_budget * (2 * (_plan.FACING_BINS + 2) + 6)
+                   * 2.0**-24)
+
+
+def _matched_cpu() -> bool:
+    """Whether this CPU is the kind the sparse path's rounding was matched on: x86-64
+    with AVX2 and FMA but no AVX-512 (XLA's CPU code for the dense sum is vectorised
+    by the widest vector instructions it finds, so its summation order is pinned per
+    CPU feature set)."""
     try:
-        return " avx512f" in Path("/proc/cpuinfo").read_text()
+        flags = next((line.split(":", 1)[1].split() for line in
+                      Path("/proc/cpuinfo").read_text().splitlines()
+                      if line.startswith("flags")), [])
     except OSError:
         return False
+    return "avx2" in flags and "fma" in flags and "avx512f" not in flags
 
 
-_AVX512 = _cpu_has_avx512()
+_MATCHED_CPU = _matched_cpu()
