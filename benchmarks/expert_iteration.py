@@ -124,7 +124,7 @@ def main() -> None:
     print(f"paired, after - before: {c['mean_difference']:+.1f} per episode "
           f"[{c['ci95'][0]:+.1f}, {c['ci95'][1]:+.1f}], Wilcoxon p = {c['wilcoxon_p']:.2g}")
     if args.out:
-        from reload.train.checkpoint import save_policy
+        from reload.ckpt import save_policy
 
         save_policy(args.out, jax.device_get(net), dict(base.meta, expert_iteration=vars(args)))
         print(f"wrote {args.out}")

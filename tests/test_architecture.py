@@ -1,6 +1,8 @@
 """The package's layers, read from its source: every ``import reload...`` (at module
-level or inside a function) points downward or sideways, never up, and
-module-level imports form no circle.
+level or inside a function) points downward or sideways, never up; imports form
+no circle, counting those inside functions; no module takes another's private
+(underscored) names; and every module says in its docstring's first line what it
+is for.
 
 Layers, lowest first: utilities (fileio, provenance); the simulator (sim/);
 the checkpoint file format, Gymnasium/gymnax fronts and policies (ckpt, envs/,
@@ -96,14 +98,20 @@ def test_imports_point_down(mod):
     assert bad == []
 
 
-def test_no_import_circle_at_module_level():
+def import_graph(module_level_only: bool) -> dict[str, set[str]]:
+    """Module -> the reload modules it imports (a submodule's own packages left out:
+    they are initialised before it anyway)."""
     graph = {m: set() for m in MODULES}
     for m, path in MODULES.items():
         for name, top in imports(path):
             target = resolve(name)
-            # a submodule's own packages are initialised before it anyway
-            if top and target and not (m == target or m.startswith(target + ".")):
+            if ((top or not module_level_only) and target
+                    and not (m == target or m.startswith(target + "."))):
                 graph[m].add(target)
+    return graph
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
     seen, stack, on_stack, cycles = {}, [], set(), []
 
     def visit(m):
@@ -121,7 +129,65 @@ def test_no_import_circle_at_module_level():
     for m in sorted(graph):
         if m not in seen:
             visit(m)
-    assert cycles == []
+    # the package root imports its subpackages for their registrations; a module
+    # importing ``reload`` itself (its version) closes no real circle
+    return [c for c in cycles if "reload" not in c]
+
+
+def test_no_import_circle_at_module_level():
+    assert circles(import_graph(module_level_only=True)) == []
+
+
+def test_no_import_circle_even_inside_functions():
+    """An import inside a function is still a dependency: deferring it hides a circle
+    from Python, not from the reader."""
+    assert circles(import_graph(module_level_only=False)) == []
+
+
+def test_the_circle_check_sees_imports_inside_functions():
+    graph = {"reload.a": {"reload.b"}, "reload.b": set()}
+    assert circles(graph) == []
+    graph["reload.b"].add("reload.a")  # as if b imported a inside a function
+    assert circles(graph) == [["reload.a", "reload.b", "reload.a"]]
+
+
+def private_imports(mod: str, path: Path) -> list[str]:
+    """``from x import _name`` (or ``import x._mod``) of another module's private name."""
+    bad = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if not node.module.startswith("reload") or node.module == mod:
+                continue
+            bad += [f"{mod}: from {node.module} import {a.name}" for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")]
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if node.module else [])
+            bad += [f"{mod}: import {n}" for n in names if n.startswith("reload") and any(
+                p.startswith("_") and not p.startswith("__") for p in n.split("."))]
+    return bad
+
+
+def test_no_private_name_is_imported_across_modules():
+    assert [x for m, p in MODULES.items() for x in private_imports(m, p)] == []
+
+
+def test_the_private_import_check_refuses_one(tmp_path):
+    f = tmp_path / "x.py"
+    f.write_text("from reload.sim.core import _private\nfrom reload import __version__\n")
+    assert private_imports("reload.other", f) == [
+        "reload.other: from reload.sim.core import _private"]
+    f.write_text("from reload.policies import _plan\n")
+    assert private_imports("reload.other", f) == ["reload.other: from reload.policies import _plan"]
+
+
+@pytest.mark.parametrize("mod", sorted(MODULES))
+def test_every_module_says_what_it_is_for(mod):
+    """Its docstring's first line: one line of purpose."""
+    doc = ast.get_docstring(ast.parse(MODULES[mod].read_text()), clean=False)
+    assert doc and doc.strip(), f"{mod} has no docstring"
+    first = doc.lstrip().splitlines()[0].strip()
+    assert len(first) >= 20, f"{mod}: the docstring's first line says too little: {first!r}"
 
 
 def test_evaluation_never_imports_training():

@@ -32,7 +32,7 @@ CFG = {"episodes": 8, "planner_episodes": 0, "seed": 0, "worlds": ["plain", "2 w
 
 @pytest.fixture(scope="module")
 def ckpt():
-    from reload.train.checkpoint import pretrained_path
+    from reload.policies.trained import pretrained_path
 
     return str(pretrained_path())
 

@@ -12,7 +12,7 @@ import time
 
 import yaml
 
-from reload.train import checkpoint as ckpt
+from reload import ckpt
 from reload.train import train
 
 TINY_PPO = {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},

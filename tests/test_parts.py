@@ -13,9 +13,10 @@ import pytest
 import reload.envs  # noqa: F401
 from reload.evaluate import evaluate
 from reload.sim import core, registry
+from reload.sim.actions import action_format
 from reload.sim.detectors import Detector, register_detector
-from reload.sim.formats import RelativeObservation, action_format, register_observation_format
 from reload.sim.generators import UniformGenerator, register_generator
+from reload.sim.observations import RelativeObservation, register_observation_format
 from reload.sim.params import ParamError, SimParams
 
 

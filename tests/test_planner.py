@@ -12,9 +12,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from reload.evaluate.harness import evaluate
-from reload.policies import _plan, get_policy
+from reload.policies import get_policy
 from reload.policies.oracle import OraclePolicy
-from reload.policies.planner import PlannerPolicy
+from reload.policies.planner import PlannerPolicy, approach, decide, looks
+from reload.policies.planner.approach import approach_cost, approach_table, solve_approach_table
+from reload.policies.planner.belief import init_carry, update_memory
+from reload.policies.planner.goal import choose_goal
+from reload.policies.planner.looks import look_values
+from reload.policies.planner.moves import candidates, predict
+from reload.policies.planner.order import plan_order
+from reload.policies.planner.tables import PlanConfig, entropy_tables, lookup_da, permutations
 from reload.sim import core
 from reload.sim.params import SimParams
 
@@ -30,7 +37,7 @@ def test_registered_names():
 
 def test_expected_entropy_model_matches_the_simulator():
     """The planner's entropy table agrees with Monte Carlo draws of the detector."""
-    tab = _plan.entropy_tables(P)
+    tab = entropy_tables(P)
     key = jax.random.PRNGKey(3)
     for d, alpha in [(2.0, 0.0), (2.0, 180.0), (100.0, 90.0), (400.0, 30.0)]:
         # a target at distance d, seen at viewing angle alpha
@@ -42,7 +49,7 @@ def test_expected_entropy_model_matches_the_simulator():
                                minval=1e-7, maxval=1 - 1e-7)
         probs = jax.vmap(lambda uu, s_=st_: core.detect(uu, s_, P)[0][0])(u)
         h = np.asarray(core.entropy(probs, P.num_classes))
-        want = float(_plan.lookup_da(tab.h_da, jnp.array(d), jnp.array(alpha)))
+        want = float(lookup_da(tab.h_da, jnp.array(d), jnp.array(alpha)))
         assert abs(h.mean() - want) < 0.01, (d, alpha, h.mean(), want)
 
 
@@ -64,8 +71,8 @@ def test_visiting_order_is_the_exact_optimum_not_nearest_first():
     from reload.policies.base import view
 
     o = view(obs, P)
-    h = float(_plan.entropy_tables(P).h_dist[0])
-    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 300.0, h, P)
+    h = float(entropy_tables(P).h_dist[0])
+    first, arrive, _ = plan_order(o.dx, o.dy, o.mask, 300.0, h, P)
     assert _order(first, arrive) == [1, 2, 3, 4, 0]
     # the policy itself heads for the same first target
     pol = PlannerPolicy()
@@ -73,7 +80,7 @@ def test_visiting_order_is_the_exact_optimum_not_nearest_first():
     assert int(carry.goal) == 1
     # with a budget too short for the row and the way back, the target behind
     # is left out of the plan
-    first, arrive, _ = _plan.plan_order(o.dx, o.dy, o.mask, 12.0, h, P)
+    first, arrive, _ = plan_order(o.dx, o.dy, o.mask, 12.0, h, P)
     assert int(first) == 1
 
 
@@ -83,12 +90,12 @@ def test_order_search_beyond_seven_slots_is_exact_for_up_to_three_targets_to_vis
     the same plan as the exact search over just those targets."""
     rng = np.random.default_rng(3)
     p3, p10 = SimParams(max_targets=3), SimParams(max_targets=10)
-    assert _plan.permutations(10).shape == (720, 3)
-    assert _plan.permutations(7).shape == (5040, 7)
-    h = float(_plan.entropy_tables(P).h_dist[1])
+    assert permutations(10).shape == (720, 3)
+    assert permutations(7).shape == (5040, 7)
+    h = float(entropy_tables(P).h_dist[1])
     for _ in range(5):
         dx, dy = rng.uniform(-200, 200, 3), rng.uniform(-200, 200, 3)
-        first3, arr3, rate3 = _plan.plan_order(jnp.asarray(dx), jnp.asarray(dy),
+        first3, arr3, rate3 = plan_order(jnp.asarray(dx), jnp.asarray(dy),
                                                jnp.ones(3, bool), 150.0, h, p3)
         # the same 3 targets in slots 6, 2 and 9 of 10; the other slots hold
         # targets already visited, which the order must skip
@@ -97,7 +104,7 @@ def test_order_search_beyond_seven_slots_is_exact_for_up_to_three_targets_to_vis
         dx10[slots], dy10[slots] = dx, dy
         todo = np.zeros(10, bool)
         todo[slots] = True
-        first10, arr10, rate10 = _plan.plan_order(jnp.asarray(dx10), jnp.asarray(dy10),
+        first10, arr10, rate10 = plan_order(jnp.asarray(dx10), jnp.asarray(dy10),
                                                   jnp.asarray(todo), 150.0, h, p10)
         assert int(first10) == slots[int(first3)]
         np.testing.assert_allclose(np.asarray(arr10)[slots], np.asarray(arr3), rtol=1e-6)
@@ -110,9 +117,9 @@ def test_order_search_beyond_seven_slots_visits_every_target_once():
     arrival steps, and its first target is the one reached first."""
     rng = np.random.default_rng(4)
     p10 = SimParams(max_targets=10)
-    h = float(_plan.entropy_tables(p10).h_dist[1])
+    h = float(entropy_tables(p10).h_dist[1])
     dx, dy = rng.uniform(-250, 250, 10), rng.uniform(-250, 250, 10)
-    first, arr, _ = _plan.plan_order(jnp.asarray(dx), jnp.asarray(dy), jnp.ones(10, bool),
+    first, arr, _ = plan_order(jnp.asarray(dx), jnp.asarray(dy), jnp.ones(10, bool),
                                      10_000.0, h, p10)
     arr = np.asarray(arr)
     assert np.isfinite(arr).all() and len(set(arr.tolist())) == 10
@@ -148,7 +155,7 @@ def test_far_targets_stay_out_of_view_until_close():
     first_seen = [next((t for t, h in enumerate(hist) if h[1][k]), None) for k in range(2)]
     assert first_seen[0] is not None, "target 0 never observed"
     t0 = first_seen[0]
-    assert hist[t0][2][0] < _plan.PlanConfig().close_dist, "the first look is not from close range"
+    assert hist[t0][2][0] < PlanConfig().close_dist, "the first look is not from close range"
     assert first_seen[1] is None or first_seen[1] >= t0
     # and the trip took about the straight-line time (300 units at 20 a step)
     assert t0 <= 20
@@ -181,7 +188,7 @@ def test_front_looks_from_inferred_and_known_facings(facing):
     facing, ends looking from within 30 deg of the target's front."""
     s = core.make_state(P, robot_pos=[100.0, 250.0], robot_heading=0.0,
                         target_pos=[[250.0, 250.0]], target_heading=[facing], budget=200)
-    h_avg = float(_plan.entropy_tables(P).h_dist[1])
+    h_avg = float(entropy_tables(P).h_dist[1])
     _, final = _rollout(PlannerPolicy(), s, 80, seed=1)
     assert float(core.mean_entropy(final)[0]) < h_avg
     _, final = _rollout(OraclePolicy(), s, 80, seed=1)
@@ -194,20 +201,20 @@ def test_approach_table_prices_looks_and_steps():
     (cost = look_weight * E[H](3, 0)); behind it, the table prefers going round
     (cost below the price of the look from behind), and every cost is at least
     the price of the best look."""
-    cfg = _plan.PlanConfig()
-    table = _plan.approach_table(P, cfg.look_weight)
-    tab = _plan.entropy_tables(P)
+    cfg = PlanConfig()
+    table = approach_table(P, cfg.look_weight)
+    tab = entropy_tables(P)
     best = cfg.look_weight * float(tab.h_da[0, 0])
     assert float(table.min()) >= best - 1e-3
     # robot at r=3 behind (phi=180), the target straight ahead (psi=0)
-    behind = float(_plan.approach_cost(table, jnp.array(3.0), jnp.array(180.0),
+    behind = float(approach_cost(table, jnp.array(3.0), jnp.array(180.0),
                                        jnp.array(-90.0), P))
-    look_behind = cfg.look_weight * float(_plan.lookup_da(tab.h_da, jnp.array(3.0),
+    look_behind = cfg.look_weight * float(lookup_da(tab.h_da, jnp.array(3.0),
                                                           jnp.array(180.0)))
     assert behind < look_behind
-    far = float(_plan.approach_cost(table, jnp.array(150.0), jnp.array(0.0),
+    far = float(approach_cost(table, jnp.array(150.0), jnp.array(0.0),
                                     jnp.array(-30.0), P))
-    near = float(_plan.approach_cost(table, jnp.array(40.0), jnp.array(0.0),
+    near = float(approach_cost(table, jnp.array(40.0), jnp.array(0.0),
                                      jnp.array(-30.0), P))
     assert far > near + 4.0  # about one step per 20 units
 
@@ -276,7 +283,7 @@ def test_actions_inside_the_action_space_at_arbitrary_observations(jitted_acts, 
     obs = jnp.asarray(np.concatenate([[budget, m], dx, dy, h]), jnp.float32)
     s = core.make_state(P, robot_pos=[250.0, 250.0], robot_heading=heading,
                         target_pos=np.stack([dx, dy], 1)[:m] + 250.0, budget=budget)
-    carry = _plan.init_carry(P)._replace(started=jnp.array(True),
+    carry = init_carry(P)._replace(started=jnp.array(True),
                                          goal=jnp.array(min(goal, m - 1), jnp.int32))
     for name, act in jitted_acts.items():
         a, _ = act(obs, carry, s)
@@ -303,35 +310,35 @@ def test_approach_tables_are_cached_once_for_params_that_do_not_change_them(tmp_
     """The table depends on motion and sensing only: a budget or a number of
     targets reuses the cached file, which holds the solved table exactly."""
     monkeypatch.setenv("RELOAD_CACHE_DIR", str(tmp_path))
-    _plan._approach_table.cache_clear()
+    approach._approach_table.cache_clear()
     base = P.replace(action="discrete")
-    a = _plan.approach_table(base.replace(max_budget=50), 20.0)
+    a = approach_table(base.replace(max_budget=50), 20.0)
     files = list(tmp_path.glob("approach-*.npy"))
     assert len(files) == 1
-    _plan._approach_table.cache_clear()
-    b = _plan.approach_table(base.replace(max_targets=3), 20.0)
+    approach._approach_table.cache_clear()
+    b = approach_table(base.replace(max_targets=3), 20.0)
     assert list(tmp_path.glob("approach-*.npy")) == files
     np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(a, _plan.solve_approach_table(base, 20.0))
-    _plan._approach_table.cache_clear()
+    np.testing.assert_array_equal(a, solve_approach_table(base, 20.0))
+    approach._approach_table.cache_clear()
 
 
 def test_batched_look_values_are_the_dense_ones_to_the_bit(monkeypatch):
     """Under vmap the planner computes the expected entropy of only the looks that
     count, reproducing the dense computation's rounding and summation order
-    (:func:`reload.policies._plan._look_entropy_fn`). On the decisions of real
+    (:func:`reload.policies.planner.looks._look_entropy_fn`). On the decisions of real
     episodes, its look values, and so its decisions, are the dense ones to the bit on
     an AVX2-only CPU, where the emulation was matched (on others, to 1e-5). (A JAX/XLA
     upgrade that changes how the dense sum is compiled fails here.)"""
     from reload.policies.base import view
     from reload.sim.rollout import episode_keys, step_alive
 
-    cfg = _plan.PlanConfig()
+    cfg = PlanConfig()
     n = 64
     ek, _ = episode_keys(0, 0, n)
     key, obs, state = jax.vmap(lambda k: core.reset_stream(k, P))(ek)
-    carry = jax.vmap(lambda _: _plan.init_carry(P))(jnp.arange(n))
-    act = jax.jit(jax.vmap(lambda o, c: _plan.act(o, c, P, cfg)))
+    carry = jax.vmap(lambda _: init_carry(P))(jnp.arange(n))
+    act = jax.jit(jax.vmap(lambda o, c: decide.act(o, c, P, cfg)))
     stp = jax.jit(jax.vmap(lambda k, o, s, a: step_alive(k, o, s, a, P)))
     batches = []
     for t in range(60):
@@ -340,25 +347,25 @@ def test_batched_look_values_are_the_dense_ones_to_the_bit(monkeypatch):
         a, carry = act(obs, carry)
         key, obs, state, *_ = stp(key, obs, state, a)
 
-    def looks(o, c):
+    def look_values_and_decision(o, c):
         v = view(o, P)
-        mem = _plan.update_memory(v, c, P, cfg, True)
-        goal = _plan.choose_goal(v, c, mem, P, cfg)
-        s, tau = _plan.candidates(P, cfg)
-        pred = _plan.predict(v, s, tau, c.heading, P)
-        return (_plan.look_values(v, mem, goal, pred, P, cfg, c.stall >= 1),
-                _plan.decide(o, c, P, cfg))
+        mem = update_memory(v, c, P, cfg, True)
+        goal = choose_goal(v, c, mem, P, cfg)
+        s, tau = candidates(P, cfg)
+        pred = predict(v, s, tau, c.heading, P)
+        return (look_values(v, mem, goal, pred, P, cfg, c.stall >= 1),
+                decide.decide(o, c, P, cfg))
 
     def run():
-        _plan._look_entropy_fn.cache_clear()
-        f = jax.jit(jax.vmap(looks))
+        looks._look_entropy_fn.cache_clear()
+        f = jax.jit(jax.vmap(look_values_and_decision))
         return [jax.device_get(f(o, c)) for o, c in batches]
 
     sparse = run()
-    monkeypatch.setattr(_plan, "SPARSE_SHARES", (10**9,))  # capacity 1: always dense
+    monkeypatch.setattr(looks, "SPARSE_SHARES", (10**9,))  # capacity 1: always dense
     dense = run()
     monkeypatch.undo()
-    _plan._look_entropy_fn.cache_clear()
+    looks._look_entropy_fn.cache_clear()
     for a, b in zip(sparse, dense, strict=True):
         for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
             if _AVX512:  # not the CPU the emulated rounding was matched on: close only

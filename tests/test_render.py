@@ -18,8 +18,9 @@ import pytest  # noqa: E402
 
 import reload  # noqa: E402, F401  (registers the envs)
 from fixtures.render_results import episodes_frame, fake_curves, write_results  # noqa: E402
+from reload.envs.keys import keys_to_action, parse_script  # noqa: E402
 from reload.render import figures  # noqa: E402
-from reload.render.play import keys_to_action, parse_script, play  # noqa: E402
+from reload.render.play import play  # noqa: E402
 from reload.render.renderer import COLORS, HEIGHT, WIDTH, SimRenderer  # noqa: E402
 from reload.render.video import record  # noqa: E402
 from reload.sim import core  # noqa: E402

@@ -13,8 +13,9 @@ import pytest
 from typer.testing import CliRunner
 
 from reload.cli import _register_all, app
-from reload.reproduce.report import REPORT_SECTIONS, _training_story
-from reload.reproduce.stages import BASELINES, TRAIN_RUNS, _eval
+from reload.reproduce.report import REPORT_SECTIONS, training_story
+from reload.reproduce.stages import evaluate_policies
+from reload.reproduce.thesis import BASELINES, TRAIN_RUNS
 
 FIGURES = ["fig4_3", "fig5_1", "fig5_2", "fig5_3", "fig5_4", "fig5_5", "fig5_6", "fig5_7",
            "fig5_8", "fig5_9"]
@@ -103,7 +104,7 @@ def test_the_report_says_which_policies_are_untrained_shipped_or_trained_here(qu
         assert "pretrained (shipped, not trained by this run)" in policies
     for suffix in TRAIN_RUNS:
         train_dir = quick_run / "stages" / f"train-{suffix}"
-        story = _training_story(train_dir, json.loads((train_dir / "stage.json").read_text())
+        story = training_story(train_dir, json.loads((train_dir / "stage.json").read_text())
                                 ["meta"])
         assert story["best_step"] is not None, suffix
         named = f"| {suffix} (untrained: its best checkpoint is step 0) |" in policies
@@ -132,7 +133,7 @@ def test_eval_stages_print_progress(quick_run):
 def test_eval_progress_lines_and_the_same_results_as_run_evaluation(tmp_path, capsys):
     from reload.evaluate import run_evaluation
 
-    got = _eval(["random", "handcrafted"], ["random", "handcrafted"], tmp_path, 6, 1, 2,
+    got = evaluate_policies(["random", "handcrafted"], ["random", "handcrafted"], tmp_path, 6, 1, 2,
                 stage="eval-test")
     err = capsys.readouterr().err
     assert "[eval-test] random (1/2): evaluating 6 episodes" in err
@@ -148,8 +149,8 @@ def test_eval_progress_lines_and_the_same_results_as_run_evaluation(tmp_path, ca
 def test_training_story_calls_a_best_checkpoint_of_step_0_untrained(tmp_path):
     import numpy as np
 
+    from reload import ckpt
     from reload.sim.params import SimParams
-    from reload.train import checkpoint as ckpt
 
     sim = SimParams()
     net = {"layers": {"0": {"kernel": np.zeros((sim.obs_size, 2), np.float32),
@@ -162,7 +163,7 @@ def test_training_story_calls_a_best_checkpoint_of_step_0_untrained(tmp_path):
             "head": "tanh_mean", "config": {}}
     for step, untrained in ((0, True), (3000, False)):
         ckpt.save_policy(tmp_path / "best.ckpt", net, dict(meta, step=step))
-        story = _training_story(tmp_path, {"best_checkpoint": "best.ckpt", "steps": 3000,
+        story = training_story(tmp_path, {"best_checkpoint": "best.ckpt", "steps": 3000,
                                            "curves_csv": "curves.csv"})
         assert story["untrained"] is untrained and story["best_step"] == step
         assert story["first_return"] == pytest.approx(303.0)

@@ -82,7 +82,7 @@ def test_ppo_rnn_resume_equals_an_uninterrupted_run(tmp_path):
 def test_ppo_set_resets_only_ended_envs_to_the_bit(tmp_path, monkeypatch):
     # ppo-set steps its envs with core.step_autoreset_batch, under the vmap over its 2
     # seeds (the flattening rule); with vmap(step_autoreset) the run is the same to the bit
-    from reload.train.checkpoint import read_file
+    from reload.ckpt import read_file
 
     def run(name):
         train("ppo-set", 512, seeds=2, config=TINY, out_dir=tmp_path / name, progress=False,
@@ -110,8 +110,7 @@ def test_bad_set_configs_are_refused_naming_the_key(tmp_path):
 
 
 def test_a_set_checkpoint_with_the_wrong_shapes_is_refused(set_run, tmp_path):
-    from reload.ckpt import CheckpointError, read_file
-    from reload.train.checkpoint import save_policy
+    from reload.ckpt import CheckpointError, read_file, save_policy
 
     meta, net = read_file(set_run.best_checkpoint)
     meta = dict(meta, network=dict(meta["network"], hidden=32))
@@ -203,9 +202,9 @@ def test_option_search_follows_its_best_option_and_keeps_the_planners_memory(set
 
 
 def _plan_act(obs, plan, params, search):
-    from reload.policies import _plan
+    from reload.policies.planner.decide import act as plan_act
 
-    return _plan.act(obs, plan, params, search.planner.config)
+    return plan_act(obs, plan, params, search.planner.config)
 
 
 def test_option_search_batched_chooses_as_each_episode_alone(set_run):

@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from reload.train import ConfigError, train
+from reload.train.config import load_config
 from reload.train.sweep import SweepSpaceError, load_space, parse_space
 
 TINY = {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
@@ -103,6 +104,32 @@ def test_on_eval_reports_every_evaluation_and_changes_nothing(tmp_path):
         assert mean == pytest.approx(sum(by_step[step]) / 2, abs=1e-3)
     assert curves(a) == curves(b)
     assert a.best_eval_return == b.best_eval_return
+
+
+def test_sweep_says_the_steps_that_run_not_the_ones_asked(tmp_path):
+    """``--timesteps 2048`` trains whole chunks (131,072 steps with the packaged
+    chunk_steps): the plan line and report.md give the steps that run and say what
+    --timesteps was rounded up from (issue #32)."""
+    from reload.train.sweep.report import write_results
+    from reload.train.sweep.tune import SweepArgs, plan_line
+
+    base = load_config("ppo")
+    chunk = int(base["train"]["chunk_steps"])
+    assert chunk > 2048
+    args = SweepArgs("ppo", 4, 2048, 2, 0, base, SPACE, 0.25, 2.0, True, 0)
+    assert args.steps == chunk
+    line = plan_line(args, 1, 2, tmp_path)
+    assert f"{chunk:,} steps x 2 seed(s)" in line
+    assert f"--timesteps 2,048 rounded up to whole chunks of {chunk:,}" in line
+    exact = SweepArgs("ppo", 4, 3 * chunk, 2, 0, base, SPACE, 0.25, 2.0, True, 0)
+    assert f"{3 * chunk:,} steps x 2" in plan_line(exact, 1, 2, tmp_path)
+    assert "rounded" not in plan_line(exact, 1, 2, tmp_path)
+    params = parse_space("ppo", SPACE, "sweep space", base)
+    write_results(tmp_path, [], params, algo="ppo", timesteps=2048, steps=chunk, seeds=2,
+                  base=base, wall=0.0)
+    report = (tmp_path / "report.md").read_text()
+    assert f"{chunk:,} env steps per seed x 2 seed(s)" in report
+    assert "2,048 env steps" not in report and "--timesteps 2,048 rounded up" in report
 
 
 # ----------------------------------------------------------------- Ray Tune

@@ -19,14 +19,15 @@ import pytest
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 # (the runs below share compiled programs through tests/conftest.py's persistent cache)
 
+from reload import ckpt  # noqa: E402
 from reload.envs.gymnax_env import SimpleSimGymnax  # noqa: E402
 from reload.evaluate.harness import evaluate  # noqa: E402
 from reload.policies import get_policy  # noqa: E402
+from reload.policies.features import feature_size, obs_features  # noqa: E402
+from reload.policies.trained import pretrained_path  # noqa: E402
 from reload.sim import core  # noqa: E402
-from reload.sim.formats import feature_size, obs_features  # noqa: E402
 from reload.sim.params import SimParams  # noqa: E402
 from reload.train import CheckpointError, ConfigError, load_config, load_policy, train  # noqa
-from reload.train import checkpoint as ckpt  # noqa: E402
 
 TINY = {
     "ppo": {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
@@ -153,7 +154,7 @@ def test_rejax_trains_to_the_bit_as_with_its_own_env_stepping():
 
 
 def ckpt_scale(sim):
-    from reload.sim.formats import observation_format
+    from reload.sim.observations import observation_format
 
     return observation_format(sim).scale(sim)
 
@@ -611,15 +612,15 @@ def test_env_config_is_read_once_checked_and_typed():
 def test_pretrained_policy_loads_and_beats_random():
     pol = get_policy("pretrained")
     assert pol.name == "pretrained" and pol.jittable
-    assert ckpt.pretrained_path().stat().st_size < 5 * 1024 * 1024
-    assert ckpt.pretrained_path().name == "ppo-set.ckpt"  # named after what it is
+    assert pretrained_path().stat().st_size < 5 * 1024 * 1024
+    assert pretrained_path().name == "ppo-set.ckpt"  # named after what it is
     ours = evaluate(pol, 30, seed=0).episode_return.mean()
     rand = evaluate("random", 30, seed=0).episode_return.mean()
     assert ours > rand
     # its provenance is the evaluation a user can rerun (first episodes of seed 0)
     import json
 
-    prov = json.loads(ckpt.pretrained_path().with_suffix(".json").read_text())
+    prov = json.loads(pretrained_path().with_suffix(".json").read_text())
     assert prov["evaluation"]["episodes"] == 1000 and prov["vs_handcrafted"]["ci95"][0] > 0
     assert pol.meta["sim_semantics"] == core.SEMANTICS_VERSION
 
@@ -628,9 +629,9 @@ def test_pretrained_worlds_is_shipped_beside_pretrained_with_its_worlds():
     import json
 
     pol = get_policy("pretrained-worlds")
-    path = ckpt.pretrained_path("worlds")
+    path = pretrained_path("worlds")
     assert pol.name == "pretrained-worlds" and path.parent.name == "worlds"
-    assert path.stat().st_size < 5 * 1024 * 1024 and path != ckpt.pretrained_path()
+    assert path.stat().st_size < 5 * 1024 * 1024 and path != pretrained_path()
     prov = json.loads(path.with_suffix(".json").read_text())
     worlds = [{}, {"solid_targets": True}, {"known_targets": False}]
     assert pol.meta["worlds"] == prov["worlds"] == worlds

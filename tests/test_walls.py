@@ -13,12 +13,13 @@ import pytest
 
 import reload.envs  # noqa: F401
 from reload.evaluate import evaluate
-from reload.policies import _walls, networks
+from reload.policies import networks, wall_paths
 from reload.policies.base import view
+from reload.policies.features import feature_size, obs_features
 from reload.policies.handcrafted import MAP_OBSERVATION, HandcraftedPolicy
 from reload.policies.planner import PlannerPolicy
 from reload.sim import core
-from reload.sim.formats import NUM_RAYS, observation_format, ray_angles
+from reload.sim.observations import NUM_RAYS, observation_format, ray_angles
 from reload.sim.params import SimParams
 
 RAYS = "relative+counts+rays"
@@ -73,7 +74,7 @@ def test_rays_and_map_formats_extend_relative_counts_unchanged():
     # the map: walls and world minus the robot's position, targets rotate into it
     np.testing.assert_allclose(np.asarray(o.walls), np.asarray(s.walls)
                                - np.tile(np.asarray(s.robot_pos), 2), atol=1e-3)
-    tx, ty = _walls.body_to_world(o.dx, o.dy, o.frame)
+    tx, ty = wall_paths.body_to_world(o.dx, o.dy, o.frame)
     m = int(s.num_targets)
     np.testing.assert_allclose(np.stack([tx, ty], -1)[:m],
                                np.asarray(s.target_pos - s.robot_pos)[:m], atol=1e-2)
@@ -83,7 +84,7 @@ def test_rays_and_map_formats_extend_relative_counts_unchanged():
     fmt = observation_format(pm)
     low, high = fmt.bounds(pm)
     assert np.all(full >= low) and np.all(full <= high)
-    assert fmt.feature_size(pm) == fmt.features(jnp.asarray(full), pm).shape[0]
+    assert feature_size(pm) == obs_features(jnp.asarray(full), pm).shape[0]
 
 
 def test_the_formats_work_in_gymnasium_and_the_harness():
@@ -119,9 +120,9 @@ def test_the_set_network_reads_the_rays():
 
 def test_the_shortest_path_goes_round_the_wall():
     p = SimParams(observation=MAP_OBSERVATION, num_walls=1, max_targets=1)
-    plan = jax.jit(lambda s: _walls.plan(view(core.observe(s, p), p), p))
+    plan = jax.jit(lambda s: wall_paths.plan(view(core.observe(s, p), p), p))
     gr, paths = plan(one_wall_state(p))
-    g = p.robot_radius + _walls.NODE_GAP
+    g = p.robot_radius + wall_paths.NODE_GAP
     # round the near corner (200 - g, 150 - g), along the face, round the far one
     leg = math.hypot(100.0 - g, 100.0 + g)
     assert float(paths.length[0]) == pytest.approx(2 * leg + 100.0 + 2 * g, rel=1e-4)

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from reload.evaluate import evaluate
 from reload.sim import core, scenarios
-from reload.sim.formats import observation_format
+from reload.sim.observations import observation_format
 from reload.sim.params import ParamError, SimParams, parse_options
 
 GAP = 50.0  # robot_radius + target_radius

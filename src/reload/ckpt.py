@@ -125,3 +125,12 @@ def read_file(path: str | os.PathLike) -> tuple[dict[str, Any], Any]:
             "under-the-robot rule, see CHANGELOG.md), on which that policy was never trained. "
             "Retrain it with `reload train` (a resumed run cannot carry over either)")
     return meta, arrays
+
+
+def save_policy(path: str | os.PathLike, net: Any, meta: dict[str, Any]) -> Path:
+    """Write a policy checkpoint (``meta`` must hold algo, sim, activation, head)."""
+    meta = dict(meta, kind="policy")
+    for k in ("algo", "sim", "activation", "head"):
+        if k not in meta:
+            raise ValueError(f"save_policy: meta lacks {k!r}")
+    return write_file(path, meta, net)

@@ -3,7 +3,7 @@
 version: 3
 algo: ppo
 env:
-  normalize: true          # fixed observation scaling (the observation format's scale, reload.sim.formats)
+  normalize: true          # fixed observation scaling (the observation format's scale, reload.sim.observations)
   features: near           # polar (distance, bearing cos/sin, in-view flag per target)
                            # + exp(-d/25) and tanh(offset/25): resolution near a target
   reward: redistributed    # the thesis reward paid when earned, same returns (reload.envs.reward)

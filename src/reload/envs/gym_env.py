@@ -342,7 +342,7 @@ class SimpleSimEnv(gym.Env):
         continuous ids (or ``wait_on_player=True``); the discrete id's 0 stays."""
         import itertools
 
-        from reload.render.play import KEY_NAMES, keys_to_action
+        from reload.envs.keys import KEY_NAMES, keys_to_action
 
         codes = [KEY_NAMES[k] for k in ("up", "down", "left", "right", "space")]
         out = {}

@@ -7,7 +7,7 @@ budget: the budget and M are in the observation, so treating it as terminal is
 correct for bootstrapping.
 
 ``normalize=True`` (the default) scales the observation to roughly [-1, 1] with
-the fixed constants of its format (:meth:`reload.sim.formats.ObservationFormat.scale`:
+the fixed constants of its format (:meth:`reload.sim.observations.ObservationFormat.scale`:
 budget / max_budget, M / max_targets, offsets / world diagonal, absolute
 positions / world size, heading / 360, the entropies as they are). A fixed scale
 (rather than running statistics) keeps a trained policy a pure function of the
@@ -33,14 +33,10 @@ from flax import struct
 from gymnax.environments import environment, spaces
 
 from reload.envs.reward import REWARDS, redistribute
+from reload.policies.features import FEATURES, check_features, feature_size, obs_features
 from reload.sim import core
-from reload.sim.formats import (
-    FEATURES,
-    action_format,
-    feature_size,
-    obs_features,
-    observation_format,
-)
+from reload.sim.actions import action_format
+from reload.sim.observations import observation_format
 from reload.sim.params import SimParams
 
 __all__ = ["EnvParams", "SimpleSimGymnax"]
@@ -72,7 +68,7 @@ class SimpleSimGymnax(environment.Environment):
             raise ValueError(f"features={features!r}: must be one of {FEATURES}")
         if features != "raw" and not self.normalize:
             raise ValueError("features other than 'raw' need normalize=True")
-        observation_format(self.sim).check_features(features)
+        check_features(observation_format(self.sim), features)
         self.features = features
 
     # gymnax hashes ``self`` as a static argument of its jitted step/reset

@@ -22,8 +22,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from reload.sim.formats import observation_format
 from reload.sim.map_obs import is_map
+from reload.sim.observations import observation_format
 
 __all__ = ["MapImage"]
 

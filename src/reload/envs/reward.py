@@ -26,7 +26,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from reload.sim.formats import observation_format
+from reload.sim.observations import observation_format
 
 REWARDS = ("thesis", "redistributed")
 

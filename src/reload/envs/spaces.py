@@ -1,6 +1,6 @@
 """Gymnasium spaces and action checks of the env's formats.
 
-Each is its format's (:mod:`reload.sim.formats`), looked up by
+Each is its format's (:mod:`reload.sim.observations` and :mod:`reload.sim.actions`), looked up by
 ``params.observation`` / ``params.action``; this module only names them for the
 Gymnasium fronts.
 """
@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from gymnasium import spaces
 
-from reload.sim.formats import ActionError, action_format, observation_format
+from reload.sim.actions import ActionError, action_format
+from reload.sim.observations import observation_format
 from reload.sim.params import SimParams
 
 __all__ = ["ActionError", "action_checker", "action_space", "observation_space",

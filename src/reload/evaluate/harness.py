@@ -26,7 +26,7 @@ import numpy as np
 from reload.policies import Policy, get_policy
 from reload.policies.base import CallablePolicy
 from reload.sim import core
-from reload.sim.formats import ActionError, action_format
+from reload.sim.actions import ActionError, action_format
 from reload.sim.params import SimParams
 from reload.sim.rollout import episode_keys, episode_outcome, rollout, rollout_callable
 

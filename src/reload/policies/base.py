@@ -27,7 +27,8 @@ import jax
 import numpy as np
 
 from reload.sim import core
-from reload.sim.formats import ObsView, action_format, observation_format
+from reload.sim.actions import action_format
+from reload.sim.observations import ObsView, observation_format
 from reload.sim.params import SimParams
 
 __all__ = ["CallablePolicy", "ObsView", "Policy", "RandomPolicy", "twist_or_discrete", "view"]

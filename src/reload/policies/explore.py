@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from reload.sim.formats import action_format
+from reload.sim.actions import action_format
 from reload.sim.params import SimParams
 
 SPIN_DEGREES = 450.0  # one turn to look all round, a quarter more to turn the spiral's corner

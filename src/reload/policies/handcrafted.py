@@ -21,7 +21,7 @@ policy is the thesis's, bit for bit). The policy then runs in the map
 observation (``relative+counts+map``, :meth:`HandcraftedPolicy.params_override`
 switches to it), which holds the walls, and goes *around* them rather than into
 them: distances become shortest-path lengths around the walls grown by the
-robot's radius (a visibility graph, :mod:`reload.policies._walls`), so "nearest
+robot's radius (a visibility graph, :mod:`reload.policies.wall_paths`), so "nearest
 unvisited" is nearest by path, and it steers not at the current target but at
 the first waypoint of the path to it, a corner just outside a grown wall. While
 the straight line to the target is clear, the waypoint is the target and the
@@ -56,8 +56,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from reload.policies import _walls
 from reload.policies import explore as _explore
+from reload.policies import wall_paths
 from reload.policies.base import Policy, twist_or_discrete, view
 from reload.sim.params import SimParams
 
@@ -89,9 +89,9 @@ def handcrafted_decide(obs, carry: HandcraftedCarry, params: SimParams):
     visited = jnp.where(switch & (idx == carry.current), True, carry.visited)
     candidates = o.mask & ~visited
     dist = o.distance
-    walls = params.num_walls > 0 and _walls.has_map(o)
+    walls = params.num_walls > 0 and wall_paths.has_map(o)
     if walls:
-        _, paths = _walls.plan(o, params)
+        _, paths = wall_paths.plan(o, params)
         # nearest by path; a target with no path ranks after every reachable one
         dist = jnp.where(jnp.isfinite(paths.length), paths.length, 1e6 + dist)
     nearest = jnp.argmin(jnp.where(candidates, dist, jnp.inf)).astype(jnp.int32)

@@ -44,8 +44,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from reload.sim.formats import observation_format
 from reload.sim.map_obs import is_map
+from reload.sim.observations import observation_format
 from reload.sim.params import SimParams
 
 ACTIVATIONS = {"tanh": jnp.tanh, "relu": jax.nn.relu, "swish": jax.nn.swish,

@@ -19,9 +19,10 @@ proof of optimality over all policies (the look-ahead is one step deep).
 
 from __future__ import annotations
 
-from reload.policies import _plan
-from reload.policies._plan import PlanCarry, PlanConfig
 from reload.policies.base import Policy
+from reload.policies.planner.belief import PlanCarry, init_carry
+from reload.policies.planner.decide import act as plan_act
+from reload.policies.planner.tables import PlanConfig
 from reload.sim.params import SimParams
 
 
@@ -39,9 +40,9 @@ class OraclePolicy(Policy):
         return (type(self), self.name, self.config)
 
     def init(self, params: SimParams) -> PlanCarry:
-        return _plan.init_carry(params)
+        return init_carry(params)
 
     def act(self, key, obs, carry, state, params):
         facing = state.target_heading - state.robot_heading
-        return _plan.act(obs, carry, params, self.config, facing,
+        return plan_act(obs, carry, params, self.config, facing,
                          (state.robot_pos, state.robot_heading))

@@ -54,12 +54,13 @@ import jax.numpy as jnp
 import mctx
 
 from reload.envs.reward import redistribute
-from reload.policies import _plan, networks
-from reload.policies._plan import PlanCarry
+from reload.policies import networks
 from reload.policies.base import Policy
 from reload.policies.planner import PlannerPolicy
+from reload.policies.planner.belief import PlanCarry, init_carry
+from reload.policies.planner.decide import act as plan_act
 from reload.sim import core
-from reload.sim.formats import action_format
+from reload.sim.actions import action_format
 from reload.sim.params import SimParams
 
 
@@ -189,7 +190,7 @@ class OptionSearchPolicy(Policy):
     mean simulated return until the next decision.
 
     **The model** is the simulator. The facings, which no observation holds, are
-    drawn from the planner's facing posterior (:func:`reload.policies._plan.update_memory`:
+    drawn from the planner's facing posterior (:func:`reload.policies.planner.belief.update_memory`:
     a bin of its 24 hypotheses by its weight, then uniformly within the bin), so
     the search knows of them what the looks so far say and no more. The robot's
     pose, the targets' positions, M, B and the looks so far are the true ones, as
@@ -201,7 +202,7 @@ class OptionSearchPolicy(Policy):
     units it was trained in (the redistributed reward over the reward scale,
     discounted by the training discount).
 
-    **The planner's memory** (:class:`reload.policies._plan.PlanCarry`) is updated
+    **The planner's memory** (:class:`reload.policies.planner.belief.PlanCarry`) is updated
     from every observation whichever option acts. When the network acts, the
     planner's integrated heading follows the network's turn and its goal
     bookkeeping restarts (as it does while the planner explores), so the planner
@@ -274,7 +275,7 @@ class OptionSearchPolicy(Policy):
         return params
 
     def init(self, params: SimParams) -> OptionCarry:
-        return OptionCarry(_plan.init_carry(params), jnp.zeros((), jnp.int32),
+        return OptionCarry(init_carry(params), jnp.zeros((), jnp.int32),
                            jnp.array(NETWORK, jnp.int32))
 
     def _network(self, obs, params):
@@ -311,7 +312,7 @@ class OptionSearchPolicy(Policy):
             if option == NETWORK:
                 a, _ = self._network(o, params)
             else:
-                a, pc = _plan.act(o, pc, params, self.planner.config)
+                a, pc = plan_act(o, pc, params, self.planner.config)
             no, nst, r, _, _ = core.step(jax.random.fold_in(key, h), st, a, params)
             if self.horizon is not None:
                 r = redistribute(r, core.reward_level(st, params), nst.budget) / self.reward_std
@@ -374,7 +375,7 @@ class OptionSearchPolicy(Policy):
         return choose
 
     def act(self, key, obs, carry: OptionCarry, state, params):
-        plan_action, plan = _plan.act(obs, carry.plan, params, self.planner.config)
+        plan_action, plan = plan_act(obs, carry.plan, params, self.planner.config)
         net_action, _ = self._network(obs, params)
         # an ended episode (no budget) never decides: the harness keeps its memory, so
         # its step count stays where it ended, maybe on a multiple of the interval

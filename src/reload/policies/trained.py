@@ -6,7 +6,7 @@ A policy checkpoint's arrays are the acting network as a plain layer list
 whichever library trained it; its meta says how to act with it: ``activation``,
 ``head`` (how the network's output becomes an action, see :data:`HEAD_OF`),
 ``normalize`` and ``features`` (the network's input, see
-:func:`reload.sim.formats.obs_features`) and the ``sim`` (SimParams) it was
+:func:`reload.policies.features.obs_features`) and the ``sim`` (SimParams) it was
 trained on. :func:`load_policy` checks all of it before acting, naming the file
 and the reason in a :class:`~reload.ckpt.CheckpointError`.
 """
@@ -25,7 +25,8 @@ import numpy as np
 from reload.ckpt import CheckpointError, read_file
 from reload.policies import networks
 from reload.policies.base import Policy
-from reload.sim.formats import FEATURES, action_format, feature_size, obs_features
+from reload.policies.features import FEATURES, feature_size, obs_features
+from reload.sim.actions import action_format
 from reload.sim.params import SimParams
 
 HEADS = ("gaussian_mean", "tanh_mean", "argmax")

@@ -40,7 +40,7 @@ from matplotlib.patches import Circle, FancyArrow, Polygon, Rectangle
 from matplotlib.ticker import EngFormatter
 
 from reload.fileio import atomic_write
-from reload.render.results import _pick_path_set, _require, find_results
+from reload.render.results import find_results, pick_path_set, require_columns
 from reload.sim.params import SimParams
 
 FIGURES = {
@@ -217,7 +217,7 @@ def _curve_axes(ax, max_available: float | None, note: str | None = None) -> Non
 
 
 def _prepare_curves(curves: pd.DataFrame) -> pd.DataFrame:
-    _require(curves, ["algo", "seed", "step", "eval_return"], "curves table")
+    require_columns(curves, ["algo", "seed", "step", "eval_return"], "curves table")
     df = curves.copy()
     df["algo"] = df["algo"].astype(str).str.lower()
     if "observation" not in df.columns:
@@ -260,7 +260,7 @@ def fig_return_vs_wall_time(runs: dict[str, pd.DataFrame], out, *, max_available
     ax = fig.add_subplot()
     colors = _colors(list(runs))
     for label, df in runs.items():
-        _require(df, ["step", "eval_return", "wall_s"], f"run {label!r}")
+        require_columns(df, ["step", "eval_return", "wall_s"], f"run {label!r}")
         g = df.groupby("step").agg(ret=("eval_return", "mean"), wall=("wall_s", "max"))
         ax.plot(g["wall"] / 60.0, 100.0 * g["ret"] / max_available, color=colors[label],
                 lw=1.8, label=label)
@@ -320,7 +320,7 @@ def fig_observation_ablation(curves: pd.DataFrame, out, *, algo: str | None = No
 # evaluation figures (5.2, 5.5, 5.6, 5.7)
 # ---------------------------------------------------------------------------
 def _prepare_episodes(episodes: pd.DataFrame, what: str) -> pd.DataFrame:
-    _require(episodes, ["policy", "num_targets", "budget", "return", "max_available"], what)
+    require_columns(episodes, ["policy", "num_targets", "budget", "return", "max_available"], what)
     df = episodes.copy()
     df["policy"] = df["policy"].astype(str)
     return df
@@ -660,7 +660,7 @@ def plot_all(results_dir, out_dir=None, *, params: SimParams | None = None,
             res[key] = f"skipped: no paths.npz below {results_dir}"
             continue
         found = None
-        for item in _pick_path_set(path_sets):
+        for item in pick_path_set(path_sets):
             nt = np.asarray(item["num_targets"])
             idx = np.nonzero(nt == m)[0]
             if len(idx):

@@ -18,8 +18,8 @@ import numpy as np
 
 from reload.fileio import atomic_write
 from reload.sim import core
-from reload.sim.formats import observation_format
 from reload.sim.map_obs import is_map
+from reload.sim.observations import observation_format
 from reload.sim.params import SimParams
 
 

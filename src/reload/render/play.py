@@ -37,14 +37,8 @@ import numpy as np
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
-from reload.sim.formats import action_format  # noqa: E402
+from reload.envs.keys import ARROWS, keys_to_action, parse_script  # noqa: E402
 from reload.sim.params import SimParams  # noqa: E402
-
-KEY_NAMES: dict[str, int] = {
-    "up": pygame.K_UP, "down": pygame.K_DOWN, "left": pygame.K_LEFT, "right": pygame.K_RIGHT,
-    "space": pygame.K_SPACE, "p": pygame.K_p, "r": pygame.K_r, "esc": pygame.K_ESCAPE,
-}
-_ARROWS = (pygame.K_UP, pygame.K_DOWN, pygame.K_LEFT, pygame.K_RIGHT)
 
 
 @dataclasses.dataclass
@@ -54,31 +48,6 @@ class PlayLog:
     poses: list[list[tuple[float, float, float]]]  # per episode: (x, y, heading) after each step
     actions: list[list[object]]  # per episode: the actions sent
     summaries: list[dict]  # one per finished or abandoned episode
-
-
-def keys_to_action(keys: set[int], params: SimParams):
-    """The action for a set of pressed keys (arrows and/or space)."""
-    v = (pygame.K_UP in keys) - (pygame.K_DOWN in keys)
-    w = (pygame.K_LEFT in keys) - (pygame.K_RIGHT in keys)
-    fmt = action_format(params)
-    if fmt.discrete:  # the closest discrete action: turning first, as the format maps twists
-        return int(fmt.from_twist(np.float32(v), np.float32(w), params))
-    return np.array([v, w], dtype=np.float32)
-
-
-def parse_script(script: Sequence[str]) -> list[list[int]]:
-    """Key names -> pygame key codes, per frame; a clear error for unknown names."""
-    frames = []
-    for i, entry in enumerate(script):
-        codes = []
-        for name in str(entry).lower().split("+"):
-            name = name.strip()
-            if name not in KEY_NAMES:
-                raise ValueError(f"scripted_keys[{i}] = {entry!r}: unknown key {name!r}; "
-                                 f"valid keys: {sorted(KEY_NAMES)} (combine with '+')")
-            codes.append(KEY_NAMES[name])
-        frames.append(codes)
-    return frames
 
 
 def episode_summary(state, params: SimParams, ended_early: bool = False) -> dict:
@@ -195,7 +164,7 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
                         paused = not paused
                     elif ev.key == pygame.K_r:
                         restart = True
-                    elif ev.key in _ARROWS or ev.key == pygame.K_SPACE:
+                    elif ev.key in ARROWS or ev.key == pygame.K_SPACE:
                         pressed.add(ev.key)
             if quit_now:
                 if env.state.time > 0:
@@ -209,7 +178,7 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
                 pressed.clear()
             if script is None and not paused:
                 held = pygame.key.get_pressed()
-                pressed |= {k for k in _ARROWS if held[k]}
+                pressed |= {k for k in ARROWS if held[k]}
             if pressed and not paused:
                 action = keys_to_action(pressed, params)
                 _, reward, _, done, info = env.step(action)

@@ -1,6 +1,6 @@
 """Finding saved results on disk for the figures: every ``episodes.csv``,
 ``curves.csv`` and ``paths.npz`` below a results directory (:func:`find_results`),
-and which recorded paths to draw first (:func:`_pick_path_set`)."""
+and which recorded paths to draw first (:func:`pick_path_set`)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,8 @@ class ResultSet(NamedTuple):
     path_sets: list[dict]
 
 
-def _require(df: pd.DataFrame, cols: Sequence[str], what: str) -> None:
+def require_columns(df: pd.DataFrame, cols: Sequence[str], what: str) -> None:
+    """Raise ``ValueError`` naming ``what`` and the columns of ``cols`` that ``df`` lacks."""
     missing = [c for c in cols if c not in df.columns]
     if missing:
         raise ValueError(f"{what}: missing column(s) {missing}; have {list(df.columns)}")
@@ -57,7 +58,7 @@ def find_results(results_dir) -> ResultSet:
     eps = []
     for f in find("episodes.csv"):
         d = pd.read_csv(f)
-        _require(d, ["policy", "num_targets", "budget", "return", "max_available"], str(f))
+        require_columns(d, ["policy", "num_targets", "budget", "return", "max_available"], str(f))
         d["source"] = _rel(f, root)
         eps.append(d)
     episodes = None
@@ -70,7 +71,7 @@ def find_results(results_dir) -> ResultSet:
     cur = []
     for f in find("curves.csv"):
         d = pd.read_csv(f)
-        _require(d, ["algo", "seed", "step", "eval_return"], str(f))
+        require_columns(d, ["algo", "seed", "step", "eval_return"], str(f))
         d["run"] = _rel(f, root)
         cur.append(d)
     curves = pd.concat(cur, ignore_index=True) if cur else None
@@ -103,7 +104,7 @@ def _summary_params(path: Path) -> SimParams | None:
         return None
 
 
-def _pick_path_set(path_sets: list[dict]) -> list[dict]:
+def pick_path_set(path_sets: list[dict]) -> list[dict]:
     """Path sets in order of preference: the thesis's policy (SAC / pretrained), other
     SAC variants, other learned policies, then planner, oracle, hand-crafted, random."""
     def rank(item):

@@ -13,8 +13,9 @@ depends on::
     report          (report.md and a self-contained report.html; both are copied
                      to OUT/, with the figures report.md links beside it)
 
-The generic cache is :mod:`reload.reproduce.pipeline`, the thesis's stages are
-:mod:`reload.reproduce.stages` and the report is :mod:`reload.reproduce.report`.
+The generic cache is :mod:`reload.reproduce.pipeline`, the thesis's numbers and
+budgets are :mod:`reload.reproduce.thesis`, its stages :mod:`reload.reproduce.stages`
+and the report :mod:`reload.reproduce.report`.
 
 Caching: a stage's key is a hash of its config, the package version and its
 dependencies' keys. Its output lives in ``OUT/stages/<name>/`` with a
@@ -34,13 +35,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from reload.reproduce.pipeline import Pipeline, Stage, _hash
-from reload.reproduce.report import REPORT_SECTIONS, _training_story, write_report
-from reload.reproduce.stages import BASELINES, FULL, QUICK, THESIS, TRAIN_RUNS, _eval, build_stages
+from reload.reproduce.pipeline import Pipeline, Stage
+from reload.reproduce.report import REPORT_SECTIONS, write_report
+from reload.reproduce.stages import build_stages
+from reload.reproduce.thesis import BASELINES, FULL, QUICK, THESIS, TRAIN_RUNS
 
 __all__ = ["BASELINES", "FULL", "QUICK", "REPORT_SECTIONS", "THESIS", "TRAIN_RUNS", "Pipeline",
-           "Stage", "_eval", "_hash", "_training_story", "build_stages", "register", "reproduce",
-           "write_report"]
+           "Stage", "build_stages", "register", "reproduce", "write_report"]
 
 
 def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False, seeds: int = 3,

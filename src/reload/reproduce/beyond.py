@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from reload.reproduce.pipeline import Stage, _Heartbeat, _say
+from reload.reproduce.pipeline import Heartbeat, Stage, file_digest, say, stage_hash
 
 #: world name -> SimParams overrides (as ``reload evaluate -e KEY=VALUE``)
 WORLDS: dict[str, dict[str, Any]] = {
@@ -134,16 +134,14 @@ def _cell_summary(s: dict) -> dict[str, Any]:
 
 def _cell_file(cache: Path, world: str, name: str, spec: str, n: int, seed: int) -> Path:
     from reload import __version__
-    from reload.reproduce.pipeline import _hash
-    from reload.reproduce.stages import _file_digest
-    from reload.train.checkpoint import pretrained_path
+    from reload.policies.trained import pretrained_path
 
     if name == spec:  # a built-in policy; the shipped ones are known by their bytes
-        policy = ([name, _file_digest(pretrained_path(SHIPPED[name]))] if name in SHIPPED
+        policy = ([name, file_digest(pretrained_path(SHIPPED[name]))] if name in SHIPPED
                   else [name])
     else:
-        policy = ["checkpoint", _file_digest(Path(spec))]
-    key = _hash({"world": WORLDS[world], "policy": policy, "episodes": n, "seed": seed,
+        policy = ["checkpoint", file_digest(Path(spec))]
+    key = stage_hash({"world": WORLDS[world], "policy": policy, "episodes": n, "seed": seed,
                  "version": __version__})
     return cache / _world_slug(world) / f"{_file_slug(name)}-{key}.npz"
 
@@ -177,22 +175,22 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
             f = _cell_file(cache, world, name, specs[name], n, seed)
             head = f"  [beyond] {world}, {name} ({k}/{n_cells})"
             if f.is_file():
-                _say(f"{head}: done in an earlier run, read back")
+                say(f"{head}: done in an earlier run, read back")
                 results[name] = _load_cell(f, name, seed, world)
                 files[world, name] = f
                 continue
             pol = get_policy(specs[name])
             pol.name = name
-            _say(f"{head}: evaluating {n} episodes")
+            say(f"{head}: evaluating {n} episodes")
             t0 = time.perf_counter()
-            with _Heartbeat(lambda dt, head=head: f"{head}: still running, {dt:.0f} s"):
+            with Heartbeat(lambda dt, head=head: f"{head}: still running, {dt:.0f} s"):
                 r = evaluate(pol, n, seed, params)
             dt = time.perf_counter() - t0
             _save_cell(r, f)
             (f.with_suffix(".time")).write_text(f"{dt:.3f}\n")
             results[name] = r
             files[world, name] = f
-            _say(f"{head}: done in {dt:.1f} s, {summarize(r)['pct_max']:.2f}% of max")
+            say(f"{head}: done in {dt:.1f} s, {summarize(r)['pct_max']:.2f}% of max")
         cells[world], paired[world], wall[world] = {}, {}, {}
         for name, r in results.items():
             cells[world][name] = _cell_summary(summarize(r))
@@ -307,15 +305,14 @@ def beyond_stage(quick: bool, checkpoints: list[tuple[str, str]] | None = None,
                  cfg: dict[str, Any] | None = None) -> Stage:
     """The ``beyond`` stage: ``BEYOND_QUICK`` or ``BEYOND_FULL`` episodes (or ``cfg``),
     the built-in policies and the learned ``checkpoints`` (``[(label, path)]``)."""
-    from reload.reproduce.stages import _file_digest
-    from reload.train.checkpoint import pretrained_path
+    from reload.policies.trained import pretrained_path
 
     checkpoints = list(checkpoints or [])
     cfg = dict(cfg or (BEYOND_QUICK if quick else BEYOND_FULL))
     config = {"worlds": WORLDS, "policies": POLICIES, **cfg,
-              **{name: _file_digest(pretrained_path(v)) for name, v in SHIPPED.items()},
+              **{name: file_digest(pretrained_path(v)) for name, v in SHIPPED.items()},
               # a checkpoint is known by its label and its bytes, not where it lies
-              "checkpoints": [[label, _file_digest(Path(p))] for label, p in checkpoints],
+              "checkpoints": [[label, file_digest(Path(p))] for label, p in checkpoints],
               "format": 1}
     command = beyond_command(quick, checkpoints)
 

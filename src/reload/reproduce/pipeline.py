@@ -42,7 +42,8 @@ class Stage:
     key: str = ""
 
 
-def _hash(obj: Any) -> str:
+def stage_hash(obj: Any) -> str:
+    """A short, stable hash of a JSON-able config (a stage's cache key)."""
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -56,7 +57,7 @@ class Pipeline:
         self.out, self.log = out, log
         self.stages = {s.name: s for s in stages}
         for s in stages:  # in dependency order
-            s.key = _hash({"config": s.config, "version": __version__,
+            s.key = stage_hash({"config": s.config, "version": __version__,
                            "deps": [self.stages[d].key for d in s.deps]})
 
     def stage_dir(self, name: str) -> Path:
@@ -132,7 +133,7 @@ class Pipeline:
         return out
 
 
-class _Heartbeat:
+class Heartbeat:
     """Progress lines for a long call: ``say(line)`` now, and every ``every`` seconds
     ``line_of(elapsed)`` from a thread until the block ends."""
 
@@ -146,7 +147,7 @@ class _Heartbeat:
 
     def _run(self) -> None:
         while not self._stop.wait(self.every):
-            _say(self.line_of(time.perf_counter() - self.t0))
+            say(self.line_of(time.perf_counter() - self.t0))
 
     def __enter__(self):
         self._thread.start()
@@ -157,6 +158,13 @@ class _Heartbeat:
         self._thread.join()
 
 
-def _say(line: str) -> None:
+def file_digest(path: Path) -> str:
+    """A short hash of a file's bytes (``"missing"`` if there is none): what a stage's
+    key holds of a file it reads."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else "missing"
+
+
+def say(line: str) -> None:
+    """One progress line on stderr."""
     print(line, file=sys.stderr, flush=True)
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from reload import provenance
 from reload.fileio import atomic_write_text
-from reload.reproduce.stages import THESIS, TRAIN_RUNS, _available_baselines
+from reload.reproduce.thesis import THESIS, TRAIN_RUNS, available_baselines
 
 BEYOND_SECTION = "Beyond the thesis: walls, solid and unknown targets"
 REPORT_SECTIONS = [
@@ -35,14 +35,14 @@ def _fmt_ci(ci: list[float], nd: int = 1) -> str:
     return f"[{ci[0]:.{nd}f}, {ci[1]:.{nd}f}]"
 
 
-def _training_story(train_dir: Path, meta: dict[str, Any]) -> dict[str, Any]:
+def training_story(train_dir: Path, meta: dict[str, Any]) -> dict[str, Any]:
     """How a training run went, from its curves and best checkpoint: the mean
     evaluation return (over seeds) at its first and last evaluation, the step of
     its best checkpoint and whether that is the untrained network (step 0: training
     never beat its first evaluation)."""
     import csv
 
-    from reload.train.checkpoint import CheckpointError, read_file
+    from reload.ckpt import CheckpointError, read_file
 
     story: dict[str, Any] = {"steps": meta.get("steps")}
     by_step: dict[int, list[float]] = {}
@@ -69,7 +69,8 @@ def _training_story(train_dir: Path, meta: dict[str, Any]) -> dict[str, Any]:
 
 def _shipped_policy() -> str:
     """What the shipped ``pretrained`` checkpoint is, in a few words."""
-    from reload.train.checkpoint import CheckpointError, pretrained_path, read_file
+    from reload.ckpt import CheckpointError, read_file
+    from reload.policies.trained import pretrained_path
 
     try:
         meta = read_file(pretrained_path())[0]
@@ -97,7 +98,7 @@ class _Run:
 
 def _read_run(deps: dict[str, Path], quick_run: bool) -> _Run:
     policies: dict[str, dict] = {}
-    for name in _available_baselines():
+    for name in available_baselines():
         s = _summary(deps, "eval-baselines", name)
         if s:
             policies[name] = s
@@ -109,7 +110,7 @@ def _read_run(deps: dict[str, Path], quick_run: bool) -> _Run:
     for d, p in deps.items():
         stage_recs[d] = json.loads((p / "stage.json").read_text())
     train_meta = {s: stage_recs[f"train-{s}"]["meta"] for s in TRAIN_RUNS}
-    stories = {s: _training_story(deps[f"train-{s}"], train_meta[s]) for s in TRAIN_RUNS}
+    stories = {s: training_story(deps[f"train-{s}"], train_meta[s]) for s in TRAIN_RUNS}
     untrained = [s for s in TRAIN_RUNS if stories[s]["untrained"] and s in policies]
     # what a policy's name stands for, wherever the report shows it
     label = {name: name for name in policies}

@@ -4,7 +4,6 @@ the figures and the report (:mod:`reload.reproduce.report`)."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import sys
@@ -12,32 +11,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from reload.reproduce.pipeline import Stage, _Heartbeat, _say
-
-# The thesis's numbers (docs/semantics.md section 8).
-THESIS = {
-    "sac": {"mean": 849.21, "std": 643.68, "pct_max": 51.26},
-    "handcrafted": {"mean": 906.98, "std": 637.06, "pct_max": 54.75},
-    "random": {"mean": 580.21, "std": 568.24, "pct_max": 35.02},
-    "best_training": {"sac": 880.0, "ppo": 440.0, "dqn": 270.0},
-    "sac_share": [1.0, 0.5, 0.16, 0.12, 0.08],
-}
-
-TRAIN_RUNS = {  # stage suffix -> (algo, observation)
-    "sac": ("sac", "relative"),
-    "ppo": ("ppo", "relative"),
-    "dqn": ("dqn", "relative"),
-    "sac-absolute": ("sac", "absolute"),
-}
-
-# Timesteps per seed. Full: sized for the 60-minute budget with 3 seeds each;
-# quick: the same code path in a few minutes.
-FULL = {"timesteps": {"sac": 2_000_000, "ppo": 10_000_000, "dqn": 300_000,
-                      "sac-absolute": 500_000},
-        "episodes": 1000, "eval_seed": 0, "record_paths": 16}
-QUICK = {"timesteps": {"sac": 3_000, "ppo": 30_000, "dqn": 10_000, "sac-absolute": 3_000},
-         "episodes": 100, "eval_seed": 0, "record_paths": 16}
-BASELINES = ["random", "handcrafted", "planner", "oracle", "pretrained"]
+from reload.reproduce.beyond import beyond_stage
+from reload.reproduce.pipeline import Heartbeat, Stage, file_digest, say
+from reload.reproduce.report import REPORT_SECTIONS, write_report
+from reload.reproduce.thesis import FULL, QUICK, TRAIN_RUNS, available_baselines
 
 
 def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
@@ -66,8 +43,8 @@ def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
 
 
 
-def _eval(policies: list, names: list[str], tmp: Path, episodes: int, seed: int,
-          record_paths: int, stage: str = "eval") -> dict[str, Any]:
+def evaluate_policies(policies: list, names: list[str], tmp: Path, episodes: int, seed: int,
+                      record_paths: int, stage: str = "eval") -> dict[str, Any]:
     """Evaluate each policy on the same episodes into ``tmp/<name>/`` (as
     :func:`reload.evaluate.run_evaluation` does), printing progress lines to stderr:
     one when a policy starts, one per finished batch of episodes, one every 20 s in
@@ -81,19 +58,19 @@ def _eval(policies: list, names: list[str], tmp: Path, episodes: int, seed: int,
         pol = get_policy(spec)
         pol.name = name
         head = f"  [{stage}] {name} ({i + 1}/{len(names)})"
-        _say(f"{head}: evaluating {episodes} episodes")
+        say(f"{head}: evaluating {episodes} episodes")
         t0 = time.perf_counter()
 
         def batch_done(done, total, head=head, t0=t0):
             if done < total:
-                _say(f"{head}: {done}/{total} episodes, {time.perf_counter() - t0:.0f} s")
+                say(f"{head}: {done}/{total} episodes, {time.perf_counter() - t0:.0f} s")
 
-        with _Heartbeat(lambda dt, head=head: f"{head}: still running, {dt:.0f} s"):
+        with Heartbeat(lambda dt, head=head: f"{head}: still running, {dt:.0f} s"):
             r = evaluate(pol, episodes, seed, SimParams(), record_paths=record_paths,
                          progress=batch_done)
         s = summarize(r)
         save_results(r, tmp / _safe_name(name), s)
-        _say(f"{head}: done in {time.perf_counter() - t0:.1f} s, mean return {s['mean']:.1f} "
+        say(f"{head}: done in {time.perf_counter() - t0:.1f} s, mean return {s['mean']:.1f} "
              f"({s['pct_max']:.2f}% of max available)")
         out[name] = {"mean": s["mean"], "std": s["std"], "pct_max": s["pct_max"]}
     return out
@@ -103,36 +80,16 @@ def _safe_name(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
-def _available_baselines() -> list[str]:
-    from reload.policies import get_policy
-    from reload.train.checkpoint import CheckpointError
-
-    names = []
-    for b in BASELINES:
-        try:
-            get_policy(b)
-            names.append(b)
-        except (ImportError, AttributeError):
-            continue
-        except CheckpointError as e:  # a shipped policy this version refuses: say so, go on
-            print(f"eval-baselines: leaving out {b!r}: {e}", file=sys.stderr)
-    return names
-
-
-def _file_digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()[:16] if path.is_file() else "missing"
-
-
 def _eval_baselines_stage(cfg: dict[str, Any]) -> Stage:
-    names = _available_baselines()
-    from reload.train.checkpoint import pretrained_path
+    names = available_baselines()
+    from reload.policies.trained import pretrained_path
 
     # the shipped policy is part of the stage's inputs: a new file reruns the stage
-    shipped = _file_digest(pretrained_path())
+    shipped = file_digest(pretrained_path())
 
     def run(tmp, deps, work):
-        return _eval(names, names, tmp, cfg["episodes"], cfg["eval_seed"], cfg["record_paths"],
-                     stage="eval-baselines")
+        return evaluate_policies(names, names, tmp, cfg["episodes"], cfg["eval_seed"],
+                                 cfg["record_paths"], stage="eval-baselines")
 
     return Stage("eval-baselines", {"policies": names, "episodes": cfg["episodes"],
                                     "seed": cfg["eval_seed"], "pretrained": shipped,
@@ -145,8 +102,8 @@ def _eval_trained_stage(suffix: str, cfg: dict[str, Any]) -> Stage:
     def run(tmp, deps, work):
         meta = json.loads((deps[train_name] / "stage.json").read_text())["meta"]
         ckpt = deps[train_name] / meta["best_checkpoint"]
-        return _eval([str(ckpt)], [suffix], tmp, cfg["episodes"], cfg["eval_seed"],
-                     cfg["record_paths"], stage=f"eval-{suffix}")
+        return evaluate_policies([str(ckpt)], [suffix], tmp, cfg["episodes"], cfg["eval_seed"],
+                                 cfg["record_paths"], stage=f"eval-{suffix}")
 
     return Stage(f"eval-{suffix}", {"episodes": cfg["episodes"], "seed": cfg["eval_seed"],
                                     "record_paths": cfg["record_paths"]}, [train_name], run)
@@ -176,10 +133,6 @@ def build_stages(quick: bool, seeds: int,
     """Every stage of a run, in dependency order: ``QUICK`` or ``FULL`` training
     budgets, ``seeds`` training seeds per run; ``beyond_policies`` (``[(label,
     checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table."""
-    # the report reads this module's tables: imported here, not at the top
-    from reload.reproduce.beyond import beyond_stage
-    from reload.reproduce.report import REPORT_SECTIONS, write_report
-
     cfg = QUICK if quick else FULL
     stages = [_train_stage(s, cfg["timesteps"][s], seeds) for s in TRAIN_RUNS]
     stages.append(_eval_baselines_stage(cfg))

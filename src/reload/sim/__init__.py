@@ -1,6 +1,6 @@
 """The SimpleSim core: pure JAX functions over explicit state (see :mod:`reload.sim.core`),
-and its parts by name: observation and action formats (:mod:`reload.sim.formats`),
-detectors (:mod:`reload.sim.detectors`), world generators
+and its parts by name: observation formats (:mod:`reload.sim.observations`), action
+formats (:mod:`reload.sim.actions`), detectors (:mod:`reload.sim.detectors`), world generators
 (:mod:`reload.sim.generators`), and the one rollout (:mod:`reload.sim.rollout`)."""
 
 from reload.sim.core import (

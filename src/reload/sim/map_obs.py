@@ -59,7 +59,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from reload.sim import core
-from reload.sim.formats import RelativeCountsObservation, RelativeObservation
+from reload.sim.observations import RelativeCountsObservation, RelativeObservation
 
 Array = jax.Array
 
@@ -97,7 +97,6 @@ class MapImage:
     #: units from the robot to the image's edge; None: ``params.world_size``
     half_extent: float | None = None
     channels: tuple[str, ...] = CHANNELS
-    feature_sets = ("raw",)
 
     def __init__(self, name: str | None = None, pixels: int | None = None,
                  half_extent: float | None = None):
@@ -202,14 +201,6 @@ class MapImage:
     def scale(self, params):
         n = self.size(params) - self.vector_size(params)
         return jnp.concatenate([super().scale(params), jnp.ones((n,), jnp.float32)])
-
-    def feature_size(self, params, features="raw"):
-        self.check_features(features)
-        return self.size(params)
-
-    def features(self, obs, params, features="raw"):
-        self.check_features(features)
-        return self.normalize(obs, params)
 
 
 class MapObservation(MapImage, RelativeObservation):

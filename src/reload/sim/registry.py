@@ -7,9 +7,9 @@ strings and imported the first time they are looked up (as
 :func:`reload.policies.get_policy` does with policies), so that this module
 imports nothing, the core can look parts up, and the parts' modules can build on
 the core. Register your own with :func:`register` (or the ``register_*``
-helpers of :mod:`reload.sim.formats`, :mod:`reload.sim.detectors` and
-:mod:`reload.sim.generators`); a part is an instance of the kind's base class,
-stateless, with a ``name``.
+helpers of :mod:`reload.sim.observations`, :mod:`reload.sim.actions`,
+:mod:`reload.sim.detectors` and :mod:`reload.sim.generators`); a part is an
+instance of the kind's base class, stateless, with a ``name``.
 """
 
 from __future__ import annotations
@@ -20,15 +20,15 @@ from typing import Any
 KINDS = ("observation", "action", "detector", "generator")
 
 _PARTS: dict[str, dict[str, Any]] = {
-    "observation": {"relative": "reload.sim.formats:RelativeObservation",
-                    "absolute": "reload.sim.formats:AbsoluteObservation",
-                    "relative+counts": "reload.sim.formats:RelativeCountsObservation",
-                    "relative+counts+rays": "reload.sim.formats:RaysObservation",
-                    "relative+counts+map": "reload.sim.formats:MapObservation",
+    "observation": {"relative": "reload.sim.observations:RelativeObservation",
+                    "absolute": "reload.sim.observations:AbsoluteObservation",
+                    "relative+counts": "reload.sim.observations:RelativeCountsObservation",
+                    "relative+counts+rays": "reload.sim.observations:RaysObservation",
+                    "relative+counts+map": "reload.sim.observations:MapObservation",
                     "map": "reload.sim.map_obs:MapObservation",
                     "map+counts": "reload.sim.map_obs:MapCountsObservation"},
-    "action": {"continuous": "reload.sim.formats:ContinuousAction",
-               "discrete": "reload.sim.formats:DiscreteAction"},
+    "action": {"continuous": "reload.sim.actions:ContinuousAction",
+               "discrete": "reload.sim.actions:DiscreteAction"},
     "detector": {"formula": "reload.sim.detectors:FormulaDetector",
                  "learned": "reload.sim.learned:LearnedDetector"},
     "generator": {"uniform": "reload.sim.generators:UniformGenerator"},
@@ -98,12 +98,12 @@ def get(kind: str, name: str) -> Any:
 
 
 def observation_format(params: Any) -> Any:
-    """The :class:`~reload.sim.formats.ObservationFormat` of ``params`` (or of a name)."""
+    """The :class:`~reload.sim.observations.ObservationFormat` of ``params`` (or of a name)."""
     return get("observation", params if isinstance(params, str) else params.observation)
 
 
 def action_format(params: Any) -> Any:
-    """The :class:`~reload.sim.formats.ActionFormat` of ``params`` (or of a name)."""
+    """The :class:`~reload.sim.actions.ActionFormat` of ``params`` (or of a name)."""
     return get("action", params if isinstance(params, str) else params.action)
 
 

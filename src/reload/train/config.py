@@ -41,7 +41,7 @@ class EnvConfig:
     """The config's ``env`` section: what the network sees and what it is paid.
 
     ``normalize`` scales the observation by fixed constants, ``features`` picks
-    the network input (:data:`reload.sim.formats.FEATURES`) and ``reward``
+    the network input (:data:`reload.policies.features.FEATURES`) and ``reward``
     the reward (:data:`reload.envs.reward.REWARDS`). A key the section leaves out
     takes the default here.
     """
@@ -55,7 +55,7 @@ class EnvConfig:
         """The ``env`` section of a config (:func:`load_config`), checked: an
         unknown key or value raises :class:`ConfigError` naming ``config env.<key>``."""
         from reload.envs.reward import REWARDS
-        from reload.sim.formats import FEATURES
+        from reload.policies.features import FEATURES
 
         section = cfg.get("env") or {}
         if not isinstance(section, dict):

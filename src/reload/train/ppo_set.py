@@ -192,7 +192,7 @@ def mix_worlds(sim: SimParams, worlds: list[dict[str, Any]] | None
     with its overrides (``[]`` or None: the one world ``sim``). The network's sim is
     ``sim`` with ``known_targets`` off if any world has it off (its decoding then
     skips the empty slots of unknown targets; a known target's slot is never all
-    zeros, :func:`reload.sim.formats.known_slots`). Raises :class:`ConfigError`
+    zeros, :func:`reload.sim.observations.known_slots`). Raises :class:`ConfigError`
     naming the world whose options are invalid or change what the network reads."""
     if not worlds:
         return sim, [sim]

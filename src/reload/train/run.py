@@ -25,12 +25,11 @@ import jax
 import numpy as np
 from flax import serialization
 
-from reload.ckpt import CheckpointError, read_file, write_file
+from reload.ckpt import CheckpointError, read_file, save_policy, write_file
 from reload.fileio import atomic_write, atomic_write_bytes
 from reload.policies.trained import HEAD_OF, net_action
 from reload.sim.params import SimParams
 from reload.sim.rollout import rollout
-from reload.train.checkpoint import save_policy
 from reload.train.config import EnvConfig, activation_of
 
 #: ``wall_s``: seconds of wall time since the run started (compilation included;

@@ -85,7 +85,7 @@ def _env_id(algo: str, observation: str) -> str:
 
 def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
     """The Gymnasium env, its observation mapped to the network input exactly as
-    :func:`reload.sim.formats.obs_features` does for the rejax backend (if
+    :func:`reload.policies.features.obs_features` does for the rejax backend (if
     ``env_cfg.normalize``), and its reward redistributed if ``env_cfg.reward`` is
     ``"redistributed"`` (:mod:`reload.envs.reward`)."""
     import gymnasium as gym
@@ -93,7 +93,7 @@ def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
 
     import reload.envs  # noqa: F401  (registers the ids)
     from reload.envs.reward import RedistributedReward
-    from reload.sim.formats import feature_size, obs_features
+    from reload.policies.features import feature_size, obs_features
 
     # a TimeLimit of the run's own max_budget (the id's is the default budget's)
     env = gym.make(_env_id(algo, sim.observation), params=sim, max_episode_steps=sim.max_budget)

@@ -1,7 +1,7 @@
 """Walls for the policies that plan: the map of a map observation, and shortest
 paths around the walls (pure JAX at act time).
 
-A map observation (``relative+counts+map``, :class:`reload.sim.formats.MapObservation`)
+A map observation (``relative+counts+map``, :class:`reload.sim.observations.MapObservation`)
 holds the walls and the world square in the *robot-centred world frame*: world
 axes, the robot at the origin. The targets' body-frame offsets are rotated into
 that frame, so that every rectangle stays axis-aligned.

@@ -19,7 +19,7 @@ short of a target, facing it, on the right side of it; it drives along its
 heading and only then turns, so where a step ends is fixed by the heading it
 starts with.
 
-Each step, in the named stages of :func:`reload.policies._plan.decide`:
+Each step, in the named stages of :func:`reload.policies.planner.decide.decide`:
 
 1. **Memory.** A target whose Hbar changed, or that lies clearly inside the
    FOV, was observed by the last step (visited if from within 25 units). The
@@ -42,7 +42,7 @@ Each step, in the named stages of :func:`reload.policies._plan.decide`:
 5. **The goal's cost**: if the candidate brings the goal into view, the look's
    price ``look_weight * E[H]`` (in steps); else the cost of the best way to a
    first look from the new pose, read from an approach table
-   (:func:`reload.policies._plan.approach_table`): value iteration over the
+   (:func:`reload.policies.planner.approach.approach_table`): value iteration over the
    exact kinematics in the target's frame, one step costing 1 and the look
    ending it at its price. The table keeps the target out of view until the
    robot is close and, when the facing is known, brings it round to the front.
@@ -70,7 +70,7 @@ With walls (``num_walls > 0``) the planner runs in the map observation
 (``relative+counts+map``; :meth:`PlannerPolicy.params_override` switches to it)
 and plans around them: the visiting order and the travel to a hidden goal use
 shortest paths around the walls (a visibility graph over the walls' corners,
-:mod:`reload.policies._walls`), the look-ahead moves each candidate as the core
+:mod:`reload.policies.wall_paths`), the look-ahead moves each candidate as the core
 does (pushed out of walls, clamped at the edge) and counts no look a wall
 blocks. Without walls it is unchanged. docs/world.md has the figures.
 
@@ -88,94 +88,53 @@ Beyond the thesis (docs/scenarios.md):
   (the observation holds no pose), spinning at each corner. It spins once before
   any visit, and explores again whenever no known target is left to visit,
   until all M are known or half the budget B went into exploring.
+
+The machinery (pure JAX at act time), shared with :mod:`reload.policies.oracle`
+(told the targets' true facings), one module per stage:
+
+* :mod:`~reload.policies.planner.tables`: the detector's expected entropy E[H](d, alpha) of one
+  look (docs/semantics.md section 3), the visiting orders searched, the motion.
+* :mod:`~reload.policies.planner.approach`: the approach table (value iteration, disk cache).
+* :mod:`~reload.policies.planner.order`: the visiting order.
+* :mod:`~reload.policies.planner.belief`: the memory and the facing posterior.
+* :mod:`~reload.policies.planner.goal`: the goal and its cost from each candidate.
+* :mod:`~reload.policies.planner.moves`: the candidate moves and their prediction.
+* :mod:`~reload.policies.planner.looks`: what the candidates' other looks are worth.
+* :mod:`~reload.policies.planner.decide`: one step in those stages.
+* :mod:`~reload.policies.planner.policy`: :class:`PlannerPolicy`.
+
+In more detail:
+
+* :func:`entropy_tables`: the detector's expected entropy E[H](d, alpha) of one
+  look at distance d and viewing angle alpha (docs/semantics.md section 3),
+  from the detector's definition: quadrature over the Gaussian noise, the false
+  classes' split entropy by a fixed-seed Monte Carlo average.
+* :func:`approach_table`: the cost, in steps, of getting a first good look at
+  a target from any pose near it, by value iteration over the robot's exact
+  kinematics (drive along the heading, then turn). It is computed once per
+  :class:`SimParams` in the target's frame with its facing along +x; a facing
+  hypothesis is a rotation of that frame.
+* :func:`plan_order`: the visiting order of the targets not yet looked at from
+  close range (exact search over all permutations up to 7 targets; beyond,
+  over order prefixes completed greedily).
+* :func:`decide`: one step, in named stages: :func:`update_memory` (what the
+  last step observed, the facing posterior), :func:`choose_goal`,
+  :func:`predict` (what each candidate move leads to), :func:`look_values`
+  (what its looks are worth), :func:`goal_cost` (how far it leaves the goal),
+  then the best candidate.
+* With walls (``num_walls > 0`` and a map observation, :mod:`reload.policies.wall_paths`):
+  :func:`plan_order_paths` orders the targets by shortest-path lengths around
+  the walls (a visibility graph) instead of straight lines; :func:`predict`
+  moves each candidate as the core does (clamped at the world's edge, pushed out
+  of walls) and drops the looks a wall blocks; :func:`goal_cost` prices a goal
+  that a wall hides from a candidate's new pose by the path around the walls,
+  the approach table read at the path's length and at the bearing of its first
+  waypoint, plus what the turns at the path's corners add. Without walls none
+  of this runs, so the planner is unchanged.
 """
 
-from __future__ import annotations
+from reload.policies.planner.belief import PlanCarry
+from reload.policies.planner.policy import ExploreCarry, PlannerPolicy, explore_act
+from reload.policies.planner.tables import PlanConfig
 
-from typing import NamedTuple
-
-import jax
-import jax.numpy as jnp
-
-from reload.policies import _plan
-from reload.policies import explore as _explore
-from reload.policies._plan import PlanCarry, PlanConfig
-from reload.policies.base import Policy, twist_or_discrete, view
-from reload.policies.handcrafted import MAP_OBSERVATION
-from reload.sim.formats import action_format
-from reload.sim.params import SimParams
-
-
-class ExploreCarry(NamedTuple):
-    """The planner's memory with ``known_targets=False``."""
-
-    plan: PlanCarry
-    explore: jax.Array  # () int32 exploration steps taken
-    initial_budget: jax.Array  # () int32 B, the budget at the first step
-
-
-def explore_act(obs, carry: ExploreCarry, params: SimParams, cfg: PlanConfig):
-    """One step with unknown targets: the planner's decision over the known targets,
-    replaced by the exploration pattern's twist while it explores (module docstring).
-    While exploring, the planner's goal bookkeeping restarts (so it gives up no goal)
-    and its integrated heading follows the turn actually taken."""
-    o = view(obs, params)
-    tau, s, idx, new = _plan.decide(obs, carry.plan, params, cfg)
-    b0 = jnp.where(carry.plan.started, carry.initial_budget, o.budget.astype(jnp.int32))
-    known = jnp.sum(o.mask.astype(jnp.int32))
-    todo = o.mask & ~new.visited
-    first_spin = carry.explore < _explore.spin_steps(params)
-    exploring = (_explore.still_exploring(known, o.num_targets.astype(jnp.int32), carry.explore,
-                                          b0) & (first_spin | ~jnp.any(todo)))
-    ev, ew = _explore.explore_twist(carry.explore, params)
-    fmt = action_format(params)
-    lin, ang = _plan._motion(params)
-    if fmt.discrete:
-        plan_action = idx
-    else:
-        v = jnp.clip(s / lin, -1.0, 1.0) if lin > 0 else jnp.zeros(())
-        w = jnp.clip(tau / ang, -1.0, 1.0) if ang > 0 else jnp.zeros(())
-        plan_action = jnp.stack([v, w]).astype(jnp.float32)
-    action = jnp.where(exploring, twist_or_discrete(ev, ew, params), plan_action)
-    turn = fmt.to_twist(action, params)[1]
-    plan = new._replace(heading=jnp.mod(carry.plan.heading + turn, 360.0))
-    plan = jax.tree.map(lambda a, b: jnp.where(exploring, a, b),
-                        plan._replace(goal=jnp.array(-1, jnp.int32),
-                                      best_cost=jnp.array(jnp.inf, jnp.float32),
-                                      stall=jnp.zeros((), jnp.int32)), plan)
-    return action, ExploreCarry(plan, carry.explore + exploring.astype(jnp.int32), b0)
-
-
-class PlannerPolicy(Policy):
-    """Exact visiting order, approach tables over the true kinematics, facing inference,
-    one-step information look-ahead."""
-
-    name = "planner"
-    lane_independent = True
-
-    def __init__(self, config: PlanConfig | None = None):
-        self.config = config or PlanConfig()
-
-    def cache_key(self):
-        return (type(self), self.name, self.config)
-
-    def init(self, params: SimParams) -> PlanCarry | ExploreCarry:
-        if params.known_targets:
-            return _plan.init_carry(params)
-        return ExploreCarry(_plan.init_carry(params), jnp.zeros((), jnp.int32),
-                            jnp.zeros((), jnp.int32))
-
-    def params_override(self, params: SimParams) -> SimParams:
-        """With walls, the map observation (the planner reads the walls from it)."""
-        if params.num_walls and params.observation != MAP_OBSERVATION:
-            return params.replace(observation=MAP_OBSERVATION)
-        return params
-
-    def act(self, key, obs, carry, state, params):
-        # ``state`` is not read: the planner acts on the observation alone
-        if params.known_targets:
-            return _plan.act(obs, carry, params, self.config)
-        return explore_act(obs, carry, params, self.config)
-
-
-__all__ = ["ExploreCarry", "PlanCarry", "PlanConfig", "PlannerPolicy"]
+__all__ = ["ExploreCarry", "PlanCarry", "PlanConfig", "PlannerPolicy", "explore_act"]
