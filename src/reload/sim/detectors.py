@@ -48,6 +48,14 @@ class Detector:
         view may hold anything finite: the core masks them with ``geom.in_fov``."""
         raise NotImplementedError
 
+    def detect_observed(self, u: Array, state: core.SimState, geom: core.Geometry,
+                        params: SimParams) -> tuple[Array, Array, Array]:
+        """``(probs, c, observed)``: :meth:`detect`'s two arrays and a (T,) bool of the
+        slots the detector reports a detection for. The default: every slot (a detector
+        that never misses, as the formula)."""
+        probs, c = self.detect(u, state, geom, params)
+        return probs, c, jnp.ones(c.shape, bool)
+
 
 class FormulaDetector(Detector):
     """The thesis's simulated detector (semantics §3): the true-class confidence

@@ -312,18 +312,82 @@ def coerce_option(name: str, value: str) -> Any:
 def parse_options(items: Any, where: str = "env option") -> dict[str, Any]:
     """``["fov=45", "max_targets=3"]`` (``KEY=VALUE`` strings, as the command line
     gives them) -> typed SimParams fields, or a :class:`ParamError` naming the
-    item. A dict is taken as already parsed; None gives ``{}``."""
+    item. An item ``@PATH`` reads the fields of a params file
+    (:func:`read_params_file`); later items override earlier ones, so
+    ``-e @fit.yaml -e noise_std=0`` changes one fitted field. A dict is taken as
+    already parsed; None gives ``{}``."""
     if items is None:
         return {}
     if isinstance(items, dict):
         return dict(items)
     out = {}
     for item in items:
+        if isinstance(item, str) and item.startswith("@"):
+            out.update(read_params_file(item[1:]))
+            continue
         if not isinstance(item, str) or "=" not in item:
-            raise ParamError(f"{where} {item!r}: expected KEY=VALUE")
+            raise ParamError(f"{where} {item!r}: expected KEY=VALUE or @FILE (a params file)")
         k, v = item.split("=", 1)
         out[k.strip()] = coerce_option(k.strip(), v.strip())
     return out
+
+
+PARAMS_FORMAT = "reload-params"
+PARAMS_FORMAT_VERSION = 1
+
+
+def _typed_field(name: str, value: Any, where: str) -> Any:
+    """A params file's value for field ``name``, checked against the field's type."""
+    fields = {f.name for f in dataclasses.fields(SimParams)}
+    if name not in fields:
+        raise ParamError(f"{where}: unknown SimParams field {name!r}; valid fields: "
+                         f"{sorted(fields)}")
+    default = getattr(SimParams(), name)
+    if name == "class_names":
+        ok = value is None or (isinstance(value, list) and all(isinstance(v, str) for v in value))
+        if not ok:
+            raise ParamError(f"{where}: class_names: expected a list of names, got {value!r}")
+        return None if value is None else tuple(value)
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        raise ParamError(f"{where}: {name}: expected {type(default).__name__}, got {value!r}")
+    return value
+
+
+def read_params_file(path: str) -> dict[str, Any]:
+    """The SimParams fields of a params file (YAML or JSON): a mapping with
+    ``format: reload-params``, ``format_version: 1``, ``params:`` (a mapping of
+    SimParams fields) and anything else (``provenance``, measurements) ignored
+    here. ``reload detector calibrate`` writes them; ``-e @PATH`` and
+    ``--world @PATH`` read them. A :class:`ParamError` names the file and the
+    problem."""
+    import yaml
+
+    where = f"params file {path!r}"
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = yaml.safe_load(f)
+    except OSError as e:
+        raise ParamError(f"{where}: cannot read ({e.strerror or e})") from None
+    except yaml.YAMLError as e:
+        raise ParamError(f"{where}: not valid YAML ({getattr(e, 'problem', None) or e})") from None
+    if not isinstance(doc, dict) or doc.get("format") != PARAMS_FORMAT:
+        raise ParamError(f"{where}: not a reload params file (no 'format: {PARAMS_FORMAT}')")
+    if doc.get("format_version") != PARAMS_FORMAT_VERSION:
+        raise ParamError(f"{where}: format_version {doc.get('format_version')!r}, this reload "
+                         f"reads {PARAMS_FORMAT_VERSION}")
+    fields = doc.get("params")
+    if not isinstance(fields, dict):
+        raise ParamError(f"{where}: 'params' must be a mapping of SimParams fields")
+    return {str(k): _typed_field(str(k), v, where) for k, v in fields.items()}
 
 
 # A pytree with no leaves: params are static under jit and vmap.
