@@ -269,10 +269,11 @@ def fit_formula(scenes: Scenes, m: dict[str, np.ndarray], bin_edges: tuple[np.nd
     so that every scene counts alike and the residuals have about equal variance
     (``sigma^2 / n_mean`` for a mean, half that for a spread), which is what makes
     ``s^2 (J^T J)^-1`` an estimate of the fit's covariance (``Fit.se``).
-    Only the weights' ratio matters: their sum is kept at ``start``'s
-    (default 4 + 1 = 5, the thesis's), and the share of the distance term is
-    fitted in [0, 1]."""
-    start = start or scenes.params
+    The fit starts from ``start``'s values (default: the thesis's, SimParams'
+    defaults, whatever the scenes' params say). Only the weights' ratio matters:
+    their sum is kept at ``start``'s (by default 4 + 1 = 5, the thesis's), and the
+    share of the distance term is fitted in [0, 1]."""
+    start = start or SimParams()
     obs = m["observed"].astype(bool)
     de, ae = bin_edges
     na = len(ae) - 1
@@ -289,7 +290,7 @@ def fit_formula(scenes: Scenes, m: dict[str, np.ndarray], bin_edges: tuple[np.nd
     y_var = np.bincount(idx, weights=(y - y_mean[idx]) ** 2, minlength=k) / np.maximum(n - 1, 1)
     y_std = np.sqrt(y_var)
     wts = np.sqrt(n / n[use].mean())[use]
-    diag = start.diagonal
+    diag = scenes.params.diagonal
 
     def model(x):
         w, fall, sig = x
@@ -340,7 +341,7 @@ def calibrate(params: SimParams, scenes: int = DEFAULT_SCENES, seed: int = 0,
     sc = draw_scenes(params, scenes, seed)
     be = edges(sc, distance_bins, angle_bins)
     measured = measure(sc, params.detector, seed)
-    fit = fit_formula(sc, measured, be, start=params)
+    fit = fit_formula(sc, measured, be)
     thesis = measure(sc, "formula", seed, thesis_fields())
     fitted = measure(sc, "formula", seed, fit.values)
     return {"detector": params.detector, "scenes": scenes, "seed": seed,
