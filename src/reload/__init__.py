@@ -1,19 +1,22 @@
 """reload: reinforcement-learning-based active object detection (the ReLOaD thesis's
-SimpleSim, its baselines, training and evaluation, and more)."""
+SimpleSim, its baselines, training and evaluation, and more).
 
-import os
+``import reload`` registers the Gymnasium ids and imports nothing heavy: JAX and the
+simulator load on first use of ``reload.SimParams``, ``reload.reset``, ... or of a
+submodule, so ``reload --help`` answers at once."""
 
-import jax
+import importlib
 
-# Run small jitted calls inline on the calling thread. On CPU this cuts the
-# latency of one SimpleSim step from about 100 us to about 35 us (the single
-# Gymnasium env makes one call per step; see benchmarks/bench_sim.py). It only
-# takes effect if set before JAX starts its CPU backend; set the environment
-# variable JAX_CPU_ENABLE_ASYNC_DISPATCH=1 to keep JAX's default.
-if "JAX_CPU_ENABLE_ASYNC_DISPATCH" not in os.environ:
-    jax.config.update("jax_cpu_enable_async_dispatch", False)
-
-from reload import envs  # noqa: F401  (registers the Gymnasium ids)
-from reload.sim import SimParams, SimState, reset, step  # noqa: F401
+from reload import envs  # noqa: F401  (registers the Gymnasium ids; imports no JAX)
 
 __version__ = "0.3.0"
+
+# names of the simulator exported here, imported on first use (PEP 562)
+_LAZY = {"SimParams": "reload.sim", "SimState": "reload.sim", "reset": "reload.sim",
+         "step": "reload.sim"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'reload' has no attribute {name!r}")

@@ -11,6 +11,7 @@ app = typer.Typer(
     "train, plan, render, reproduce the thesis).",
     no_args_is_help=True,
     add_completion=False,
+    rich_markup_mode=None,
     pretty_exceptions_show_locals=False,
 )
 
@@ -40,19 +41,27 @@ def _persistent_compilation_cache() -> None:
     ``RELOAD_JAX_CACHE=0`` turns it off; a cache directory set in JAX's own
     configuration (``JAX_COMPILATION_CACHE_DIR``) is left as it is."""
     import os
+    import sys
     from pathlib import Path
 
     if os.environ.get("RELOAD_JAX_CACHE", "1") == "0":
         return
-    import jax
-
-    if jax.config.jax_compilation_cache_dir:
-        return
     base = os.environ.get("RELOAD_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "reload")
-    jax.config.update("jax_compilation_cache_dir", str(Path(base) / "jax"))
     # the evaluation's rollouts compile in 0.2-8 s each; smaller programs are not worth a file
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    min_secs = 0.2
+    jax = sys.modules.get("jax")
+    if jax is None:
+        # JAX reads these when it is imported: so the command line imports no JAX
+        # before a command needs it (``reload evaluate --help`` stays quick)
+        if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+            os.environ["JAX_COMPILATION_CACHE_DIR"] = str(Path(base) / "jax")
+            os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(min_secs)
+        return
+    if jax.config.jax_compilation_cache_dir:
+        return
+    jax.config.update("jax_compilation_cache_dir", str(Path(base) / "jax"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", min_secs)
 
 
 _COMMAND_MODULES = [

@@ -18,23 +18,19 @@ Each id also has a vector entry point: ``gymnasium.make_vec(id, num_envs=N,
 vectorization_mode="vector_entry_point")`` gives a :class:`SimpleSimVectorEnv`.
 """
 
-from gymnasium.envs.registration import register, registry
+import importlib
 
-from reload.envs.gym_env import (
-    EpisodeEndedError,
-    ForkError,
-    SimpleSimEnv,
-    SimpleSimVectorEnv,
-    make_params,
-)
-from reload.envs.spaces import ActionError
-from reload.sim.params import SimParams
+from gymnasium.envs.registration import register, registry
 
 ENV_IDS = {
     "reload/SimpleSim-v0": {},
     "reload/SimpleSimDiscrete-v0": {"action": "discrete"},
     "reload/SimpleSimAbsolute-v0": {"observation": "absolute"},
 }
+
+# SimParams().max_budget, written out so that registering imports no JAX
+# (tests/test_cli.py checks that the two agree)
+DEFAULT_MAX_BUDGET = 400
 
 
 def register_envs() -> None:
@@ -46,12 +42,24 @@ def register_envs() -> None:
             entry_point="reload.envs.gym_env:SimpleSimEnv",
             vector_entry_point="reload.envs.gym_env:SimpleSimVectorEnv",
             kwargs=dict(kwargs),
-            max_episode_steps=SimParams().max_budget,
+            max_episode_steps=DEFAULT_MAX_BUDGET,
             disable_env_checker=False,
         )
 
 
 register_envs()
 
-__all__ = ["ENV_IDS", "ActionError", "EpisodeEndedError", "ForkError", "SimpleSimEnv",
-           "SimpleSimVectorEnv", "make_params", "register_envs"]
+# the env classes, imported on first use (PEP 562): they pull in JAX
+_LAZY = {"EpisodeEndedError": "reload.envs.gym_env", "ForkError": "reload.envs.gym_env",
+         "SimpleSimEnv": "reload.envs.gym_env", "SimpleSimVectorEnv": "reload.envs.gym_env",
+         "make_params": "reload.envs.gym_env", "ActionError": "reload.envs.spaces"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'reload.envs' has no attribute {name!r}")
+
+
+__all__ = ["DEFAULT_MAX_BUDGET", "ENV_IDS", "ActionError", "EpisodeEndedError", "ForkError",
+           "SimpleSimEnv", "SimpleSimVectorEnv", "make_params", "register_envs"]

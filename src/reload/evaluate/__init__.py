@@ -8,17 +8,31 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from reload.evaluate.harness import BATCH_SIZE, EpisodeResults, PolicyError, evaluate
-from reload.evaluate.io import load_results, save_results
-from reload.evaluate.metrics import paired_comparison, summarize
 from reload.fileio import atomic_write_json, lock_run_dir
-from reload.sim.params import SimParams, parse_options
+
+if TYPE_CHECKING:
+    from reload.evaluate.harness import EpisodeResults
+    from reload.sim.params import SimParams
+
+# the harness and its metrics pull in JAX and SciPy: imported on first use (PEP 562),
+# so that the command line's ``reload --help`` loads neither
+_LAZY = {"EpisodeResults": "reload.evaluate.harness", "PolicyError": "reload.evaluate.harness",
+         "evaluate": "reload.evaluate.harness", "load_results": "reload.evaluate.io",
+         "save_results": "reload.evaluate.io", "paired_comparison": "reload.evaluate.metrics",
+         "summarize": "reload.evaluate.metrics"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'reload.evaluate' has no attribute {name!r}")
 
 
 @dataclasses.dataclass
@@ -31,6 +45,8 @@ class Evaluation:
 def parse_env_options(options: Sequence[str] | dict[str, Any] | None) -> dict[str, Any]:
     """``["fov=45", "max_targets=3"]`` -> typed SimParams fields
     (:func:`reload.sim.params.parse_options`)."""
+    from reload.sim.params import parse_options
+
     return parse_options(options)
 
 
@@ -62,6 +78,8 @@ def _existing_identity(out: Path) -> dict | None:
 def _same_params(recorded: Any, params: SimParams) -> bool:
     """Whether recorded params (a dict; fields added since take their defaults) are
     ``params``."""
+    from reload.sim.params import SimParams
+
     try:
         return SimParams.from_dict(recorded) == params
     except (TypeError, ValueError):
@@ -100,7 +118,7 @@ def run_evaluation(
     out_dir: str | os.PathLike | None = None,
     progress: bool = False,
     record_paths: int = 0,
-    batch_size: int = BATCH_SIZE,
+    batch_size: int | None = None,
 ) -> dict[str, Evaluation]:
     """Evaluate each policy on the same ``episodes`` seeded episodes; write
     ``out_dir/<policy>/`` for each if ``out_dir`` is given.
@@ -108,7 +126,12 @@ def run_evaluation(
     With ``out_dir``, the run holds ``out_dir/.reload.lock`` (a second live writer
     gets :class:`reload.fileio.RunDirBusy`) and refuses, with
     :class:`OutDirMismatch`, a directory holding another evaluation's results
-    (another seed, number of episodes or environment); see :func:`claim_out_dir`."""
+    (another seed, number of episodes or environment); see :func:`claim_out_dir`.
+    ``batch_size`` defaults to :data:`reload.evaluate.harness.BATCH_SIZE`."""
+    from reload.evaluate.harness import BATCH_SIZE
+    from reload.sim.params import SimParams
+
+    batch_size = BATCH_SIZE if batch_size is None else batch_size
     params = SimParams().replace(**parse_env_options(env_options))
     from reload.policies import get_policy
 
@@ -125,6 +148,10 @@ def run_evaluation(
 
 
 def _run(pols, episodes, seed, params, out_dir, progress, record_paths, batch_size):
+    from reload.evaluate.harness import evaluate
+    from reload.evaluate.io import save_results
+    from reload.evaluate.metrics import summarize
+
     out: dict[str, Evaluation] = {}
     bar = None
     if progress:

@@ -38,12 +38,14 @@ def register(app: typer.Typer) -> None:
     @app.command("evaluate")
     def evaluate_cmd(
         policy: Annotated[list[str], typer.Option(
-            "--policy", "-p", help="policy name (random, handcrafted, planner, oracle, "
-            "pretrained) or checkpoint path; repeat to compare")] = ["handcrafted"],  # noqa: B006
+            "--policy", "-p", metavar="POLICY", help="policy name (random, handcrafted, "
+            "planner, oracle, pretrained, pretrained-worlds, search, planner-search) or "
+            "checkpoint path; repeat to compare")] = ["handcrafted"],  # noqa: B006
         episodes: Annotated[int, typer.Option(min=1, help="number of episodes")] = 1000,
         seed: Annotated[int, typer.Option(help="seed of the episode set")] = 0,
         env_option: Annotated[list[str] | None, typer.Option(
-            "--env-option", "-e", help="SimParams field as KEY=VALUE (repeatable)")] = None,
+            "--env-option", "-e", metavar="KEY=VALUE",
+            help="SimParams field as KEY=VALUE (repeatable)")] = None,
         out: Annotated[Path | None, typer.Option(help="write OUT/<policy>/episodes.csv, "
                                                  "summary.json, paths.npz; an OUT holding "
                                                  "another evaluation (other seed, episodes "
@@ -52,7 +54,8 @@ def register(app: typer.Typer) -> None:
                                                   "episodes (for figures)")] = 0,
         quiet: Annotated[bool, typer.Option(help="no progress bar")] = False,
         scenario: Annotated[list[str] | None, typer.Option(
-            "--scenario", help="run a scenario file (or a built-in scenario's name: "
+            "--scenario", metavar="SCENARIO",
+            help="run a scenario file (or a built-in scenario's name: "
             "cluttered-room, corridor, open-field, two-rooms) instead of random worlds; "
             "repeat to draw one of several per episode (docs/scenarios.md)")] = None,
     ) -> None:

@@ -37,13 +37,15 @@ def register(app: typer.Typer) -> None:
     def play_cmd(
         seed: int = typer.Option(0, "--seed", "-s", help="Seed of the first episode (then +1)."),
         fps: int = typer.Option(15, "--fps", help="Frames per second of the window."),
-        env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
+        env: list[str] = typer.Option(None, "--env-option", "-e", metavar="KEY=VALUE",
+                                     help=_ENV_HELP),
         keys: str = typer.Option(None, "--keys", help="A scripted key sequence instead of the "
                                  "keyboard, comma separated, e.g. 'up,up,left+up,space,esc' "
                                  "(for demos and headless checks)."),
         camera: bool = typer.Option(False, "--camera", help="Show the robot's camera view "
                                     "of each target beside the world."),
-        scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
+        scenario: list[str] = typer.Option(None, "--scenario", metavar="SCENARIO",
+                                          help=_SCENARIO_HELP),
     ) -> None:
         """Drive the robot yourself: arrows = twist, space = stay, P = pause,
         R = new episode, Esc = quit. The episode's summary is printed at its end."""
@@ -68,7 +70,8 @@ def register(app: typer.Typer) -> None:
     def record_cmd(
         out: Path = typer.Argument(..., help="Output video: OUT.mp4 or OUT.gif."),
         policy: str = typer.Option(..., "--policy", "-p", help="A policy name (random, "
-                                   "handcrafted, planner, oracle, pretrained) or a checkpoint."),
+                                   "handcrafted, planner, oracle, pretrained, pretrained-worlds, "
+                                   "search, planner-search) or a checkpoint."),
         episodes: int = typer.Option(1, "--episodes", "-k", min=1, help="Episodes to record."),
         seed: int = typer.Option(0, "--seed", "-s", help="Evaluation seed: episode e is the "
                                  "harness's episode e of this seed."),
@@ -77,10 +80,12 @@ def register(app: typer.Typer) -> None:
                                       help="Cut each episode after this many steps."),
         scale: float = typer.Option(None, "--scale", min=0.1, max=2.0,
                                     help="Frame scale (default 1 for mp4, 0.5 for gif)."),
-        env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
+        env: list[str] = typer.Option(None, "--env-option", "-e", metavar="KEY=VALUE",
+                                     help=_ENV_HELP),
         camera: bool = typer.Option(False, "--camera", help="Add the robot's camera view of "
                                     "each target beside the world (frames 160 px wider)."),
-        scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
+        scenario: list[str] = typer.Option(None, "--scenario", metavar="SCENARIO",
+                                          help=_SCENARIO_HELP),
     ) -> None:
         """Record videos of any policy with the scoreboard."""
         from reload.render.video import FORMATS, check_output, record

@@ -82,10 +82,12 @@ def register(app) -> None:
                                    "the same code path in a few minutes"),
         out: Path = typer.Option(Path("results/reproduce"), help="output directory"),
         seeds: int = typer.Option(3, min=1, help="training seeds per algorithm"),
-        stage: list[str] = typer.Option(None, "--stage", help="run only this stage (and what "
+        stage: list[str] = typer.Option(None, "--stage", metavar="STAGE",
+                                        help="run only this stage (and what "
                                         "it needs); repeatable; --stage beyond: only "
                                         "the table of docs/beyond.md"),
-        beyond_policy: list[str] = typer.Option(None, "--beyond-policy", help="a checkpoint "
+        beyond_policy: list[str] = typer.Option(None, "--beyond-policy", metavar="CKPT",
+                                                help="a checkpoint "
                                                 "(PATH or LABEL=PATH) the beyond stage "
                                                 "evaluates with the built-in policies; "
                                                 "repeatable"),

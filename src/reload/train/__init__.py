@@ -7,11 +7,21 @@
 See docs/training.md.
 """
 
-from reload.ckpt import CheckpointError
-from reload.policies.trained import load_policy, pretrained_policy
-from reload.train.config import ConfigError, load_config
-from reload.train.run import TrainResult
-from reload.train.trainer import train
+import importlib
+
+# imported on first use (PEP 562), so that the command line's ``reload --help``
+# loads no JAX
+_LAZY = {"CheckpointError": "reload.ckpt", "load_policy": "reload.policies.trained",
+         "pretrained_policy": "reload.policies.trained", "ConfigError": "reload.train.config",
+         "load_config": "reload.train.config", "TrainResult": "reload.train.run",
+         "train": "reload.train.trainer"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'reload.train' has no attribute {name!r}")
+
 
 __all__ = ["CheckpointError", "ConfigError", "TrainResult", "load_config", "load_policy",
            "pretrained_policy", "train"]
