@@ -8,17 +8,31 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from reload.evaluate.harness import BATCH_SIZE, EpisodeResults, PolicyError, evaluate
-from reload.evaluate.io import input_files, load_results, save_results
-from reload.evaluate.metrics import paired_comparison, summarize
 from reload.fileio import atomic_write_json, lock_run_dir
-from reload.sim.params import SimParams, parse_options
+
+if TYPE_CHECKING:
+    from reload.evaluate.harness import EpisodeResults
+    from reload.sim.params import SimParams
+
+# the harness and its metrics pull in JAX and SciPy: imported on first use (PEP 562),
+# so that the command line's ``reload --help`` loads neither
+_LAZY = {"EpisodeResults": "reload.evaluate.harness", "PolicyError": "reload.evaluate.harness",
+         "evaluate": "reload.evaluate.harness", "load_results": "reload.evaluate.io",
+         "save_results": "reload.evaluate.io", "paired_comparison": "reload.evaluate.metrics",
+         "summarize": "reload.evaluate.metrics"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'reload.evaluate' has no attribute {name!r}")
 
 
 @dataclasses.dataclass
@@ -31,6 +45,8 @@ class Evaluation:
 def parse_env_options(options: Sequence[str] | dict[str, Any] | None) -> dict[str, Any]:
     """``["fov=45", "max_targets=3"]`` -> typed SimParams fields
     (:func:`reload.sim.params.parse_options`)."""
+    from reload.sim.params import parse_options
+
     return parse_options(options)
 
 
@@ -75,6 +91,8 @@ def check_overrides(explicit: dict[str, Any], pols: Sequence[Any], ran: dict[str
 
 def _identity(seed: int, episodes: int, params: SimParams,
               policies: dict[str, dict] | None = None) -> dict:
+    from reload.evaluate.io import input_files
+
     return {"seed": int(seed), "episodes": int(episodes), "params": params.to_dict(),
             "inputs": input_files(params), "policies": dict(policies or {})}
 
@@ -96,6 +114,8 @@ def _existing_identity(out: Path) -> dict | None:
 def _same_params(recorded: Any, params: SimParams) -> bool:
     """Whether recorded params (a dict; fields added since take their defaults) are
     ``params``."""
+    from reload.sim.params import SimParams
+
     try:
         return SimParams.from_dict(recorded) == params
     except (TypeError, ValueError):
@@ -173,7 +193,7 @@ def run_evaluation(
     out_dir: str | os.PathLike | None = None,
     progress: bool = False,
     record_paths: int = 0,
-    batch_size: int = BATCH_SIZE,
+    batch_size: int | None = None,
     overwrite: bool = False,
 ) -> dict[str, Evaluation]:
     """Evaluate each policy on the same ``episodes`` seeded episodes; write
@@ -185,7 +205,13 @@ def run_evaluation(
     :class:`reload.fileio.RunDirBusy`), refuses, with :class:`OutDirMismatch`, a
     directory holding another evaluation's results (see :func:`claim_out_dir`;
     ``overwrite`` replaces them) and records in ``evaluation.json`` the content
-    hash of each input file and what each policy ran (:func:`policy_record`)."""
+    hash of each input file and what each policy ran (:func:`policy_record`).
+    ``batch_size`` defaults to :data:`reload.evaluate.harness.BATCH_SIZE`."""
+    from reload.evaluate.harness import BATCH_SIZE
+    from reload.evaluate.io import input_files
+    from reload.sim.params import SimParams
+
+    batch_size = BATCH_SIZE if batch_size is None else batch_size
     explicit = parse_env_options(env_options)
     params = SimParams().replace(**explicit)
     from reload.policies import get_policy
@@ -209,6 +235,10 @@ def run_evaluation(
 
 
 def _run(pols, episodes, seed, params, out_dir, progress, record_paths, batch_size):
+    from reload.evaluate.harness import evaluate
+    from reload.evaluate.io import save_results
+    from reload.evaluate.metrics import summarize
+
     out: dict[str, Evaluation] = {}
     bar = None
     if progress:
