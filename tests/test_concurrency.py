@@ -129,3 +129,25 @@ def test_concurrent_reproduce_is_refused(tmp_path, other_process):
     (tmp_path / LOCK_NAME).unlink()
     assert Pipeline(tmp_path, [], log=lambda s: None).run() == {}
     assert not (tmp_path / LOCK_NAME).exists()
+
+
+def test_results_record_the_numerics_and_never_mix_with_numerics_1(tmp_path):
+    """Result files say which numerics computed them (docs/reliability.md); an --out
+    of numerics 1 (its evaluation.json has no field) holds other draws of the same
+    episodes, so a numerics-2 evaluation into it is refused like another seed."""
+    from reload.sim.core import NUMERICS_VERSION, SEMANTICS_VERSION
+
+    out = tmp_path / "ev"
+    run_evaluation(["random"], episodes=4, seed=0, out_dir=out)
+    ident = json.loads((out / "evaluation.json").read_text())
+    summary = json.loads((out / "random" / "summary.json").read_text())
+    for rec in (ident, summary):
+        assert rec["sim_numerics"] == NUMERICS_VERSION == 2
+        assert rec["sim_semantics"] == SEMANTICS_VERSION
+    old = tmp_path / "old"
+    old.mkdir()
+    del ident["sim_numerics"]
+    (old / "evaluation.json").write_text(json.dumps(ident))
+    with pytest.raises(OutDirMismatch, match="simulator numerics 1"):
+        run_evaluation(["random"], episodes=4, seed=0, out_dir=old)
+    assert not (old / "random").exists()

@@ -580,6 +580,52 @@ def test_checkpoints_of_the_old_dynamics_are_refused(good_ckpt, tmp_path):
         load_policy(tmp_path / "none.ckpt")
 
 
+def test_checkpoints_record_the_numerics_and_those_of_numerics_1_still_load(good_ckpt,
+                                                                             tmp_path):
+    """Numerics 1 and 2 share the semantics: a policy of numerics 1 (the field absent,
+    as in every file before it existed, or 1) loads and acts as written; the meta of
+    a file read says which numerics it was written under; an unknown one is refused."""
+    from pathlib import Path
+
+    from reload import ckpt as ckpt_file
+
+    path, net, meta = good_ckpt
+    assert ckpt.read_file(path)[0]["sim_numerics"] == core.NUMERICS_VERSION == 2
+    new = load_policy(path)
+    obs = jnp.linspace(-1.0, 1.0, new.sim.obs_size)
+    for numerics, name in ((1, "one.ckpt"), (None, "none.ckpt")):
+        m = dict(meta, kind="policy", sim_semantics=core.SEMANTICS_VERSION,
+                 versions={"reload": "0.2.0"})
+        if numerics is not None:
+            m["sim_numerics"] = numerics
+        (tmp_path / name).write_bytes(ckpt_file.encode(m, net))
+        old = load_policy(tmp_path / name)
+        assert old.meta["sim_numerics"] == 1
+        k = jax.random.PRNGKey(0)
+        np.testing.assert_array_equal(np.asarray(old.act(k, obs, (), None, old.sim)[0]),
+                                      np.asarray(new.act(k, obs, (), None, new.sim)[0]))
+    # the file reload 0.2 shipped, written under numerics 1 without the field
+    shipped = Path(__file__).parent / "data" / "ppo-mlp-0.2.ckpt"
+    assert "sim_numerics" not in json_meta(shipped)
+    assert load_policy(shipped).meta["sim_numerics"] == 1
+    bad = dict(meta, kind="policy", sim_semantics=core.SEMANTICS_VERSION, sim_numerics=3,
+               versions={"reload": "9.0"})
+    (tmp_path / "three.ckpt").write_bytes(ckpt_file.encode(bad, net))
+    with pytest.raises(CheckpointError, match="under simulator numerics 3; this reload "
+                                              "knows numerics 1, 2"):
+        load_policy(tmp_path / "three.ckpt")
+
+
+def json_meta(path) -> dict:
+    """A checkpoint's meta as written, without read_file's defaults."""
+    import json
+
+    from flax import serialization
+
+    payload = path.read_bytes().split(b"\n", 2)[2]
+    return json.loads(serialization.msgpack_restore(payload)["meta"])
+
+
 def test_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="unknown algorithm"):
         load_config("a2c")

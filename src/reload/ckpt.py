@@ -17,12 +17,20 @@ function acts for rejax and stable-baselines3 alike
 the same folder, then ``os.replace``).
 
 A file that is not a checkpoint, is truncated, fails its checksum, or does not
-match what this version of reload can load (another format version, or a
-simulator semantics it no longer simulates) raises :class:`CheckpointError`
+match what this version of reload can load (another format version, a
+simulator semantics it no longer simulates, or a numerics version it does not
+know) raises :class:`CheckpointError`
 naming the file and the reason.
 
-Low level: this module imports nothing of reload but the simulator's semantics
-version, provenance and file writing, so that acting (:mod:`reload.policies`),
+``sim_numerics`` records the simulator's numerics version
+(:data:`~reload.sim.core.NUMERICS_VERSION`) the file was written under. Files of
+numerics 1 (written before the field existed, or with 1) load: the semantics are
+the same, only the random stream and the float code differ, so such a policy acts
+as trained; its figures are measured again under the current numerics. The meta
+of a file read without the field says ``sim_numerics: 1``.
+
+Low level: this module imports nothing of reload but the simulator's versions,
+provenance and file writing, so that acting (:mod:`reload.policies`),
 evaluating and training can all read and write checkpoints.
 """
 
@@ -41,10 +49,12 @@ from flax import serialization
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes
-from reload.sim.core import SEMANTICS_VERSION
+from reload.sim.core import NUMERICS_VERSION, SEMANTICS_VERSION
 
 MAGIC = b"RELOAD-CKPT"
 FORMAT_VERSION = 1
+#: The numerics versions whose checkpoints this reload loads (all share the semantics).
+KNOWN_NUMERICS = (1, 2)
 
 
 class CheckpointError(RuntimeError):
@@ -72,6 +82,7 @@ def write_file(path: str | os.PathLike, meta: dict[str, Any], arrays: Any) -> Pa
     """Write a checkpoint (policy or training state) atomically."""
     meta = dict(meta)
     meta.setdefault("sim_semantics", SEMANTICS_VERSION)
+    meta.setdefault("sim_numerics", NUMERICS_VERSION)
     meta.setdefault("versions", library_versions())
     meta.setdefault("created", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     atomic_write_bytes(path, encode(meta, arrays))
@@ -124,4 +135,11 @@ def read_file(path: str | os.PathLike) -> tuple[dict[str, Any], Any]:
             f"reload simulates semantics {SEMANTICS_VERSION} (the thesis's motion order and "
             "under-the-robot rule, see CHANGELOG.md), on which that policy was never trained. "
             "Retrain it with `reload train` (a resumed run cannot carry over either)")
+    numerics = meta.setdefault("sim_numerics", 1)  # numerics 1 wrote none
+    if numerics not in KNOWN_NUMERICS or isinstance(numerics, bool):
+        made_by = meta.get("versions", {}).get("reload", "an unknown version")
+        raise CheckpointError(
+            f"{where}: written by reload {made_by} under simulator numerics {numerics!r}; "
+            f"this reload knows numerics {', '.join(map(str, KNOWN_NUMERICS))} "
+            f"(it computes {NUMERICS_VERSION}). Upgrade reload to load it")
     return meta, arrays

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from reload import provenance
 from reload.evaluate.harness import BATCH_SIZE, EpisodeResults, PolicyError, evaluate
 from reload.evaluate.io import load_results, save_results
 from reload.evaluate.metrics import paired_comparison, summarize
@@ -43,7 +44,8 @@ IDENTITY_FILE = "evaluation.json"
 
 
 def _identity(seed: int, episodes: int, params: SimParams) -> dict:
-    return {"seed": int(seed), "episodes": int(episodes), "params": params.to_dict()}
+    return {"seed": int(seed), "episodes": int(episodes), "params": params.to_dict(),
+            **provenance.simulator()}
 
 
 def _existing_identity(out: Path) -> dict | None:
@@ -55,7 +57,8 @@ def _existing_identity(out: Path) -> dict | None:
             except (OSError, ValueError):
                 return {"seed": "?", "episodes": "?", "params": None}
             return {"seed": d.get("seed"), "episodes": d.get("episodes"),
-                    "params": d.get("params")}
+                    "params": d.get("params"),
+                    "sim_numerics": d.get("sim_numerics", 1)}  # numerics 1 wrote none
     return None
 
 
@@ -80,11 +83,15 @@ def claim_out_dir(out_dir: str | os.PathLike, seed: int, episodes: int,
     old = _existing_identity(out)
     if old is not None:
         same_env = old["params"] is None or _same_params(old["params"], params)
-        same = old["seed"] == mine["seed"] and old["episodes"] == mine["episodes"] and same_env
+        same_numerics = old.get("sim_numerics", 1) == mine["sim_numerics"]
+        same = (old["seed"] == mine["seed"] and old["episodes"] == mine["episodes"]
+                and same_env and same_numerics)
         if not same:
             what = f"seed {old['seed']}, {old['episodes']} episodes"
             if not same_env:
                 what += ", other environment options"
+            if not same_numerics:  # the same episodes, other random draws and floats
+                what += f", simulator numerics {old.get('sim_numerics', 1)}"
             raise OutDirMismatch(
                 f"--out '{out}' already holds the results of another evaluation ({what}); "
                 f"this one is seed {seed}, {episodes} episodes. Results of two "

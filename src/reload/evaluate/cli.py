@@ -106,9 +106,11 @@ def register(app: typer.Typer) -> None:
                 f"{other} better in {100 * c['a_wins']:.0f}% of episodes, "
                 f"Wilcoxon p = {c['wilcoxon_p']:.2g}")
         if out is not None:
+            from reload import provenance
             from reload.fileio import atomic_write_json
 
             atomic_write_json(Path(out) / "comparison.json", {
                 "seed": seed, "episodes": episodes, "policies": names,
+                **provenance.simulator(),
                 "summaries": {n: evals[n].summary for n in names}, "paired": comparisons})
             console.print(f"results written to {out}/")

@@ -63,7 +63,7 @@ def save_results(r: EpisodeResults, out_dir: str | os.PathLike,
         atomic_write(out / "paths.npz", write_npz)
     summary = summary if summary is not None else summarize(r)
     meta = {"params": r.params.to_dict(), "versions": provenance.versions(),
-            "num_episodes": r.num_episodes}
+            **provenance.simulator(), "num_episodes": r.num_episodes}
     atomic_write_json(out / "summary.json", {**summary, **meta})
     return out
 

@@ -359,6 +359,9 @@ def _machine_section() -> list[str]:
     return ["## Machine and versions", "",
             f"- machine: {provenance.machine()}; the load average when each stage finished is "
             "in the stage table (wall times on a shared machine are upper bounds)",
+            "- simulator semantics {sim_semantics}, numerics {sim_numerics} (docs/reliability.md: "
+            "the same bits on one machine and version; every figure within its 95% CI "
+            "elsewhere)".format(**provenance.simulator()),
             f"- python {platform.python_version()}; "
             + ", ".join(f"{k} {v}" for k, v in vers.items()), ""]
 

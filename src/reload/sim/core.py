@@ -61,6 +61,15 @@ Array = jax.Array
 #: is refused (see CHANGELOG.md).
 SEMANTICS_VERSION = 2
 
+#: Version of the simulator's numerics (which random stream and float code compute
+#: a result; docs/reliability.md). 1: reload up to 0.2 (threefry, N + 1 uniforms
+#: per target, the (T, N) probability vectors' entropy). 2: a counter-hash stream,
+#: the N - 1 class shares at 16 bits, the formula detector's entropy from its shares
+#: in a batch-minor layout under ``vmap`` (docs/speed.md). The semantics are the
+#: same: the same distributions, other bits. Checkpoints, result files and reports
+#: record it; a checkpoint of numerics 1 still loads.
+NUMERICS_VERSION = 2
+
 
 class SimState(NamedTuple):
     """Everything that changes during an episode. Shapes for T = max_targets,

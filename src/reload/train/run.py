@@ -25,6 +25,7 @@ import jax
 import numpy as np
 from flax import serialization
 
+from reload import provenance
 from reload.ckpt import CheckpointError, read_file, write_file
 from reload.fileio import atomic_write, atomic_write_bytes
 from reload.policies.trained import HEAD_OF, net_action
@@ -218,7 +219,8 @@ def finish(files: RunFiles, algo: str, backend: str, observation: str, seeds: li
         best_eval_return=float(files.best[best_seed]), best_seed=best_seed,
         final_eval_returns=last_returns, wall_time_s=wall, env_steps_per_s=rate)
     atomic_write_bytes(files.dir / "result.json",
-                       json.dumps(res.to_json(), indent=2).encode())
+                       json.dumps({**res.to_json(), **provenance.simulator()},
+                                  indent=2).encode())
     return res
 
 
