@@ -91,10 +91,12 @@ def check_overrides(explicit: dict[str, Any], pols: Sequence[Any], ran: dict[str
 
 def _identity(seed: int, episodes: int, params: SimParams,
               policies: dict[str, dict] | None = None) -> dict:
+    from reload import provenance
     from reload.evaluate.io import input_files
 
     return {"seed": int(seed), "episodes": int(episodes), "params": params.to_dict(),
-            "inputs": input_files(params), "policies": dict(policies or {})}
+            **provenance.simulator(), "inputs": input_files(params),
+            "policies": dict(policies or {})}
 
 
 def _existing_identity(out: Path) -> dict | None:
@@ -107,7 +109,8 @@ def _existing_identity(out: Path) -> dict | None:
                 return {"seed": "?", "episodes": "?", "params": None}
             return {"seed": d.get("seed"), "episodes": d.get("episodes"),
                     "params": d.get("params"), "inputs": d.get("inputs"),
-                    "policies": d.get("policies")}
+                    "policies": d.get("policies"),
+                    "sim_numerics": d.get("sim_numerics", 1)}  # numerics 1 wrote none
     return None
 
 
@@ -133,6 +136,9 @@ def _difference(old: dict, mine: dict, params: SimParams) -> str | None:
             what += ", other environment options"
         return (f"another evaluation ({what}); this one is seed {mine['seed']}, "
                 f"{mine['episodes']} episodes")
+    if old.get("sim_numerics", 1) != mine["sim_numerics"]:  # the same episodes, other draws
+        return (f"another evaluation (simulator numerics {old.get('sim_numerics', 1)}); "
+                f"this one is numerics {mine['sim_numerics']}")
     if old.get("inputs") is not None:  # results written before inputs were recorded: unknown
         diff = provenance.input_difference(old["inputs"], mine["inputs"])
         if diff is not None:

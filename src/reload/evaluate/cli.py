@@ -115,6 +115,7 @@ def register(app: typer.Typer) -> None:
                 f"{other} better in {100 * c['a_wins']:.0f}% of episodes, "
                 f"Wilcoxon p = {c['wilcoxon_p']:.2g}")
         if out is not None:
+            from reload import provenance
             from reload.evaluate.io import input_files
             from reload.fileio import atomic_write_json
 
@@ -124,5 +125,6 @@ def register(app: typer.Typer) -> None:
                 "inputs": input_files(first),
                 "ran": {n: {f: getattr(evals[n].results.params, f)
                             for f in ("observation", "action", "detector")} for n in names},
+                **provenance.simulator(),
                 "summaries": {n: evals[n].summary for n in names}, "paired": comparisons})
             console.print(f"results written to {out}/")

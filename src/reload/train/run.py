@@ -218,7 +218,8 @@ def finish(files: RunFiles, algo: str, backend: str, observation: str, seeds: li
         best_eval_return=float(files.best[best_seed]), best_seed=best_seed,
         final_eval_returns=last_returns, wall_time_s=wall, env_steps_per_s=rate)
     atomic_write_bytes(files.dir / "result.json",
-                       json.dumps(res.to_json(), indent=2).encode())
+                       json.dumps({**res.to_json(), **provenance.simulator()},
+                                  indent=2).encode())
     return res
 
 
