@@ -4,7 +4,7 @@ no circle, counting those inside functions; no module takes another's private
 (underscored) names; and every module says in its docstring's first line what it
 is for.
 
-Layers, lowest first: utilities (fileio, provenance); the simulator (sim/);
+Layers, lowest first: utilities (fileio, provenance, versions); the simulator (sim/);
 the checkpoint file format, Gymnasium/gymnax fronts and policies (ckpt, envs/,
 policies/); evaluation and rendering (evaluate/, render/); training (train/);
 the pipeline and the command line (reproduce/, cli, cliutil, every */cli.py).
@@ -20,7 +20,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "reload"
 
 LAYERS = {
-    "reload.fileio": 0, "reload.provenance": 0,
+    "reload.fileio": 0, "reload.provenance": 0, "reload.versions": 0,
     "reload.sim": 1,
     "reload.ckpt": 2, "reload.envs": 2, "reload.policies": 2, "reload.pretrained": 2,
     "reload.evaluate": 3, "reload.render": 3,

@@ -49,7 +49,7 @@ from flax import serialization
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes
-from reload.sim.core import NUMERICS_VERSION, SEMANTICS_VERSION
+from reload.versions import NUMERICS_VERSION, SEMANTICS_VERSION
 
 MAGIC = b"RELOAD-CKPT"
 FORMAT_VERSION = 1

@@ -14,7 +14,7 @@ import os
 import platform
 from importlib.metadata import PackageNotFoundError, version
 
-from reload.sim.core import NUMERICS_VERSION, SEMANTICS_VERSION
+from reload.versions import NUMERICS_VERSION, SEMANTICS_VERSION
 
 RESULT_PACKAGES = ("jax", "jaxlib", "numpy", "gymnasium")
 TRAINING_PACKAGES = ("jax", "flax", "optax", "rejax", "gymnax", "stable-baselines3", "torch")
