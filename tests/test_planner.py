@@ -380,11 +380,11 @@ def test_batched_look_values_are_the_dense_ones_to_the_bit(monkeypatch):
             np.testing.assert_allclose(np.asarray(look_s), np.asarray(look_d), rtol=0,
                                        atol=LOOK_VALUE_ATOL)
         # the decision (a move of the candidate grid, its discrete index, the carry
-        # that follows from it) is an argmax over candidates' scores: it could change
-        # only where two of them lie within 2 * LOOK_VALUE_ATOL (1.4e-2 entropy-steps),
-        # which none of these 320 decisions does, on either kind of CPU (on issue
-        # #32's AVX-512 machine every decision was the dense one; 7 look values were
-        # off, by at most 1.46e-5 relative)
+        # that follows from it) is an argmax over candidates' scores: an integer
+        # outcome, which could change only where two candidates' scores lie within
+        # 2 * LOOK_VALUE_ATOL (1.4e-2 entropy-steps) of each other. On issue #32's
+        # AVX-512 machine all 320 were the dense ones (7 look values were off, by at
+        # most 1.46e-5 relative, and no decision), so they stay exact everywhere
         for x, y in zip(jax.tree.leaves(decision_s), jax.tree.leaves(decision_d), strict=True):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
