@@ -170,7 +170,7 @@ def _layer_opacity(layer: Array, cos_a: Array, sin_a: Array) -> Array:
     )
 
 
-def _signed_distance(shape: Array, x: Array, y: Array, ru: Array, rv: Array) -> Array:
+def signed_distance(shape: Array, x: Array, y: Array, ru: Array, rv: Array) -> Array:
     """Approximate signed distance (icon units) of points (x, y), in the
     primitive's own frame, to its outline; negative inside."""
     ell = (jnp.sqrt((x / ru) ** 2 + (y / rv) ** 2) - 1.0) * jnp.minimum(ru, rv)
@@ -222,7 +222,7 @@ def render(u: Array, class_id: Array, distance: Array, alpha: Array,
         dx, dy = iu - cu, iv - cv
         cr, sr = jnp.cos(rot), jnp.sin(rot)
         x, y = cr * dx + sr * dy, -sr * dx + cr * dy
-        sd = _signed_distance(shape, x, y, ru, rv) * px_per_unit
+        sd = signed_distance(shape, x, y, ru, rv) * px_per_unit
         a = jax.nn.sigmoid(-sd / 0.5) * _layer_opacity(layer, cos_a, sin_a)
         img = img * (1.0 - a) + grey * a
 

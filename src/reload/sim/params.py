@@ -36,6 +36,8 @@ MAX_TARGETS = 64
 MAX_CLASSES = 1000
 MAX_WALLS = 64
 MAX_BUDGET = 100_000
+#: allowed side of the first-person camera frames (:mod:`reload.sim.frames`), in pixels
+MIN_FRAME_SIZE, MAX_FRAME_SIZE = 8, 512
 
 
 class ParamError(ValueError):
@@ -70,6 +72,8 @@ class SimParams:
     :mod:`reload.sim.detectors`) and ``generator`` ("uniform", the thesis's
     worlds, :mod:`reload.sim.generators`); any registered name
     (:mod:`reload.sim.registry`).
+    Camera frames (:mod:`reload.sim.frames`): ``frame_size``, the side in pixels of
+    the square first-person frames (64 by default).
 
     Allowed ranges (checked on construction; a :class:`ParamError` names the
     field and its range). Every float must be finite; the bounds keep the
@@ -90,6 +94,7 @@ class SimParams:
       ``under_robot_eps``: in (0, robot_radius).
     - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
     - ``solid_targets``, ``known_targets``: bool.
+    - ``frame_size``: int in [8, 512].
     - ``observation``, ``action``, ``detector``, ``generator``: a registered name
       (built in: "relative"/"absolute", "continuous"/"discrete", "formula", "uniform").
     """
@@ -124,6 +129,7 @@ class SimParams:
     generator: str = "uniform"
     solid_targets: bool = False
     known_targets: bool = True
+    frame_size: int = 64
 
     def __post_init__(self) -> None:
         def fail(field: str, allowed: str) -> None:
@@ -149,7 +155,7 @@ class SimParams:
         ):
             finite(f)
         for f in ("num_classes", "max_targets", "max_budget", "min_targets", "min_budget",
-                  "num_walls"):
+                  "num_walls", "frame_size"):
             integer(f)
 
         for f in ("solid_targets", "known_targets"):
@@ -167,6 +173,7 @@ class SimParams:
         within("max_targets", 1, MAX_TARGETS)
         within("max_budget", 1, MAX_BUDGET)
         within("num_walls", 0, MAX_WALLS)
+        within("frame_size", MIN_FRAME_SIZE, MAX_FRAME_SIZE)
         within("min_targets", 1, self.max_targets)
         within("min_budget", 1, self.max_budget)
         if self.robot_radius <= 0:
