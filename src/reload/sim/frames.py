@@ -309,42 +309,61 @@ def _columns(cam: _Camera, state: SimState, params: SimParams, zt: Array,
 # ---------------------------------------------------------------------------
 # per pixel
 # ---------------------------------------------------------------------------
-def _sky(cam: _Camera, rows: Array, look: dict[str, Array]) -> Array:
-    """(len(rows), S, 3) the backdrop above the horizon: a gradient and a skyline of
-    hills fixed to the world's directions (so it turns with the robot)."""
-    half = 0.5 * cam.size
+# A pixel is drawn in two passes, so that XLA's CPU loops stay vectorised: the first
+# gives each pixel (S, S) a kind, a weight and two packed words (its texel, its
+# noise), the second colours the three channels from them with selects only. A
+# texture gather inside the colour loop, or per-pixel work done once per channel,
+# made the whole frame loop scalar and several times slower (measured).
+SKY, HILL, TILE, TILE_ODD, RUG = 0, 1, 2, 3, 4  # materials of the floor and backdrop
+STRUCTURE, TARGET = RUG + NUM_RUGS, RUG + NUM_RUGS + 1
+
+
+def _palette(look: dict[str, Array]) -> tuple[Array, Array]:
+    """Two (STRUCTURE, 3) colour tables: a material's colour is ``a * (1 - w) + b * w``
+    with the pixel's weight ``w`` (the sky's height, the floor's fog)."""
     top = 0.35 + 0.5 * look["sky"][0:3]
     horizon = 0.55 + 0.4 * look["sky"][3:6]
-    t = (rows / half)[:, None, None]
-    sky = top * (1.0 - t) + horizon * t  # (R, 1, 3)
+    floor = 0.3 + 0.4 * look["floor"]
+    rugs = look["rugs"].reshape(NUM_RUGS, 5)
+    rug = 0.15 + 0.7 * jnp.stack([rugs[:, 3], rugs[:, 4], 1.0 - rugs[:, 3]], axis=-1)
+    a = jnp.concatenate([jnp.stack([top, 0.6 * horizon, floor,
+                                    floor * (0.7 + 0.2 * look["tile"][1])]), rug])
+    b = jnp.concatenate([jnp.stack([horizon, 0.6 * horizon]),
+                         jnp.broadcast_to(horizon, (2 + NUM_RUGS, 3))])
+    return a, b
+
+
+def _sky(cam: _Camera, rows: Array, look: dict[str, Array]) -> tuple[Array, Array]:
+    """(material, weight), each (len(rows), S), above the horizon: the sky's gradient
+    over a skyline of hills fixed to the world's directions (it turns with the robot)."""
+    half = 0.5 * cam.size
     theta = jnp.arctan2(cam.dirs[:, 1], cam.dirs[:, 0])  # (S,)
     hills = look["hills"].reshape(NUM_HILLS, 3)
     freq = jnp.floor(1.0 + 6.0 * hills[:, 0])
     elev = jnp.sum(0.02 * hills[:, 1:2] * (1.0 + jnp.sin(freq[:, None] * theta[None, :]
                                                      + 2.0 * jnp.pi * hills[:, 2:3])), axis=0)
-    hill_row = half - cam.focal * elev  # (S,)
-    hill_rgb = horizon * 0.6
-    return jnp.where((rows[:, None] > hill_row[None, :])[..., None], hill_rgb, sky)
+    hill = rows[:, None] > (half - cam.focal * elev)[None, :]
+    weight = jnp.broadcast_to((rows / half)[:, None], hill.shape)
+    return jnp.where(hill, HILL, SKY), weight
 
 
-def _floor(cam: _Camera, rows: Array, params: SimParams, look: dict[str, Array]) -> Array:
-    """(len(rows), S, 3) the floor below the horizon: tiles and rugs, fogged."""
+def _floor(cam: _Camera, rows: Array, params: SimParams,
+           look: dict[str, Array]) -> tuple[Array, Array]:
+    """(material, weight), each (len(rows), S), below the horizon: tiles and rugs
+    (anchored to the world), the weight the fog of distance."""
     depth = cam.focal * CAMERA_HEIGHT * params.target_radius / (rows - 0.5 * cam.size)  # (R,)
-    p = cam.origin + depth[:, None, None] * cam.dirs[None, :, :]  # (R, S, 2)
+    px = cam.origin[0] + depth[:, None] * cam.dirs[None, :, 0]  # (R, S)
+    py = cam.origin[1] + depth[:, None] * cam.dirs[None, :, 1]
     tile = (1.2 + 3.0 * look["tile"][0]) * params.target_radius
-    cell = jnp.floor(p[..., 0] / tile) + jnp.floor(p[..., 1] / tile)
-    base = 0.3 + 0.4 * look["floor"]
-    odd = jnp.mod(cell, 2.0) > 0.5
-    rgb = jnp.where(odd[..., None], base * (0.7 + 0.2 * look["tile"][1]), base)
+    cell = jnp.floor(px * (1.0 / tile)) + jnp.floor(py * (1.0 / tile))
+    mat = jnp.where(cell - 2.0 * jnp.floor(0.5 * cell) > 0.5, TILE_ODD, TILE)
     rugs = look["rugs"].reshape(NUM_RUGS, 5)
     for j in range(NUM_RUGS):
         cx, cy = rugs[j, 0] * params.world_size, rugs[j, 1] * params.world_size
         rad = (0.8 + 2.5 * rugs[j, 2]) * params.target_radius
-        inside = (p[..., 0] - cx) ** 2 + (p[..., 1] - cy) ** 2 < rad * rad
-        rug = 0.15 + 0.7 * jnp.stack([rugs[j, 3], rugs[j, 4], 1.0 - rugs[j, 3]])
-        rgb = jnp.where(inside[..., None], rug, rgb)
-    fog = jnp.clip(depth / (2.0 * params.diagonal), 0.0, 0.5)[:, None, None]
-    return rgb * (1.0 - fog) + (0.55 + 0.4 * look["sky"][3:6]) * fog
+        mat = jnp.where((px - cx) ** 2 + (py - cy) ** 2 < rad * rad, RUG + j, mat)
+    fog = jnp.clip(depth / (2.0 * params.diagonal), 0.0, 0.5)
+    return mat, jnp.broadcast_to(fog[:, None], mat.shape)
 
 
 def _hash(x: Array) -> Array:
@@ -356,44 +375,61 @@ def _hash(x: Array) -> Array:
     return x ^ (x >> 16)
 
 
-def _noise(size: int, seed: Array) -> Array:
-    """(S, S, 3) per-pixel noise in [-1, 1], triangular (std 0.41): the sum of two
-    hashed bytes per channel, seeded by 2 words from the frame's key."""
-    idx = jnp.arange(size * size, dtype=jnp.uint32)
-    h1 = _hash(idx + seed[0])
-    h2 = _hash(h1 ^ seed[1])
-    shifts = jnp.array([0, 8, 16], jnp.uint32)
-    b = ((h1[:, None] >> shifts) & 255) + ((h2[:, None] >> shifts) & 255)
-    return (b.astype(jnp.float32) * (1.0 / 255.0) - 1.0).reshape(size, size, 3)
+@functools.lru_cache(maxsize=1)
+def _packed_atlas() -> np.ndarray:
+    """:func:`texture_atlas` as one uint32 per texel (8 bits per channel), so that a
+    pixel's texel is one gathered word."""
+    q = np.round(texture_atlas() * 255.0).astype(np.uint32)
+    return q[:, 0] | (q[:, 1] << 8) | (q[:, 2] << 16)
+
+
+def _pass1(cam: _Camera, cols: _Columns, params: SimParams, look: dict[str, Array],
+           seed: Array) -> tuple[Array, Array, Array, Array]:
+    """Each pixel's (kind, weight, texel word, noise word), each (S, S)."""
+    s, r = cam.size, params.target_radius
+    n_sky = (s + 1) // 2  # rows whose centre is at or above the horizon
+    rows = jnp.arange(s, dtype=jnp.float32) + 0.5
+    sky, floor = _sky(cam, rows[:n_sky], look), _floor(cam, rows[n_sky:], params, look)
+    kind = jnp.concatenate([sky[0], floor[0]]).astype(jnp.int32)
+    weight = jnp.concatenate([sky[1], floor[1]])
+    y = rows[:, None]  # (S, 1) against (S,) columns
+    in_s = (y >= cols.s_top[None, :]) & (y < cols.s_bot[None, :])
+    h = CAMERA_HEIGHT * r + (0.5 * s - y) * (cols.s_depth / cam.focal)[None, :]
+    trim = jnp.where(h < 0.15 * r, 0.6, jnp.where(h > cols.s_height[None, :] - 0.12 * r, 1.2, 1.0))
+    in_t = (y >= cols.t_top[None, :]) & (y < cols.t_bot[None, :])
+    kind = jnp.where(in_t, TARGET, jnp.where(in_s, STRUCTURE, kind))
+    weight = jnp.where(in_t, cols.t_shade[None, :], jnp.where(in_s, trim, weight))
+    shown = jnp.isfinite(cols.t_top)
+    top = jnp.where(shown, cols.t_top, 0.0)
+    scale = TEX_V / jnp.where(shown, cols.t_bot - cols.t_top, 1.0)
+    v = jnp.clip(((y - top[None, :]) * scale[None, :]).astype(jnp.int32), 0, TEX_V - 1)
+    texel = jnp.take(jnp.asarray(_packed_atlas()), cols.t_texel[None, :] + v, mode="clip")
+    noise = _hash(jnp.arange(s * s, dtype=jnp.uint32).reshape(s, s) + seed[0]) ^ seed[1]
+    return jax.lax.optimization_barrier((kind, weight, texel, noise))
 
 
 def _compose(cam: _Camera, cols: _Columns, params: SimParams, look: dict[str, Array],
              seed: Array) -> Array:
-    """The (S, S, 3) frame from the columns: targets over structures over the floor
-    and backdrop; then the light's level, white balance, contrast and noise."""
-    s = cam.size
-    n_sky = (s + 1) // 2  # rows whose centre is at or above the horizon
-    rows = jnp.arange(s, dtype=jnp.float32) + 0.5
-    rgb = jnp.concatenate([_sky(cam, rows[:n_sky], look),
-                           _floor(cam, rows[n_sky:], params, look)], axis=0)
-    y = rows[:, None]  # (S, 1) against (S,) columns
-    in_s = (y >= cols.s_top[None, :]) & (y < cols.s_bot[None, :])
-    h = CAMERA_HEIGHT * params.target_radius + (0.5 * s - y) * cols.s_depth[None, :] / cam.focal
-    trim = jnp.where(h < 0.15 * params.target_radius, 0.6,
-                     jnp.where(h > cols.s_height[None, :] - 0.12 * params.target_radius, 1.2, 1.0))
-    rgb = jnp.where(in_s[..., None], cols.s_color[None, :, :] * trim[..., None], rgb)
-    in_t = (y >= cols.t_top[None, :]) & (y < cols.t_bot[None, :])
-    span = jnp.where(jnp.isfinite(cols.t_top), cols.t_bot - cols.t_top, 1.0)
-    v = jnp.floor((y - jnp.where(jnp.isfinite(cols.t_top), cols.t_top, 0.0)[None, :])
-                  * (TEX_V / span)[None, :])
-    texel = cols.t_texel[None, :] + jnp.clip(v.astype(jnp.int32), 0, TEX_V - 1)
-    tex = jnp.take(jnp.asarray(texture_atlas()), texel, axis=0, mode="clip")  # (S, S, 3)
-    rgb = jnp.where(in_t[..., None], tex * cols.t_shade[None, :, None], rgb)
+    """The (S, S, 3) frame: targets over structures over the floor and backdrop
+    (:func:`_pass1`), coloured; then the light's level, white balance, contrast and
+    per-pixel noise (uniform, one hashed byte per channel)."""
+    kind, weight, texel, noise = _pass1(cam, cols, params, look, seed)
+    k, w = kind[..., None], weight[..., None]
+    pa, pb = _palette(look)
+    a, b = pa[SKY], pb[SKY]
+    for m in range(HILL, STRUCTURE):
+        a = jnp.where(k == m, pa[m], a)
+        b = jnp.where(k == m, pb[m], b)
+    shifts = jnp.array([0, 8, 16], jnp.uint32)
+    tex = ((texel[..., None] >> shifts) & 255).astype(jnp.float32) * (1.0 / 255.0)
+    rgb = jnp.where(k == TARGET, tex * w,
+                    jnp.where(k == STRUCTURE, cols.s_color[None, :, :] * w, a + (b - a) * w))
     light = look["light"]
-    rgb = rgb * ((0.8 + 0.4 * light[2]) * (0.9 + 0.2 * look["balance"]))
-    rgb = (rgb - 0.5) * (0.8 + 0.4 * light[3]) + 0.5
-    rgb = rgb + (0.02 + 0.05 * look["noise"][0]) * _noise(s, seed)
-    return jnp.clip(rgb, 0.0, 1.0)
+    gain = (0.8 + 0.4 * light[2]) * (0.9 + 0.2 * look["balance"])
+    contrast = 0.8 + 0.4 * light[3]
+    amp = (0.03 + 0.09 * look["noise"][0]) / 255.0
+    grain = ((noise[..., None] >> shifts) & 255).astype(jnp.float32) * amp - 127.5 * amp
+    return jnp.clip((rgb * gain - 0.5) * contrast + 0.5 + grain, 0.0, 1.0)
 
 
 # ---------------------------------------------------------------------------
