@@ -93,6 +93,9 @@ def draw_scenes(params: SimParams, n: int, seed: int) -> Scenes:
     rng = np.random.default_rng(seed)
     lo, hi = p.lo, p.hi
     d_lo, d_hi = distance_range(p)
+    if d_hi <= d_lo:
+        raise ValueError(f"calibration: world_size {p.world_size:g} leaves no distances beyond "
+                         f"target_radius {p.target_radius:g} to measure")
     d = rng.uniform(d_lo, d_hi, n)
     r = np.minimum(1.0, (hi - lo) / d)
     theta = rng.uniform(np.arccos(r), np.arcsin(r)) + rng.integers(0, 4, n) * (np.pi / 2)
