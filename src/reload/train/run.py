@@ -25,12 +25,12 @@ import jax
 import numpy as np
 from flax import serialization
 
-from reload.ckpt import CheckpointError, read_file, write_file
+from reload import provenance
+from reload.ckpt import CheckpointError, read_file, save_policy, write_file
 from reload.fileio import atomic_write, atomic_write_bytes
 from reload.policies.trained import HEAD_OF, net_action
 from reload.sim.params import SimParams
 from reload.sim.rollout import rollout
-from reload.train.checkpoint import save_policy
 from reload.train.config import EnvConfig, activation_of
 
 #: ``wall_s``: seconds of wall time since the run started (compilation included;
@@ -218,7 +218,8 @@ def finish(files: RunFiles, algo: str, backend: str, observation: str, seeds: li
         best_eval_return=float(files.best[best_seed]), best_seed=best_seed,
         final_eval_returns=last_returns, wall_time_s=wall, env_steps_per_s=rate)
     atomic_write_bytes(files.dir / "result.json",
-                       json.dumps(res.to_json(), indent=2).encode())
+                       json.dumps({**res.to_json(), **provenance.simulator()},
+                                  indent=2).encode())
     return res
 
 
@@ -295,14 +296,18 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         if meta.get("kind") != "train_state":
             raise CheckpointError(f"{where}: not a training state")
         theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
-                                                   "env_options", "worlds", "init")}
+                                                   "env_options", "worlds", "init",
+                                                   "inputs")}
         mine = {k: run_args.get(k) for k in theirs}
         if theirs != mine or meta.get("config") != cfg:
             diff = [k for k in theirs if theirs[k] != mine[k]]
             if meta.get("config") != cfg:
                 diff.append("config")
+            why = ""
+            if "inputs" in diff:  # name the file whose content changed
+                why = f": {provenance.input_difference(theirs['inputs'], mine['inputs'])}"
             raise CheckpointError(f"{where}: incompatible with this run: {diff} differ "
-                                  "from the saved run's (resume with the same arguments)")
+                                  f"from the saved run's{why} (resume with the same arguments)")
         try:
             ts = serialization.from_state_dict(ts, arrays)
         except Exception as e:
