@@ -152,8 +152,14 @@ def test_the_params_file_loads_and_round_trips(calibrated):
     p = SimParams().replace(**parse_options([f"@{out / 'params.yaml'}"]))
     assert all(getattr(p, k) == v for k, v in want.items())
     # later items override the file's; --world reads it too
-    q = parse_options([f"@{out / 'params.yaml'}", "noise_std=0.05"])
-    assert q["noise_std"] == 0.05 and q["distance_falloff"] == want["distance_falloff"]
+    for items in ([f"@{out / 'params.yaml'}", "noise_std=0.05"],
+                  ["noise_std=0.05", f"@{out / 'params.yaml'}"]):
+        q = parse_options(items)
+        assert q["noise_std"] == 0.05 and q["distance_falloff"] == want["distance_falloff"]
+    other = out.parent / "other.yaml"
+    other.write_text("format: reload-params\nformat_version: 1\nparams: {noise_std: 0.5}\n")
+    with pytest.raises(ParamError, match="other.yaml"):
+        parse_options([f"@{out / 'params.yaml'}", f"@{other}"])
     from reload.train.ppo_set import parse_world
     assert parse_world(f"@{out / 'params.yaml'}") == want
     prov = report["provenance"]

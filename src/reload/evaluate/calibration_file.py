@@ -5,7 +5,6 @@ with its provenance, and the measured tables beside it as JSON."""
 from __future__ import annotations
 
 import datetime
-import hashlib
 import math
 import os
 from pathlib import Path
@@ -46,8 +45,7 @@ def weights_digest(params: SimParams) -> dict[str, Any] | None:
     path = getattr(det, "weights_path", None)
     if not isinstance(path, (str, os.PathLike)) or not Path(path).is_file():
         return None
-    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    return {"path": str(path), "sha256": digest}
+    return {"path": str(path), "sha256": provenance.sha256_file(path)}
 
 
 def fitted_world(report: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:

@@ -313,17 +313,24 @@ def parse_options(items: Any, where: str = "env option") -> dict[str, Any]:
     """``["fov=45", "max_targets=3"]`` (``KEY=VALUE`` strings, as the command line
     gives them) -> typed SimParams fields, or a :class:`ParamError` naming the
     item. An item ``@PATH`` reads the fields of a params file
-    (:func:`read_params_file`); later items override earlier ones, so
-    ``-e @fit.yaml -e noise_std=0`` changes one fitted field. A dict is taken as
-    already parsed; None gives ``{}``."""
+    (:func:`read_params_file`); a ``KEY=VALUE`` item overrides a file's field,
+    wherever it stands (``-e @fit.yaml -e noise_std=0`` changes one fitted
+    field). A KEY given twice as ``KEY=VALUE``, or two files that set one field to
+    different values, are refused. A dict is taken as already parsed; None gives
+    ``{}``."""
     if items is None:
         return {}
     if isinstance(items, dict):
         return dict(items)
-    out = {}
+    out: dict[str, Any] = {}
+    from_files: dict[str, tuple[Any, str]] = {}
     for item in items:
         if isinstance(item, str) and item.startswith("@"):
-            out.update(read_params_file(item[1:]))
+            for k, v in read_params_file(item[1:]).items():
+                if k in from_files and from_files[k][0] != v:
+                    raise ParamError(f"{where} {item!r}: sets {k}={v!r}, but "
+                                     f"{from_files[k][1]!r} set {k}={from_files[k][0]!r}")
+                from_files[k] = (v, item)
             continue
         if not isinstance(item, str) or "=" not in item:
             raise ParamError(f"{where} {item!r}: expected KEY=VALUE or @FILE (a params file)")
@@ -333,7 +340,7 @@ def parse_options(items: Any, where: str = "env option") -> dict[str, Any]:
             raise ParamError(f"{where} {item!r}: {k} is given twice ({k}={out[k]!r} before); "
                              "give each KEY once")
         out[k] = coerce_option(k, v.strip())
-    return out
+    return {**{k: v for k, (v, _) in from_files.items()}, **out}
 
 
 PARAMS_FORMAT = "reload-params"
