@@ -53,8 +53,9 @@ MAKER = _maker()
 #   most R (N + 6 + n) U (n the largest count, 2 U for the target sum and the
 #   scale), and a return, the running sum of B rewards, by
 #   B U (R (N + 6 + n) + |G|), the last term the B roundings of the sum G itself.
-# These are bounds on a worst case; a wrong formula or constant moves a return by
-# far more (checked: a detector constant off by 1% fails every case).
+# These are bounds on a worst case, and still tight enough to fail on small real
+# mistakes (checked on the random and hand-crafted cases: every entropy scaled by
+# 1 + 1e-5 fails both, a reward_scale of 10.01 fails the random one).
 U = 2.0**-24
 N_CLASSES = 10
 REWARD_SCALE = 10.0
