@@ -214,3 +214,9 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
         assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], (
             args, res.output)
     assert not (tmp_path / "o" / "params.yaml").exists()
+
+
+def test_the_cli_default_is_the_modules():
+    from reload.train import detector_cli
+
+    assert detector_cli.CALIBRATE_SCENES == cal.DEFAULT_SCENES
