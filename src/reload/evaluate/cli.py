@@ -45,7 +45,8 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int, typer.Option(help="seed of the episode set")] = 0,
         env_option: Annotated[list[str] | None, typer.Option(
             "--env-option", "-e", metavar="KEY=VALUE",
-            help="SimParams field as KEY=VALUE (repeatable)")] = None,
+            help="SimParams field as KEY=VALUE, or @FILE: a params file "
+            "(repeatable)")] = None,
         out: Annotated[Path | None, typer.Option(help="write OUT/<policy>/episodes.csv, "
                                                  "summary.json, paths.npz; an OUT holding "
                                                  "another evaluation (other seed, episodes "

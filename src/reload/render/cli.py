@@ -8,7 +8,8 @@ import typer
 
 from reload.cliutil import fail
 
-_ENV_HELP = "A SimParams field for the simulator, KEY=VALUE (repeatable), e.g. -e max_targets=3"
+_ENV_HELP = ("A SimParams field for the simulator, KEY=VALUE, or @FILE: a params file "
+             "(repeatable), e.g. -e max_targets=3")
 
 
 _SCENARIO_HELP = ("A scenario file (or a built-in scenario's name: cluttered-room, corridor, "

@@ -57,13 +57,14 @@ def register(app: typer.Typer) -> None:
         backend: Backend = typer.Option(Backend.rejax, "--backend"),
         env_option: list[str] | None = typer.Option(
             None, "--env-option", "-e", metavar="KEY=VALUE",
-            help="SimParams field as KEY=VALUE (repeatable), "
+            help="SimParams field as KEY=VALUE, or @FILE: a params file (repeatable), "
             "e.g. -e num_walls=4 or -e known_targets=false; observation and action are set "
             "by --observation and --algo"),
         world: list[str] | None = typer.Option(
             None, "--world", metavar="WORLD",
             help="train in a mix of worlds (repeatable; ppo-set, ppo-rnn, "
-            "ppo-cnn): each is 'plain' or KEY=VALUE[,KEY=VALUE...] on top of -e, e.g. "
+            "ppo-cnn): each is 'plain' or KEY=VALUE[,KEY=VALUE...] (or @FILE, a params "
+            "file) on top of -e, e.g. "
             "--world plain --world solid_targets=true --world known_targets=false; the "
             "envs are split evenly among them; an empty --world '' is an error"),
         init: Path | None = typer.Option(
