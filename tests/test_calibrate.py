@@ -167,6 +167,10 @@ def test_the_params_file_loads_and_round_trips(calibrated):
         "formula", 600, 2, None)
     assert prov["versions"]["reload"] and "--scenes 600" in prov["command"]
     assert (out / "calibration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the figure redraws from the JSON file alone (its NaNs written as null)
+    from reload.render.calibration import calibration_figure
+    again = calibration_figure(report, out.parent / "again.png")
+    assert again.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_an_evaluation_loads_the_fit(calibrated, tmp_path):
