@@ -167,6 +167,10 @@ def test_the_params_file_loads_and_round_trips(calibrated):
         "formula", 600, 2, None)
     assert prov["versions"]["reload"] and "--scenes 600" in prov["command"]
     assert (out / "calibration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the figure redraws from the JSON file alone (its NaNs written as null)
+    from reload.render.calibration import calibration_figure
+    again = calibration_figure(report, out.parent / "again.png")
+    assert again.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_an_evaluation_loads_the_fit(calibrated, tmp_path):
@@ -214,3 +218,9 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
         assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], (
             args, res.output)
     assert not (tmp_path / "o" / "params.yaml").exists()
+
+
+def test_the_cli_default_is_the_modules():
+    from reload.train import detector_cli
+
+    assert detector_cli.CALIBRATE_SCENES == cal.DEFAULT_SCENES
