@@ -71,7 +71,8 @@ def save_results(r: EpisodeResults, out_dir: str | os.PathLike,
         atomic_write(out / "paths.npz", write_npz)
     summary = summary if summary is not None else summarize(r)
     meta = {"params": r.params.to_dict(), "versions": provenance.versions(),
-            "num_episodes": r.num_episodes, "inputs": input_files(r.params)}
+            **provenance.simulator(), "num_episodes": r.num_episodes,
+            "inputs": input_files(r.params)}
     atomic_write_json(out / "summary.json", {**summary, **meta})
     return out
 

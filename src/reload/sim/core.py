@@ -52,15 +52,10 @@ import jax.numpy as jnp
 
 from reload.sim import registry as _parts
 from reload.sim.params import SimParams
+from reload.versions import NUMERICS_VERSION, SEMANTICS_VERSION  # noqa: F401 (re-exported)
 
 Array = jax.Array
 
-#: Version of the simulator's semantics (what a return means). 1: reload 0.1
-#: (turn, then drive; a target under the robot in view at any heading).
-#: 2: reload 0.2, the original's (drive, then turn; a target under the robot
-#: never in view). Checkpoints record it; a policy trained on other semantics
-#: is refused (see CHANGELOG.md).
-SEMANTICS_VERSION = 2
 
 
 class SimState(NamedTuple):

@@ -12,8 +12,8 @@ off-policy run resumes with an empty buffer.
 
 Torch threads: torch's default (one intra-op thread per core) fights JAX's own
 thread pools for the same cores and slows small-network SB3 training many
-times over (measured: README.md, "Install"). Training therefore runs with
-:func:`torch_threads` threads, 1 unless the config's
+times over (measured: docs/training.md, "stable-baselines3 and torch threads").
+Training therefore runs with :func:`torch_threads` threads, 1 unless the config's
 ``sb3.torch_threads``, the ``RELOAD_TORCH_THREADS`` environment variable or
 ``OMP_NUM_THREADS`` says otherwise, and torch's count is restored afterwards.
 """
@@ -85,7 +85,7 @@ def _env_id(algo: str, observation: str) -> str:
 
 def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
     """The Gymnasium env, its observation mapped to the network input exactly as
-    :func:`reload.sim.formats.obs_features` does for the rejax backend (if
+    :func:`reload.policies.features.obs_features` does for the rejax backend (if
     ``env_cfg.normalize``), and its reward redistributed if ``env_cfg.reward`` is
     ``"redistributed"`` (:mod:`reload.envs.reward`)."""
     import gymnasium as gym
@@ -93,7 +93,7 @@ def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
 
     import reload.envs  # noqa: F401  (registers the ids)
     from reload.envs.reward import RedistributedReward
-    from reload.sim.formats import feature_size, obs_features
+    from reload.policies.features import feature_size, obs_features
 
     # a TimeLimit of the run's own max_budget (the id's is the default budget's)
     env = gym.make(_env_id(algo, sim.observation), params=sim, max_episode_steps=sim.max_budget)
