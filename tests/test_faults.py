@@ -19,7 +19,7 @@ import yaml
 from typer.testing import CliRunner
 
 from reload.cli import _register_all, app
-from reload.train import checkpoint as ckpt
+from reload import ckpt
 from reload.train import train
 
 _register_all()
