@@ -194,3 +194,27 @@ def test_evaluation_never_imports_training():
     for m, path in MODULES.items():
         if m.startswith(("reload.evaluate", "reload.policies", "reload.render")):
             assert not [n for n, _ in imports(path) if n.startswith("reload.train")], m
+
+
+def test_import_reload_changes_no_jax_setting():
+    """``import reload`` leaves every process-wide JAX setting as it found it (the
+    single env's dispatch choice is made where that env is built, reload.envs.dispatch)."""
+    import subprocess
+    import sys
+
+    code = ("import jax, os\n"
+            "os.environ.pop('JAX_CPU_ENABLE_ASYNC_DISPATCH', None)\n"
+            "before = {n: repr(v) for n, v in jax.config.values.items()}\n"
+            "import reload, reload.policies, reload.evaluate, reload.train\n"
+            "after = {n: repr(v) for n, v in jax.config.values.items()}\n"
+            "print(sorted(n for n in after if before.get(n) != after[n]))\n"
+            "from reload.envs import SimpleSimEnv\n"
+            "SimpleSimEnv()\n"
+            "print(jax.config.values['jax_cpu_enable_async_dispatch'])\n")
+    env = {k: v for k, v in __import__("os").environ.items()
+           if k != "JAX_CPU_ENABLE_ASYNC_DISPATCH"}
+    env["PYTHONPATH"] = str(SRC.parent)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("\n")[:2] == ["[]", "False"]  # the env still makes its choice

@@ -36,6 +36,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from reload.envs import spaces as sp
+from reload.envs.dispatch import prefer_inline_dispatch
 from reload.sim import core, packing
 from reload.sim.params import SimParams
 
@@ -209,6 +210,7 @@ class SimpleSimEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, params: SimParams | None = None,
                  **options: Any):
         _check_process(type(self).__name__)
+        prefer_inline_dispatch()  # one small call per step: inline is 3x faster (dispatch.py)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode={render_mode!r}: must be None or one of {RENDER_MODES}")
         self.params = make_params(params, **options)
