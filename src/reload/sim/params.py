@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -126,87 +127,16 @@ class SimParams:
     known_targets: bool = True
 
     def __post_init__(self) -> None:
-        def fail(field: str, allowed: str) -> None:
-            raise ParamError(
-                f"SimParams.{field}={getattr(self, field)!r} is invalid: must be {allowed}"
-            )
+        for rule in RULES:  # in order: the first broken rule is the error
+            if (rule.when is None or rule.when(self)) and not rule.ok(getattr(self, rule.field),
+                                                                      self):
+                _fail(self, rule.field, rule.must if isinstance(rule.must, str)
+                      else rule.must(self))
+        self._check_parts()
+        self._set_class_names()
 
-        def finite(field: str) -> None:
-            v = getattr(self, field)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                fail(field, "a finite number")
-
-        def integer(field: str) -> None:
-            v = getattr(self, field)
-            if isinstance(v, bool) or not isinstance(v, int):
-                fail(field, "an integer")
-
-        for f in (
-            "world_size", "robot_radius", "target_radius", "fov", "linear_step",
-            "angular_step", "discrete_move", "discrete_turn", "distance_weight",
-            "orientation_weight", "distance_falloff", "noise_std", "wall_min_size",
-            "wall_max_size", "reward_scale", "reference_min_entropy", "under_robot_eps",
-        ):
-            finite(f)
-        for f in ("num_classes", "max_targets", "max_budget", "min_targets", "min_budget",
-                  "num_walls"):
-            integer(f)
-
-        for f in ("solid_targets", "known_targets"):
-            if not isinstance(getattr(self, f), bool):
-                fail(f, "True or False")
-
-        def within(field: str, lo: float, hi: float, lo_open: bool = False,
-                   hi_open: bool = False) -> None:
-            v = getattr(self, field)
-            if (v < lo or (lo_open and v == lo)) or (v > hi or (hi_open and v == hi)):
-                fail(field, f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}")
-
-        within("fov", 0.0, 180.0, lo_open=True, hi_open=True)
-        within("num_classes", 2, MAX_CLASSES)
-        within("max_targets", 1, MAX_TARGETS)
-        within("max_budget", 1, MAX_BUDGET)
-        within("num_walls", 0, MAX_WALLS)
-        within("min_targets", 1, self.max_targets)
-        within("min_budget", 1, self.max_budget)
-        if self.robot_radius <= 0:
-            fail("robot_radius", "> 0")
-        if self.target_radius <= 0:
-            fail("target_radius", "> 0")
-        if self.world_size <= 2 * max(self.robot_radius, self.target_radius):
-            fail("world_size", f"> 2 * max(robot_radius, target_radius) = "
-                 f"{2 * max(self.robot_radius, self.target_radius)} (the world must be larger "
-                 "than the robot)")
-        if self.world_size > MAX_WORLD_SIZE:
-            fail("world_size", f"in (2 * max(robot_radius, target_radius), {MAX_WORLD_SIZE:g}] "
-                 "(larger worlds lose float32 precision)")
-        within("noise_std", 0.0, 10.0)
-        within("distance_weight", 0.0, 1e6)
-        within("orientation_weight", 0.0, 1e6)
-        if self.distance_weight + self.orientation_weight <= 0:
-            fail("distance_weight", "such that distance_weight + orientation_weight > 0")
-        within("distance_falloff", 0.0, 50.0)
-        within("linear_step", 0.0, self.world_size)
-        within("discrete_move", 0.0, self.world_size)
-        within("angular_step", 0.0, 180.0)
-        within("discrete_turn", 0.0, 180.0)
-        if self.num_walls > 0:
-            if self.wall_min_size <= 0:
-                fail("wall_min_size", "> 0")
-            if self.wall_max_size < self.wall_min_size:
-                fail("wall_max_size", f">= wall_min_size ({self.wall_min_size})")
-            if self.wall_max_size > self.world_size:
-                fail("wall_max_size", f"<= world_size ({self.world_size}) so walls fit")
-            # a wall must leave room for the robot to move around it
-            if self.wall_max_size + 2 * self.robot_radius > self.world_size - 2 * self.robot_radius:
-                fail(
-                    "wall_max_size",
-                    f"<= world_size - 4 * robot_radius ({self.world_size - 4 * self.robot_radius}) "
-                    "so a wall cannot cut the world in two",
-                )
-        within("reward_scale", 0.0, MAX_REWARD_SCALE, lo_open=True)
-        within("reference_min_entropy", 0.0, 1.0, hi_open=True)
-        within("under_robot_eps", 0.0, self.robot_radius, lo_open=True, hi_open=True)
+    def _check_parts(self) -> None:
+        """Every part's name is registered (or one a resolver makes)."""
         for kind in registry.KINDS:
             value = getattr(self, kind)
             try:
@@ -214,21 +144,23 @@ class SimParams:
             except ValueError as e:  # a name a resolver could not make (a bad scenario file)
                 raise ParamError(f"SimParams.{kind}={value!r} is invalid: {e}") from e
             if not ok:
-                fail(kind, f"one of {registry.names(kind)} (the registered {kind}s)")
+                _fail(self, kind, f"one of {registry.names(kind)} (the registered {kind}s)")
+
+    def _set_class_names(self) -> None:
+        """``class_names`` checked and made a tuple (default names when None)."""
         if self.class_names is not None:
             cn = self.class_names
+            distinct = (f"a sequence of num_classes={self.num_classes} distinct non-empty "
+                        "strings")
             if isinstance(cn, (str, bytes)) or not isinstance(cn, (tuple, list)):
-                fail("class_names", f"None or a sequence of num_classes={self.num_classes} "
-                     "distinct non-empty strings")
+                _fail(self, "class_names", f"None or {distinct}")
             names = tuple(cn)
             if len(names) != self.num_classes:
-                fail("class_names", f"a sequence of num_classes={self.num_classes} names")
+                _fail(self, "class_names", f"a sequence of num_classes={self.num_classes} names")
             if not all(isinstance(n, str) and n.strip() for n in names):
-                fail("class_names", f"a sequence of num_classes={self.num_classes} "
-                     "distinct non-empty strings")
+                _fail(self, "class_names", distinct)
             if len(set(names)) != len(names):
-                fail("class_names", f"a sequence of num_classes={self.num_classes} "
-                     "distinct non-empty strings (duplicates given)")
+                _fail(self, "class_names", f"{distinct} (duplicates given)")
             object.__setattr__(self, "class_names", names)
         elif self.num_classes == len(DEFAULT_CLASS_NAMES):
             object.__setattr__(self, "class_names", DEFAULT_CLASS_NAMES)
@@ -328,3 +260,108 @@ def parse_options(items: Any, where: str = "env option") -> dict[str, Any]:
 
 # A pytree with no leaves: params are static under jit and vmap.
 jax.tree_util.register_pytree_node(SimParams, lambda p: ((), p), lambda p, _: p)
+
+
+# --- validation: one table of rules, checked in order by SimParams.__post_init__ ------
+
+
+def _fail(params: SimParams, field: str, allowed: str) -> None:
+    raise ParamError(f"SimParams.{field}={getattr(params, field)!r} is invalid: must be {allowed}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """One check of a :class:`SimParams` field: ``ok(value, params)`` must hold (when
+    ``when(params)``, if given), else the error says the field "must be ``must``"
+    (a string, or a function of the params)."""
+
+    field: str
+    ok: Callable[[Any, Any], bool]
+    must: str | Callable[[Any], str]
+    when: Callable[[Any], bool] | None = None
+
+
+def _bound(b: float | str, params: Any) -> float:
+    return getattr(params, b) if isinstance(b, str) else b
+
+
+def within(field: str, lo: float | str, hi: float | str, lo_open: bool = False,
+           hi_open: bool = False, when: Callable[[Any], bool] | None = None) -> Rule:
+    """``field`` in [lo, hi] (``(`` / ``)`` where open); a bound may name another field."""
+    def ok(v, p):
+        a, b = _bound(lo, p), _bound(hi, p)
+        return not ((v < a or (lo_open and v == a)) or (v > b or (hi_open and v == b)))
+
+    def must(p):
+        return (f"in {'(' if lo_open else '['}{_bound(lo, p):g}, "
+                f"{_bound(hi, p):g}{')' if hi_open else ']'}")
+
+    return Rule(field, ok, must, when)
+
+
+def _finite(v, p) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
+def _integer(v, p) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int)
+
+
+def _walls(p) -> bool:
+    return p.num_walls > 0
+
+
+FINITE_FIELDS = ("world_size", "robot_radius", "target_radius", "fov", "linear_step",
+                 "angular_step", "discrete_move", "discrete_turn", "distance_weight",
+                 "orientation_weight", "distance_falloff", "noise_std", "wall_min_size",
+                 "wall_max_size", "reward_scale", "reference_min_entropy", "under_robot_eps")
+INTEGER_FIELDS = ("num_classes", "max_targets", "max_budget", "min_targets", "min_budget",
+                  "num_walls")
+BOOLEAN_FIELDS = ("solid_targets", "known_targets")
+
+#: Every rule of :meth:`SimParams.__post_init__`, in the order they are checked (types
+#: first, then ranges). A new field adds its rows here.
+RULES: tuple[Rule, ...] = (
+    *(Rule(f, _finite, "a finite number") for f in FINITE_FIELDS),
+    *(Rule(f, _integer, "an integer") for f in INTEGER_FIELDS),
+    *(Rule(f, lambda v, p: isinstance(v, bool), "True or False") for f in BOOLEAN_FIELDS),
+    within("fov", 0.0, 180.0, lo_open=True, hi_open=True),
+    within("num_classes", 2, MAX_CLASSES),
+    within("max_targets", 1, MAX_TARGETS),
+    within("max_budget", 1, MAX_BUDGET),
+    within("num_walls", 0, MAX_WALLS),
+    within("min_targets", 1, "max_targets"),
+    within("min_budget", 1, "max_budget"),
+    Rule("robot_radius", lambda v, p: v > 0, "> 0"),
+    Rule("target_radius", lambda v, p: v > 0, "> 0"),
+    Rule("world_size", lambda v, p: v > 2 * max(p.robot_radius, p.target_radius),
+         lambda p: f"> 2 * max(robot_radius, target_radius) = "
+                   f"{2 * max(p.robot_radius, p.target_radius)} (the world must be larger "
+                   "than the robot)"),
+    Rule("world_size", lambda v, p: v <= MAX_WORLD_SIZE,
+         f"in (2 * max(robot_radius, target_radius), {MAX_WORLD_SIZE:g}] "
+         "(larger worlds lose float32 precision)"),
+    within("noise_std", 0.0, 10.0),
+    within("distance_weight", 0.0, 1e6),
+    within("orientation_weight", 0.0, 1e6),
+    Rule("distance_weight", lambda v, p: p.distance_weight + p.orientation_weight > 0,
+         "such that distance_weight + orientation_weight > 0"),
+    within("distance_falloff", 0.0, 50.0),
+    within("linear_step", 0.0, "world_size"),
+    within("discrete_move", 0.0, "world_size"),
+    within("angular_step", 0.0, 180.0),
+    within("discrete_turn", 0.0, 180.0),
+    Rule("wall_min_size", lambda v, p: v > 0, "> 0", when=_walls),
+    Rule("wall_max_size", lambda v, p: v >= p.wall_min_size,
+         lambda p: f">= wall_min_size ({p.wall_min_size})", when=_walls),
+    Rule("wall_max_size", lambda v, p: v <= p.world_size,
+         lambda p: f"<= world_size ({p.world_size}) so walls fit", when=_walls),
+    # a wall must leave room for the robot to move around it
+    Rule("wall_max_size",
+         lambda v, p: not v + 2 * p.robot_radius > p.world_size - 2 * p.robot_radius,
+         lambda p: f"<= world_size - 4 * robot_radius ({p.world_size - 4 * p.robot_radius}) "
+                   "so a wall cannot cut the world in two", when=_walls),
+    within("reward_scale", 0.0, MAX_REWARD_SCALE, lo_open=True),
+    within("reference_min_entropy", 0.0, 1.0, hi_open=True),
+    within("under_robot_eps", 0.0, "robot_radius", lo_open=True, hi_open=True),
+)
