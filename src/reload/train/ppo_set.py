@@ -51,6 +51,7 @@ from reload.sim import core
 from reload.sim.params import SimParams
 from reload.train.config import ConfigError, EnvConfig
 from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
+from reload.train.spec import RunSpec
 
 ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
 #: SimParams fields that change what the network reads (the observation's layout,
@@ -537,13 +538,12 @@ class SetPPO:
                                 for w in self.worlds])
 
 
-def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
-                  env: EnvConfig, sim: SimParams, run_dir: Path, observation: str,
-                  resume: bool, progress, run_args: dict[str, Any],
-                  on_eval=None, worlds: list[dict[str, Any]] | None = None,
-                  init: str | Path | None = None) -> TrainResult:
+def train_set_ppo(spec: RunSpec) -> TrainResult:
     """The ``ppo-set`` / ``ppo-rnn`` / ``ppo-cnn`` training of :func:`reload.train.train`
-    (``worlds`` and ``init``: the module docstring)."""
+    (``spec.worlds`` and ``spec.init``: the module docstring)."""
+    algo, cfg, env, sim, worlds, init = (spec.algo, spec.cfg, spec.env, spec.sim, spec.worlds,
+                                         spec.init)
+    timesteps = spec.timesteps
     net_cfg = network_config(algo, PPOConfig.from_config(cfg))
     start = None if init is None else init_network(init, algo, net_cfg)
     runner = SetPPO(algo, cfg, env, sim, timesteps, worlds=worlds, init_params=start)
@@ -558,8 +558,7 @@ def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str
             extra["init"] = str(init)
         return dict(meta, **extra)
 
-    return train_chunked(runner, algo, "jax", timesteps, seed_list, cfg, run_dir,
-                         observation, resume, progress, run_args, meta_of, on_eval)
+    return train_chunked(runner, spec, meta_of)
 
 
 def init_network(path: str | Path, algo: str, net_cfg: dict[str, Any]) -> Any:

@@ -11,7 +11,6 @@ backend); :class:`RejaxRunner` holds its jitted pieces.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import jax
@@ -24,6 +23,7 @@ from reload.policies.trained import HEAD_OF
 from reload.sim.params import SimParams
 from reload.train.config import ConfigError, EnvConfig, activation_of
 from reload.train.run import TrainResult, make_evaluator, policy_meta, train_chunked
+from reload.train.spec import RunSpec
 
 
 def _tuples(x: Any) -> Any:
@@ -159,15 +159,13 @@ class RejaxRunner:
         return int(jnp.asarray(ts.global_step).reshape(-1)[0])
 
 
-def train_rejax(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
-                env: EnvConfig, sim: SimParams, run_dir: Path, observation: str, resume: bool,
-                progress, run_args: dict[str, Any], on_eval=None) -> TrainResult:
-    """The rejax training loop of :func:`reload.train.train` (in ``run_dir``, locked)."""
-    runner = RejaxRunner(algo, cfg, env, sim, timesteps)
+def train_rejax(spec: RunSpec) -> TrainResult:
+    """The rejax training loop of :func:`reload.train.train` (in ``spec.run_dir``, locked)."""
+    algo, cfg, env, sim = spec.algo, spec.cfg, spec.env, spec.sim
+    runner = RejaxRunner(algo, cfg, env, sim, spec.timesteps)
     activation, head = activation_of(algo, cfg), HEAD_OF[algo]
 
     def meta_of(**kw):
         return policy_meta(algo, "rejax", cfg, env, sim, activation=activation, head=head, **kw)
 
-    return train_chunked(runner, algo, "rejax", timesteps, seed_list, cfg, run_dir,
-                         observation, resume, progress, run_args, meta_of, on_eval)
+    return train_chunked(runner, spec, meta_of)

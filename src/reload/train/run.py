@@ -31,6 +31,7 @@ from reload.policies.trained import HEAD_OF, net_action
 from reload.sim.params import SimParams
 from reload.sim.rollout import rollout
 from reload.train.config import EnvConfig, activation_of
+from reload.train.spec import Runner, RunSpec
 
 #: ``wall_s``: seconds of wall time since the run started (compilation included;
 #: a resumed run goes on from where the killed one had got to at its last row)
@@ -271,22 +272,12 @@ def evaluation_returns(act: Callable, carry: Any, sim: SimParams, episodes: int)
     return jax.vmap(lambda k: rollout(k, unused, act, carry, sim).final.episode_return)(keys)
 
 
-def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_list: list[int],
-                  cfg: dict[str, Any], run_dir: Path, observation: str, resume: bool, progress,
-                  run_args: dict[str, Any], meta_of: Callable[..., dict[str, Any]],
-                  on_eval: Callable[[int, float], None] | None = None) -> TrainResult:
-    """The training loop of every backend whose whole training runs under ``jit`` with
-    the seeds vmapped: chunks of ``runner.chunk_steps`` env steps per seed, an
-    evaluation (logged, policies saved, ``on_eval`` called) and the full training
-    state (``state.ckpt``, for resume) every ``train.eval_every`` chunks and at the
-    end. ``runner`` gives ``init_state(seeds)``, ``chunk(ts)``, ``evaluate(ts)`` ((K, E)
-    returns), ``nets(ts)`` (the acting networks, seed axis first),
-    ``global_step(ts)``, ``extra_meta(ts)`` (per seed, what its checkpoints' meta
-    adds) and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=, best_return=)``
-    is a policy checkpoint's meta."""
-    t_start = time.perf_counter()
-    ts = runner.init_state(seed_list)
-    state_file = run_dir / "state.ckpt"
+def _resume_state(runner: Runner, ts: Any, spec: RunSpec) -> tuple[Any, int]:
+    """``(ts, start step)``: the saved training state of ``spec.run_dir`` when resuming
+    (refused, naming what differs, unless the run's arguments and config match), else
+    ``ts`` at step 0."""
+    algo, cfg, run_args, resume = spec.algo, spec.cfg, spec.run_args, spec.resume
+    state_file = spec.run_dir / "state.ckpt"
     start_step = 0
     if resume and state_file.exists():
         meta, arrays = read_file(state_file)
@@ -309,7 +300,28 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         start_step = runner.global_step(ts)
     elif resume:
         print(f"[{algo}] no {state_file} to resume from; starting a new run", file=sys.stderr)
-    files = RunFiles(run_dir, algo, backend, observation, seed_list,
+    return ts, start_step
+
+
+def train_chunked(runner: Runner, spec: RunSpec, meta_of: Callable[..., dict[str, Any]]
+                  ) -> TrainResult:
+    """The training loop of every backend whose whole training runs under ``jit`` with
+    the seeds vmapped: chunks of ``runner.chunk_steps`` env steps per seed, an
+    evaluation (logged, policies saved, ``on_eval`` called) and the full training
+    state (``state.ckpt``, for resume) every ``train.eval_every`` chunks and at the
+    end. ``runner`` gives ``init_state(seeds)``, ``chunk(ts)``, ``evaluate(ts)`` ((K, E)
+    returns), ``nets(ts)`` (the acting networks, seed axis first),
+    ``global_step(ts)``, ``extra_meta(ts)`` (per seed, what its checkpoints' meta
+    adds) and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=, best_return=)``
+    is a policy checkpoint's meta (:class:`reload.train.spec.Runner`)."""
+    t_start = time.perf_counter()
+    algo, backend, timesteps, seed_list, cfg = (spec.algo, spec.backend, spec.timesteps,
+                                                spec.seed_list, spec.cfg)
+    observation, progress, on_eval = spec.observation, spec.progress, spec.on_eval
+    ts = runner.init_state(seed_list)
+    ts, start_step = _resume_state(runner, ts, spec)
+    state_file = spec.run_dir / "state.ckpt"
+    files = RunFiles(spec.run_dir, algo, backend, observation, seed_list,
                      keep_rows_upto=start_step if start_step else None)
 
     def evaluate_and_save(ts, step):
@@ -327,7 +339,7 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         return returns
 
     def save_state(ts, step):
-        meta = {"kind": "train_state", "run": run_args, "config": cfg, "step": step,
+        meta = {"kind": "train_state", "run": spec.run_args, "config": cfg, "step": step,
                 "best": {str(s): b for s, b in files.best.items()}}
         write_file(state_file, meta, serialization.to_state_dict(jax.device_get(ts)))
 

@@ -42,6 +42,7 @@ from reload.train.run import (
     policy_meta,
     save_policies,
 )
+from reload.train.spec import RunSpec
 
 TORCH_THREADS_ENV = "RELOAD_TORCH_THREADS"
 
@@ -140,15 +141,14 @@ def extract_net(algo: str, model) -> tuple[dict[str, Any], str]:
     return net, _activation_name(pol)
 
 
-def train_sb3(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
-              env: EnvConfig, sim: SimParams, run_dir: Path, observation: str, resume: bool,
-              progress, run_args: dict[str, Any], on_eval=None) -> TrainResult:
-    """The stable-baselines3 training loop of :func:`reload.train.train` (in ``run_dir``,
-    locked), with :func:`torch_threads` torch threads."""
-    threads = torch_threads(cfg["sb3"].get("torch_threads"))
+def train_sb3(spec: RunSpec) -> TrainResult:
+    """The stable-baselines3 training loop of :func:`reload.train.train` (in
+    ``spec.run_dir``, locked), with :func:`torch_threads` torch threads."""
+    threads = torch_threads(spec.cfg["sb3"].get("torch_threads"))
     with _torch_thread_count(threads):
-        return _train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                          resume, progress, run_args, on_eval)
+        return _train_sb3(spec.algo, spec.timesteps, spec.seed_list, spec.cfg, spec.env,
+                          spec.sim, spec.run_dir, spec.observation, spec.resume,
+                          spec.progress, spec.run_args, spec.on_eval)
 
 
 def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir: Path,

@@ -38,6 +38,7 @@ from reload.train.config import (
     load_config,
 )
 from reload.train.run import TrainResult
+from reload.train.spec import RunSpec
 
 BACKENDS = ("rejax", "sb3")
 OBSERVATIONS = ("relative", "absolute", "relative+counts", "relative+counts+rays",
@@ -83,6 +84,48 @@ def train(
     (sb3: once every seed has that step). Returns a :class:`TrainResult` (paths to
     ``best.ckpt``, curves, TensorBoard events).
     """
+    backend, observation = _backend_and_observation(algo, backend, observation)
+    if not isinstance(timesteps, int) or isinstance(timesteps, bool) or timesteps < 1:
+        raise ConfigError(f"timesteps={timesteps!r}: must be an integer >= 1")
+    if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
+        raise ConfigError(f"seeds={seeds!r}: must be an integer >= 1")
+    if isinstance(config, dict):
+        cfg = load_config(algo, overrides=config)
+    else:
+        cfg = load_config(algo, config)
+    env = EnvConfig.from_config(cfg)  # the env section, read once for the whole run
+    if observation == "absolute" and env.features != "raw":
+        # polar features are body-frame quantities: the absolute-observation ablation
+        # (thesis fig. 5.9) must see only its own observation, scaled
+        cfg["env"]["features"] = "raw"
+        env = dataclasses.replace(env, features="raw")
+    sim_kw = dict(env_options or {})
+    sim_kw.update(observation=observation, action=ACTION_OF[algo])
+    sim = SimParams().replace(**sim_kw)
+    _check_start(algo, backend, cfg, sim, worlds, init)
+    run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
+    seed_list = [seed + i for i in range(seeds)]
+    run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
+                "observation": observation, "backend": backend,
+                "env_options": env_options or {}}
+    # only when used, so that runs without them (and their state files) are unchanged
+    if worlds:
+        run_args["worlds"] = [dict(w) for w in worlds]
+    if init is not None:
+        run_args["init"] = str(init)
+    spec = RunSpec(algo=algo, backend=backend, timesteps=timesteps, seeds=tuple(seed_list),
+                   cfg=cfg, env=env, sim=sim, run_dir=run_dir, observation=observation,
+                   run_args=run_args, resume=resume, progress=progress, on_eval=on_eval,
+                   worlds=worlds, init=init)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    # one writer per run directory: a second live train() into it raises RunDirBusy
+    with lock_run_dir(run_dir):
+        return _train_locked(spec)
+
+
+def _backend_and_observation(algo: str, backend: str, observation: str | None
+                             ) -> tuple[str, str]:
+    """The backend that trains ``algo`` and the observation it reads, checked."""
     check_algo(algo)
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}: choose one of {list(BACKENDS)}")
@@ -101,74 +144,41 @@ def train(
                               f"{list(MAP_OBSERVATIONS)}, not {observation!r}")
         raise ConfigError(f"observation {observation!r} is a map image: train it with "
                           f"--algo ppo-cnn ({algo} reads a vector observation)")
-    if not isinstance(timesteps, int) or isinstance(timesteps, bool) or timesteps < 1:
-        raise ConfigError(f"timesteps={timesteps!r}: must be an integer >= 1")
-    if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
-        raise ConfigError(f"seeds={seeds!r}: must be an integer >= 1")
-    if isinstance(config, dict):
-        cfg = load_config(algo, overrides=config)
-    else:
-        cfg = load_config(algo, config)
-    env = EnvConfig.from_config(cfg)  # the env section, read once for the whole run
-    if observation == "absolute" and env.features != "raw":
-        # polar features are body-frame quantities: the absolute-observation ablation
-        # (thesis fig. 5.9) must see only its own observation, scaled
-        cfg["env"]["features"] = "raw"
-        env = dataclasses.replace(env, features="raw")
-    sim_kw = dict(env_options or {})
-    sim_kw.update(observation=observation, action=ACTION_OF[algo])
-    sim = SimParams().replace(**sim_kw)
+    return backend, observation
+
+
+def _check_start(algo, backend, cfg, sim, worlds, init) -> None:
+    """Worlds and a start checkpoint only with reload's own PPO; bad ones fail here,
+    before the run directory."""
     if (worlds or init is not None) and backend != "jax":
         raise ConfigError(f"worlds and init (--world, --init) train with reload's own PPO "
                           f"(ppo-set, ppo-rnn, ppo-cnn), not {algo} with {backend}")
-    if backend == "jax":  # bad worlds or a bad start fail here, before the run directory
+    if backend == "jax":
         from reload.train.ppo_set import PPOConfig, init_network, mix_worlds, network_config
 
         mix_worlds(sim, worlds)
         if init is not None:
             init_network(init, algo, network_config(algo, PPOConfig.from_config(cfg)))
-    run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    # one writer per run directory: a second live train() into it raises RunDirBusy
-    with lock_run_dir(run_dir):
-        return _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
-                             resume, progress, seed, seeds, env_options, on_eval,
-                             worlds=worlds, init=init)
 
 
-def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend, resume,
-                  progress, seed, seeds, env_options, on_eval=None, worlds=None,
-                  init=None) -> TrainResult:
-    seed_list = [seed + i for i in range(seeds)]
-    run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
-                "observation": observation, "backend": backend,
-                "env_options": env_options or {}}
-    # only when used, so that runs without them (and their state files) are unchanged
-    if worlds:
-        run_args["worlds"] = [dict(w) for w in worlds]
-    if init is not None:
-        run_args["init"] = str(init)
-
+def _train_locked(spec: RunSpec) -> TrainResult:
+    run_dir, cfg = spec.run_dir, spec.cfg
     state_file = run_dir / "state.ckpt"
-    if (state_file.exists() or (run_dir / "result.json").exists()) and not resume:
+    if (state_file.exists() or (run_dir / "result.json").exists()) and not spec.resume:
         raise ConfigError(f"run directory {str(run_dir)!r} already holds a training run; "
                           "pass resume=True (--resume) to continue it or choose another out_dir")
-    if not resume or not (run_dir / "config.yaml").exists():
-        text = yaml.safe_dump({"run": run_args, "config": cfg}, sort_keys=False)
+    if not spec.resume or not (run_dir / "config.yaml").exists():
+        text = yaml.safe_dump({"run": spec.run_args, "config": cfg}, sort_keys=False)
         atomic_write_bytes(run_dir / "config.yaml", text.encode())
 
-    if backend == "jax":
+    if spec.backend == "jax":
         from reload.train.ppo_set import train_set_ppo
 
-        return train_set_ppo(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                             resume, progress, run_args, on_eval=on_eval, worlds=worlds,
-                             init=init)
-    if backend == "sb3":
+        return train_set_ppo(spec)
+    if spec.backend == "sb3":
         from reload.train.sb3_backend import train_sb3
 
-        return train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                         resume, progress, run_args, on_eval=on_eval)
+        return train_sb3(spec)
     from reload.train.rejax_backend import train_rejax
 
-    return train_rejax(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation, resume,
-                       progress, run_args, on_eval=on_eval)
+    return train_rejax(spec)
