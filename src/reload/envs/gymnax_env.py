@@ -32,7 +32,7 @@ import jax.numpy as jnp
 from flax import struct
 from gymnax.environments import environment, spaces
 
-from reload.envs.reward import REWARDS, redistribute
+from reload.envs.reward import REWARDS, reward_part
 from reload.policies.features import FEATURES, check_features, feature_size, obs_features
 from reload.sim import core
 from reload.sim.actions import action_format
@@ -60,7 +60,7 @@ class SimpleSimGymnax(environment.Environment):
                  features: str = "raw", reward: str = "thesis"):
         super().__init__()
         if reward not in REWARDS:
-            raise ValueError(f"reward={reward!r}: must be one of {REWARDS}")
+            raise ValueError(f"reward={reward!r}: must be one of {tuple(REWARDS)}")
         self.reward = reward
         self.sim = sim or SimParams()
         self.normalize = bool(normalize)
@@ -109,8 +109,7 @@ class SimpleSimGymnax(environment.Environment):
         before = state
         obs, state, reward, done, info = core.step(key, state, action, self.sim)
         info = {"max_available": info["max_available"], "return": state.episode_return}
-        if self.reward == "redistributed":
-            reward = redistribute(reward, core.reward_level(before, self.sim), state.budget)
+        reward = reward_part(self.reward).step_reward(reward, before, state.budget, self.sim)
         return self._obs(obs), state, reward, done, info
 
     def step_batch(self, keys: jax.Array, state: core.SimState, action: Any,

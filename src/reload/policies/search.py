@@ -53,7 +53,7 @@ import jax
 import jax.numpy as jnp
 import mctx
 
-from reload.envs.reward import redistribute
+from reload.envs.reward import REWARDS, reward_part
 from reload.policies import networks
 from reload.policies.base import Policy
 from reload.policies.planner import PlannerPolicy
@@ -101,7 +101,8 @@ class SearchPolicy(Policy):
         self.name = name or f"{trained.name}{tag}{num_simulations}"
         cfg = trained.meta["config"]
         self.gamma = float(cfg["ppo"]["gamma"])
-        self.redistributed = cfg.get("env", {}).get("reward", "thesis") == "redistributed"
+        # the reward the network was trained on (its value's units)
+        self.reward = reward_part(cfg.get("env", {}).get("reward", "thesis"))
         self.reward_std = float(trained.meta["reward_std"])
 
     def cache_key(self):
@@ -132,8 +133,7 @@ class SearchPolicy(Policy):
 
         def sample(rng, st, cand, action):
             _, nst, reward, done, _ = core.step(rng, st, cand[action], params)
-            if self.redistributed:
-                reward = redistribute(reward, core.reward_level(st, params), nst.budget)
+            reward = self.reward.step_reward(reward, st, nst.budget, params)
             nlogits, nvalue, ncand = self._evaluate(nst, params)
             return nst, reward, done, nlogits, nvalue, ncand
 
@@ -315,7 +315,8 @@ class OptionSearchPolicy(Policy):
                 a, pc = plan_act(o, pc, params, self.planner.config)
             no, nst, r, _, _ = core.step(jax.random.fold_in(key, h), st, a, params)
             if self.horizon is not None:
-                r = redistribute(r, core.reward_level(st, params), nst.budget) / self.reward_std
+                pay = REWARDS["redistributed"].step_reward
+                r = pay(r, st, nst.budget, params) / self.reward_std
             return h + 1, no, pc, nst, ret + disc * r, disc * self.gamma
 
         init = (jnp.zeros((), jnp.int32), obs, plan, state, jnp.zeros(()), jnp.ones(()))

@@ -45,7 +45,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from reload.envs.reward import redistribute
+from reload.envs.reward import reward_part
 from reload.policies import networks
 from reload.sim import core
 from reload.sim.params import SimParams
@@ -376,9 +376,9 @@ class SetPPO:
             # the same bits as vmap(core.step_autoreset), resetting only the ended envs
             env_key, obs, state, reward, done, _ = core.step_autoreset_batch(
                 keys, before, act, sim)
-            if self.env.reward == "redistributed":
-                level = jax.vmap(lambda s: core.reward_level(s, sim))(before)
-                reward = redistribute(reward, level, before.budget - 1)
+            pay = reward_part(self.env.reward).step_reward
+            reward = jax.vmap(lambda r, s, b: pay(r, s, b, sim))(reward, before,
+                                                                 before.budget - 1)
             return env_key, obs, state, reward, done
 
         return self._by_world(one_world, env_key, action, states=env_states)

@@ -93,14 +93,13 @@ def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
     import jax
 
     import reload.envs  # noqa: F401  (registers the ids)
-    from reload.envs.reward import RedistributedReward
+    from reload.envs.reward import reward_part
     from reload.policies.features import feature_size, obs_features
 
     # a TimeLimit of the run's own max_budget (the id's is the default budget's)
     env = gym.make(_env_id(algo, sim.observation), params=sim, max_episode_steps=sim.max_budget)
     features = env_cfg.features
-    if env_cfg.reward == "redistributed":
-        env = RedistributedReward(env)
+    env = reward_part(env_cfg.reward).wrap_gym(env)
     if env_cfg.normalize:
         fn = jax.jit(lambda o: obs_features(o, sim, features))
         space = gym.spaces.Box(-2.0, 2.0, (feature_size(sim, features),), np.float32)
