@@ -218,3 +218,15 @@ def test_import_reload_changes_no_jax_setting():
                          env=env, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split("\n")[:2] == ["[]", "False"]  # the env still makes its choice
+
+
+def test_no_function_is_longer_than_a_screen():
+    """At most 80 lines a function (its decorators left out)."""
+    long = []
+    for m, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > 80:
+                    long.append(f"{m}.{node.name}: {n} lines")
+    assert long == []

@@ -33,6 +33,13 @@ def _params(env: list[str] | None, scenario: list[str] | None = None):
 
 
 def register(app: typer.Typer) -> None:
+    """Add ``reload play``, ``record`` and ``plot`` to the command line."""
+    _register_play(app)
+    _register_record(app)
+    _register_plot(app)
+
+
+def _register_play(app: typer.Typer) -> None:
     @app.command("play")
     def play_cmd(
         seed: int = typer.Option(0, "--seed", "-s", help="Seed of the first episode (then +1)."),
@@ -64,6 +71,8 @@ def register(app: typer.Typer) -> None:
             fail(f"--keys: {e}")
         typer.echo(f"{sum(len(p) for p in log.poses)} steps over {len(log.poses)} episode(s)")
 
+
+def _register_record(app: typer.Typer) -> None:
     @app.command("record")
     def record_cmd(
         out: Path = typer.Argument(..., help="Output video: OUT.mp4 or OUT.gif."),
@@ -105,6 +114,8 @@ def register(app: typer.Typer) -> None:
                        f"{s['budget']} steps, return {s['return']:.1f} ({pct:.1f}% of max)")
         typer.echo(f"wrote {res['frames']} frames to {res['path']}")
 
+
+def _register_plot(app: typer.Typer) -> None:
     @app.command("plot")
     def plot_cmd(
         results_dir: Path = typer.Argument(..., help="Directory searched for episodes.csv, "

@@ -101,6 +101,36 @@ def display_problem(environ: Mapping[str, str] | None = None,
             "reload play --keys up,up,left,space,esc")
 
 
+def _read_events(paused: bool) -> tuple[set[int], bool, bool, bool]:
+    """This frame's pygame events: ``(pressed drive keys, quit, restart, paused)``."""
+    pressed: set[int] = set()
+    quit_now = restart = False
+    for ev in pygame.event.get():
+        if ev.type == pygame.QUIT:
+            quit_now = True
+        elif ev.type == pygame.KEYDOWN:
+            if ev.key == pygame.K_ESCAPE:
+                quit_now = True
+            elif ev.key == pygame.K_p:
+                paused = not paused
+            elif ev.key == pygame.K_r:
+                restart = True
+            elif ev.key in ARROWS or ev.key == pygame.K_SPACE:
+                pressed.add(ev.key)
+    return pressed, quit_now, restart, paused
+
+
+def _step(env, action, log: PlayLog, trail: list) -> tuple[float, bool, dict]:
+    """One step of the session's env, logged: ``(reward, done, info)``."""
+    _, reward, _, done, info = env.step(action)
+    st = env.state
+    pose = (float(st.robot_pos[0]), float(st.robot_pos[1]), float(st.robot_heading))
+    log.poses[-1].append(pose)
+    log.actions[-1].append(action)
+    trail.append(pose[:2])
+    return reward, done, info
+
+
 def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
          scripted_keys: Sequence[str] | None = None, max_episodes: int | None = None,
          print_fn: Callable[[str], None] = print, camera: bool = False) -> PlayLog:
@@ -140,8 +170,7 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
         print_fn(format_summary(s))
 
     trail = new_episode()
-    info: dict = {}
-    reward = 0.0
+    info, reward = {}, 0.0
     paused = False
     frame = 0
     try:
@@ -152,20 +181,7 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
                 for code in script[frame]:
                     pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=code, mod=0))
             frame += 1
-            pressed: set[int] = set()
-            quit_now = restart = False
-            for ev in pygame.event.get():
-                if ev.type == pygame.QUIT:
-                    quit_now = True
-                elif ev.type == pygame.KEYDOWN:
-                    if ev.key == pygame.K_ESCAPE:
-                        quit_now = True
-                    elif ev.key == pygame.K_p:
-                        paused = not paused
-                    elif ev.key == pygame.K_r:
-                        restart = True
-                    elif ev.key in ARROWS or ev.key == pygame.K_SPACE:
-                        pressed.add(ev.key)
+            pressed, quit_now, restart, paused = _read_events(paused)
             if quit_now:
                 if env.state.time > 0:
                     finish(ended_early=True)
@@ -180,13 +196,7 @@ def play(params: SimParams | None = None, seed: int = 0, *, fps: int = 15,
                 held = pygame.key.get_pressed()
                 pressed |= {k for k in ARROWS if held[k]}
             if pressed and not paused:
-                action = keys_to_action(pressed, params)
-                _, reward, _, done, info = env.step(action)
-                st = env.state
-                pose = (float(st.robot_pos[0]), float(st.robot_pos[1]), float(st.robot_heading))
-                log.poses[-1].append(pose)
-                log.actions[-1].append(action)
-                trail.append(pose[:2])
+                reward, done, info = _step(env, keys_to_action(pressed, params), log, trail)
                 if done:
                     finish(ended_early=False)
                     renderer.draw(env.state, info=info, reward=reward, trail=trail,

@@ -71,6 +71,66 @@ def expected_calibration_error(conf: np.ndarray, correct: np.ndarray,
     return float(ece)
 
 
+def _calibrate_and_test(held_out, k_cal, k_test, train_s: float) -> tuple[float, dict]:
+    """The temperature (the grid value with the lowest NLL on the calibration renders)
+    and the test summary on the test renders of ``held_out(key)``."""
+    logits, y, _, _ = held_out(k_cal)
+    temps = np.exp(np.linspace(np.log(0.25), np.log(4.0), 81))
+
+    def nll(t):
+        z = logits / t
+        z = z - z.max(-1, keepdims=True)
+        return float(np.mean(np.log(np.exp(z).sum(-1)) - z[np.arange(len(y)), y]))
+
+    temperature = float(temps[np.argmin([nll(t) for t in temps])])
+    logits, y, d, a = held_out(k_test)
+    z = logits / temperature
+    p = np.exp(z - z.max(-1, keepdims=True))
+    p /= p.sum(-1, keepdims=True)
+    pred, conf = p.argmax(-1), p.max(-1)
+    correct = (pred == y).astype(np.float64)
+    near_front = (d < 150) & (a < 45)
+    far = d > 400
+    summary = {
+        "test_renders": int(len(y)),
+        "accuracy": float(correct.mean()),
+        "accuracy_near_front": float(correct[near_front].mean()),
+        "accuracy_far": float(correct[far].mean()),
+        "ece": expected_calibration_error(conf, correct),
+        "ece_untempered": expected_calibration_error(
+            *_conf_correct(logits, y)),
+        "temperature": temperature,
+        "train_s": round(train_s, 1),
+    }
+    return temperature, summary
+
+
+def _write_files(out: Path, net, n: int, features, hidden: int, temperature: float,
+                 summary: dict, *, seed: int, steps: int, batch: int, lr: float,
+                 command: str | None) -> tuple[bytes, Path]:
+    """Write the weights file and its provenance beside it (``.json``)."""
+    meta = {"seed": seed, "steps": steps, "batch": batch, **summary}
+    data = weights_bytes(net, num_classes=n, features=tuple(features), hidden=hidden,
+                         temperature=temperature, meta=meta)
+    atomic_write_bytes(out, data)
+    prov = out.with_suffix(".json")
+    atomic_write_json(prov, {
+        "what": "reload learned-detector weights (reload.sim.learned)",
+        "command": command or f"reload detector train --steps {steps} --batch {batch} "
+                              f"--seed {seed} --out {out.name}",
+        "seed": seed, "steps": steps, "batch": batch, "lr": lr,
+        "features": list(features), "hidden": hidden,
+        "camera": {"image_size": camera.IMAGE_SIZE, "focal": camera.FOCAL,
+                   "pixel_noise": camera.PIXEL_NOISE, "blobs": camera.NUM_BLOBS},
+        **summary,
+        "weights_sha256": hashlib.sha256(data).hexdigest(),
+        "weights_bytes": len(data),
+        "versions": provenance.versions(provenance.TRAINING_PACKAGES),
+        "machine": provenance.machine(),
+    })
+    return data, prov
+
+
 def train_detector(out: str | Path, *, steps: int = 3500, batch: int = 128, seed: int = 0,
                    lr: float = 3e-3, features: tuple[int, ...] = DEFAULT_FEATURES,
                    hidden: int = 64, eval_size: int = 8192,
@@ -134,58 +194,13 @@ def train_detector(out: str | Path, *, steps: int = 3500, batch: int = 128, seed
             loss_acc, acc_acc = 0.0, 0.0
     train_s = time.perf_counter() - t0
 
-    # temperature: the grid value with the lowest NLL on the calibration renders
-    logits, y, _, _ = held_out(k_cal)
-    temps = np.exp(np.linspace(np.log(0.25), np.log(4.0), 81))
-
-    def nll(t):
-        z = logits / t
-        z = z - z.max(-1, keepdims=True)
-        return float(np.mean(np.log(np.exp(z).sum(-1)) - z[np.arange(len(y)), y]))
-
-    temperature = float(temps[np.argmin([nll(t) for t in temps])])
-    logits, y, d, a = held_out(k_test)
-    z = logits / temperature
-    p = np.exp(z - z.max(-1, keepdims=True))
-    p /= p.sum(-1, keepdims=True)
-    pred, conf = p.argmax(-1), p.max(-1)
-    correct = (pred == y).astype(np.float64)
-    near_front = (d < 150) & (a < 45)
-    far = d > 400
-    summary = {
-        "test_renders": int(len(y)),
-        "accuracy": float(correct.mean()),
-        "accuracy_near_front": float(correct[near_front].mean()),
-        "accuracy_far": float(correct[far].mean()),
-        "ece": expected_calibration_error(conf, correct),
-        "ece_untempered": expected_calibration_error(
-            *_conf_correct(logits, y)),
-        "temperature": temperature,
-        "train_s": round(train_s, 1),
-    }
+    temperature, summary = _calibrate_and_test(held_out, k_cal, k_test, train_s)
     say(f"[detector] test accuracy {summary['accuracy']:.3f} (near/front "
         f"{summary['accuracy_near_front']:.3f}, far {summary['accuracy_far']:.3f}), "
         f"ECE {summary['ece']:.3f} at temperature {temperature:.2f}")
 
-    meta = {"seed": seed, "steps": steps, "batch": batch, **summary}
-    data = weights_bytes(net, num_classes=n, features=tuple(features), hidden=hidden,
-                         temperature=temperature, meta=meta)
-    atomic_write_bytes(out, data)
-    prov = out.with_suffix(".json")
-    atomic_write_json(prov, {
-        "what": "reload learned-detector weights (reload.sim.learned)",
-        "command": command or f"reload detector train --steps {steps} --batch {batch} "
-                              f"--seed {seed} --out {out.name}",
-        "seed": seed, "steps": steps, "batch": batch, "lr": lr,
-        "features": list(features), "hidden": hidden,
-        "camera": {"image_size": camera.IMAGE_SIZE, "focal": camera.FOCAL,
-                   "pixel_noise": camera.PIXEL_NOISE, "blobs": camera.NUM_BLOBS},
-        **summary,
-        "weights_sha256": hashlib.sha256(data).hexdigest(),
-        "weights_bytes": len(data),
-        "versions": provenance.versions(provenance.TRAINING_PACKAGES),
-        "machine": provenance.machine(),
-    })
+    data, prov = _write_files(out, net, n, features, hidden, temperature, summary, seed=seed,
+                              steps=steps, batch=batch, lr=lr, command=command)
     say(f"[detector] wrote {out} ({len(data) / 1024:.0f} KiB) and {prov}")
     return DetectorTrainResult(out, prov, summary)
 

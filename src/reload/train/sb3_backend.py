@@ -150,6 +150,43 @@ def train_sb3(spec: RunSpec) -> TrainResult:
                           spec.progress, spec.run_args, spec.on_eval)
 
 
+def _eval_callback(BaseCallback, evaluate, prog, eval_every: int, timesteps: int):
+    """The sb3 callback class of a run: ``evaluate`` every ``eval_every`` env steps
+    (the final one is done after ``learn()``), the model saved then, and a progress
+    line every 10 s."""
+
+    class EvalProgress(BaseCallback):
+        def __init__(self, seed, zip_path):
+            super().__init__()
+            self.seed, self.zip_path = seed, zip_path
+            self.next_eval = 0
+            self.last_print = time.perf_counter()
+            self.t0 = time.perf_counter()
+            self.s0 = 0
+            self.latest = None
+            self.last_eval_step = -1
+
+        def _on_training_start(self):
+            self.s0 = self.num_timesteps
+            self.next_eval = (self.num_timesteps // eval_every + 1) * eval_every
+
+        def _on_step(self):
+            n = self.num_timesteps
+            now = time.perf_counter()
+            if n >= self.next_eval and n < timesteps:  # the final one is done after learn()
+                self.latest = evaluate(self.model, self.seed, n)
+                self.last_eval_step = n
+                self.next_eval += eval_every
+                atomic_write(self.zip_path, self.model.save, suffix=".zip")
+            if now - self.last_print >= 10.0:
+                self.last_print = now
+                rate = (n - self.s0) / max(now - self.t0, 1e-9)
+                prog(n, rate, self.latest)
+            return True
+
+    return EvalProgress
+
+
 def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir: Path,
                observation, resume, progress, run_args, on_eval=None):
     import jax
@@ -191,34 +228,7 @@ def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir
             on_eval(step, float(np.mean(list(at_step.values()))))
         return r
 
-    class EvalProgress(BaseCallback):
-        def __init__(self, seed, zip_path):
-            super().__init__()
-            self.seed, self.zip_path = seed, zip_path
-            self.next_eval = 0
-            self.last_print = time.perf_counter()
-            self.t0 = time.perf_counter()
-            self.s0 = 0
-            self.latest = None
-            self.last_eval_step = -1
-
-        def _on_training_start(self):
-            self.s0 = self.num_timesteps
-            self.next_eval = (self.num_timesteps // eval_every + 1) * eval_every
-
-        def _on_step(self):
-            n = self.num_timesteps
-            now = time.perf_counter()
-            if n >= self.next_eval and n < timesteps:  # the final one is done after learn()
-                self.latest = evaluate(self.model, self.seed, n)
-                self.last_eval_step = n
-                self.next_eval += eval_every
-                atomic_write(self.zip_path, self.model.save, suffix=".zip")
-            if now - self.last_print >= 10.0:
-                self.last_print = now
-                rate = (n - self.s0) / max(now - self.t0, 1e-9)
-                prog(n, rate, self.latest)
-            return True
+    EvalProgress = _eval_callback(BaseCallback, evaluate, prog, eval_every, timesteps)
 
     for s in seed_list:
         zip_path = run_dir / f"seed{s}" / "sb3_model.zip"

@@ -147,6 +147,20 @@ def write_results(out: Path, rows: list[dict[str, Any]], params: dict[str, Param
     _plot_returns(out / "returns.png", rows)
     _plot_importance(out / "importance.png", importances, why)
 
+    lines = _report_lines(out, rows, params, algo=algo, timesteps=timesteps, steps=steps,
+                          seeds=seeds, base=base, wall=wall, table=table, best=best,
+                          base_row=base_row, importances=importances, why=why)
+    report = atomic_write_text(out / "report.md", "\n".join(lines))
+    return SweepResult(out_dir=out, best_checkpoint=best_ckpt, best_trial=best, trials=rows,
+                       report=report, wall_time_s=wall)
+
+
+def _report_lines(out: Path, rows: list[dict[str, Any]], params: dict[str, Param], *, algo: str,
+                  timesteps: int, steps: int, seeds: int, base: dict[str, Any], wall: float,
+                  table: str, best: dict[str, Any] | None, base_row: dict[str, Any] | None,
+                  importances: dict[str, float], why: str) -> list[str]:
+    """The lines of ``report.md``."""
+    keys = list(params)
     lines = [f"# Sweep report: {algo}", "",
              f"{len(rows)} trials, {steps:,} env steps per seed x {seeds} seed(s) each"
              + (f" (--timesteps {timesteps:,} rounded up to whole chunks of "
@@ -181,9 +195,7 @@ def write_results(out: Path, rows: list[dict[str, Any]], params: dict[str, Param
     else:
         lines += [f"Not computed: {why}."]
     lines += ["", "![importance](importance.png)", ""]
-    report = atomic_write_text(out / "report.md", "\n".join(lines))
-    return SweepResult(out_dir=out, best_checkpoint=best_ckpt, best_trial=best, trials=rows,
-                       report=report, wall_time_s=wall)
+    return lines
 
 
 def _count(items) -> dict[str, int]:
