@@ -1,0 +1,144 @@
+"""The "how to add" recipes of docs/architecture.md, each run as a user would: a
+plugin module registers a toy part, and the command line (``reload evaluate``,
+``reload train``) uses it by name, in a fresh process."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import yaml
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+PLUGIN = '''
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from reload.envs.reward import Reward, register_reward
+from reload.sim.detectors import Detector, register_detector
+from reload.sim.observations import RelativeObservation, register_observation_format
+
+
+class WithTime(RelativeObservation):
+    """The recipe's observation: the relative one plus the steps taken so far."""
+    name = "recipe-relative+time"
+
+    def size(self, params):
+        return super().size(params) + 1
+
+    def observe(self, state, params):
+        return jnp.concatenate([super().observe(state, params),
+                                state.time.astype(jnp.float32)[None]])
+
+    def bounds(self, params):
+        low, high = super().bounds(params)
+        return np.append(low, np.float32(0)), np.append(high, np.float32(params.max_budget))
+
+    def scale(self, params):
+        return jnp.append(super().scale(params), float(params.max_budget))
+
+
+class Perfect(Detector):
+    """The recipe's detector: always certain of the true class."""
+    name = "recipe-perfect"
+
+    def num_draws(self, params):
+        return 1
+
+    def detect(self, u, state, geom, params):
+        probs = jax.nn.one_hot(state.target_class, params.num_classes, dtype=jnp.float32)
+        return probs, jnp.ones((params.max_targets,), jnp.float32)
+
+
+class Half(Reward):
+    """The recipe's reward: half the thesis's, every step."""
+    name = "recipe-half"
+
+    def step_reward(self, reward, before, budget_left, params):
+        return 0.5 * reward
+
+    def wrap_gym(self, env):
+        raise NotImplementedError("recipe-half trains with the JAX backends only")
+
+
+register_observation_format(WithTime())
+register_detector(Perfect())
+register_reward(Half())
+'''
+
+
+def _reload(tmp: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
+    """``reload ARGS`` in a fresh process that first imports the plugin."""
+    (tmp / "recipe_plugin.py").write_text(PLUGIN)
+    code = ("import sys, recipe_plugin\n"
+            "from reload.cli import main\n"
+            f"sys.argv = ['reload', *{list(args)!r}]\n"
+            "main()\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp), str(SRC)]))
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=timeout, cwd=tmp)
+
+
+def _summary(out: Path, policy: str = "handcrafted") -> dict:
+    return json.loads((out / policy / "summary.json").read_text())
+
+
+def test_recipe_an_observation_runs_through_the_cli(tmp_path):
+    base = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
+                   "--out", str(tmp_path / "base"))
+    mine = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
+                   "-e", "observation=recipe-relative+time", "--out", str(tmp_path / "mine"))
+    assert base.returncode == 0 and mine.returncode == 0, mine.stderr[-2000:]
+    # the baseline reads the observation through its format: the same episodes
+    assert (_summary(tmp_path / "mine")["mean"]
+            == _summary(tmp_path / "base")["mean"])
+
+
+def test_recipe_a_detector_runs_through_the_cli(tmp_path):
+    r = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
+                "-e", "detector=recipe-perfect", "--out", str(tmp_path / "perfect"))
+    f = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
+                "--out", str(tmp_path / "formula"))
+    assert r.returncode == 0 and f.returncode == 0, r.stderr[-2000:]
+    # a certain detector's looks have entropy 0: every look pays the most it can
+    assert (_summary(tmp_path / "perfect")["mean"]
+            > _summary(tmp_path / "formula")["mean"])
+
+
+def test_recipe_a_reward_trains_through_the_cli(tmp_path):
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump({
+        "env": {"reward": "recipe-half"},
+        "train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
+        "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
+                  "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}}))
+    out = tmp_path / "run"
+    r = _reload(tmp_path, "train", "--algo", "ppo", "--timesteps", "512", "--config", str(cfg),
+                "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr[-3000:]
+    saved = yaml.safe_load((out / "config.yaml").read_text())
+    assert saved["config"]["env"]["reward"] == "recipe-half"
+    assert (out / "best.ckpt").is_file()
+    # an unregistered reward is one clear line and exit code 2
+    cfg.write_text(cfg.read_text().replace("recipe-half", "no-such-reward"))
+    bad = _reload(tmp_path, "train", "--algo", "ppo", "--timesteps", "512", "--config",
+                  str(cfg), "--out", str(tmp_path / "bad"), "--quiet")
+    assert bad.returncode == 2 and "no-such-reward" in bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
+def test_the_plugin_is_what_the_docs_show():
+    """docs/architecture.md's recipes are the plugin's classes (kept in step by hand;
+    this test fails when one of them drifts)."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    for name in ("class WithTime(RelativeObservation)", "class Perfect(Detector)",
+                 "class Half(Reward)", "register_reward(Half())",
+                 "register_detector(Perfect())", "register_observation_format(WithTime())"):
+        assert name in doc and name in PLUGIN, name
+    assert textwrap.dedent(PLUGIN)  # the plugin is importable text
