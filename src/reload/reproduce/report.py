@@ -315,7 +315,7 @@ def _differences_section(run: _Run) -> list[str]:
         "false classes; ours are probability vectors, which changes entropies slightly.",
         "- **Training budget.** We train for far fewer steps than the thesis's 4M SAC steps, on "
         f"this machine ({provenance.machine()}), with hyperparameters tuned for this environment "
-        "(see the README); the learning algorithms are rejax's JAX implementations, not "
+        "(see docs/training.md); the learning algorithms are rejax's JAX implementations, not "
         "stable-baselines3's.",
         "- **Training reward and inputs.** The packaged configs train on the thesis's reward "
         "paid when it is earned (each change of the per-step reward times the steps it will be "
@@ -360,6 +360,9 @@ def _machine_section() -> list[str]:
     return ["## Machine and versions", "",
             f"- machine: {provenance.machine()}; the load average when each stage finished is "
             "in the stage table (wall times on a shared machine are upper bounds)",
+            "- simulator semantics {sim_semantics}, numerics {sim_numerics} (docs/reliability.md: "
+            "the same bits on one machine and version; every figure within its 95% CI "
+            "elsewhere)".format(**provenance.simulator()),
             f"- python {platform.python_version()}; "
             + ", ".join(f"{k} {v}" for k, v in vers.items()), ""]
 

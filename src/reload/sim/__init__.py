@@ -18,7 +18,7 @@ from reload.sim.core import (
     step_autoreset_batch,
     true_class_confidence,
 )
-from reload.sim.params import DEFAULT_CLASS_NAMES, ParamError, SimParams
+from reload.sim.params import DEFAULT_CLASS_NAMES, ParamError, SimParams  # noqa: E402
 
 __all__ = [
     "DEFAULT_CLASS_NAMES", "ParamError", "SimParams", "SimState", "detect", "entropy",

@@ -104,7 +104,23 @@ def train(
     sim = SimParams().replace(**sim_kw)
     _check_start(algo, backend, cfg, sim, worlds, init)
     run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    check_run_dir(run_dir, resume)
     seed_list = [seed + i for i in range(seeds)]
+    run_args = _run_args(algo, timesteps, seed_list, observation, backend, env_options,
+                         worlds, init, _input_hashes(config, sim, worlds, init))
+    spec = RunSpec(algo=algo, backend=backend, timesteps=timesteps, seeds=tuple(seed_list),
+                   cfg=cfg, env=env, sim=sim, run_dir=run_dir, observation=observation,
+                   run_args=run_args, resume=resume, progress=progress, on_eval=on_eval,
+                   worlds=worlds, init=init)
+    # one writer per run directory: a second live train() into it raises RunDirBusy
+    with lock_run_dir(run_dir):
+        return _train_locked(spec)
+
+
+def _run_args(algo, timesteps, seed_list, observation, backend, env_options, worlds, init,
+              inputs) -> dict[str, Any]:
+    """What ``config.yaml`` and ``state.ckpt`` record of the run's arguments."""
     run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
                 "observation": observation, "backend": backend,
                 "env_options": env_options or {}}
@@ -113,14 +129,9 @@ def train(
         run_args["worlds"] = [dict(w) for w in worlds]
     if init is not None:
         run_args["init"] = str(init)
-    spec = RunSpec(algo=algo, backend=backend, timesteps=timesteps, seeds=tuple(seed_list),
-                   cfg=cfg, env=env, sim=sim, run_dir=run_dir, observation=observation,
-                   run_args=run_args, resume=resume, progress=progress, on_eval=on_eval,
-                   worlds=worlds, init=init)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    # one writer per run directory: a second live train() into it raises RunDirBusy
-    with lock_run_dir(run_dir):
-        return _train_locked(spec)
+    if inputs:
+        run_args["inputs"] = dict(inputs)
+    return run_args
 
 
 def _backend_and_observation(algo: str, backend: str, observation: str | None
@@ -159,6 +170,39 @@ def _check_start(algo, backend, cfg, sim, worlds, init) -> None:
         mix_worlds(sim, worlds)
         if init is not None:
             init_network(init, algo, network_config(algo, PPOConfig.from_config(cfg)))
+
+
+#: the files of a training run directory (and of its seeds' subdirectories)
+RUN_FILES = ("config.yaml", "state.ckpt", "result.json")
+
+
+def check_run_dir(run_dir: Path, resume: bool) -> None:
+    """Refuse a run directory that holds results of another kind (an evaluation, a
+    reproduce pipeline, anything but a training run): ``--resume`` would otherwise
+    start a new run beside them, and a new run would mix with them."""
+    if not run_dir.is_dir() or any((run_dir / f).exists() for f in RUN_FILES):
+        return
+    others = sorted(p.name for p in run_dir.iterdir() if not p.name.startswith("."))
+    if others:
+        shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+        what = "--resume: " if resume else ""
+        raise ConfigError(f"{what}{str(run_dir)!r} is not a training run (no "
+                          f"{' or '.join(RUN_FILES)}; it holds {shown}): pass the --out of a "
+                          "training run, or a new or empty directory")
+
+
+def _input_hashes(config, sim: SimParams, worlds, init) -> dict[str, str]:
+    """sha256 of each file the run reads: the ``--config`` file, the scenario files
+    of its worlds and the ``--init`` checkpoint (a resume refuses an edited one)."""
+    from reload import provenance
+    from reload.sim.scenarios import scenario_files
+
+    files: list[Any] = [config] if isinstance(config, (str, Path)) else []
+    for w in [{}] + list(worlds or []):
+        files += scenario_files(sim.replace(**w))
+    if init is not None:
+        files.append(init)
+    return provenance.input_hashes(files)
 
 
 def _train_locked(spec: RunSpec) -> TrainResult:
