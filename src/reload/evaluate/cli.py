@@ -91,40 +91,42 @@ def register(app: typer.Typer) -> None:
             if out is not None:
                 lock.release()
 
-    def _evaluate_and_report(policy, episodes, seed, env_option, out, quiet,
-                             record_paths, console, overwrite=False) -> None:
-        from reload.cliutil import fail
-        from reload.evaluate import paired_comparison, run_evaluation
-        from reload.evaluate.harness import PolicyError
 
-        try:
-            evals = run_evaluation(policy, episodes, seed, env_option, out,
-                                   progress=not quiet, record_paths=record_paths,
-                                   overwrite=overwrite)
-        except (ValueError, PolicyError, FileNotFoundError) as e:
-            fail(str(e))
-        summary_tables(evals, console)
-        names = list(evals)
-        comparisons = []
-        for other in names[1:]:
-            c = paired_comparison(evals[other].results, evals[names[0]].results)
-            comparisons.append(c)
-            console.print(
-                f"paired: {other} - {names[0]} = {c['mean_difference']:+.1f} "
-                f"[{c['ci95'][0]:+.1f}, {c['ci95'][1]:+.1f}] per episode, "
-                f"{other} better in {100 * c['a_wins']:.0f}% of episodes, "
-                f"Wilcoxon p = {c['wilcoxon_p']:.2g}")
-        if out is not None:
-            from reload import provenance
-            from reload.evaluate.io import input_files
-            from reload.fileio import atomic_write_json
+def _evaluate_and_report(policy, episodes, seed, env_option, out, quiet,
+                         record_paths, console, overwrite=False) -> None:
+    """Run the evaluation, print its tables and paired comparisons, write comparison.json."""
+    from reload.cliutil import fail
+    from reload.evaluate import paired_comparison, run_evaluation
+    from reload.evaluate.harness import PolicyError
 
-            first = evals[names[0]].results.params
-            atomic_write_json(Path(out) / "comparison.json", {
-                "seed": seed, "episodes": episodes, "policies": names,
-                "inputs": input_files(first),
-                "ran": {n: {f: getattr(evals[n].results.params, f)
-                            for f in ("observation", "action", "detector")} for n in names},
-                **provenance.simulator(),
-                "summaries": {n: evals[n].summary for n in names}, "paired": comparisons})
-            console.print(f"results written to {out}/")
+    try:
+        evals = run_evaluation(policy, episodes, seed, env_option, out,
+                               progress=not quiet, record_paths=record_paths,
+                               overwrite=overwrite)
+    except (ValueError, PolicyError, FileNotFoundError) as e:
+        fail(str(e))
+    summary_tables(evals, console)
+    names = list(evals)
+    comparisons = []
+    for other in names[1:]:
+        c = paired_comparison(evals[other].results, evals[names[0]].results)
+        comparisons.append(c)
+        console.print(
+            f"paired: {other} - {names[0]} = {c['mean_difference']:+.1f} "
+            f"[{c['ci95'][0]:+.1f}, {c['ci95'][1]:+.1f}] per episode, "
+            f"{other} better in {100 * c['a_wins']:.0f}% of episodes, "
+            f"Wilcoxon p = {c['wilcoxon_p']:.2g}")
+    if out is not None:
+        from reload import provenance
+        from reload.evaluate.io import input_files
+        from reload.fileio import atomic_write_json
+
+        first = evals[names[0]].results.params
+        atomic_write_json(Path(out) / "comparison.json", {
+            "seed": seed, "episodes": episodes, "policies": names,
+            "inputs": input_files(first),
+            "ran": {n: {f: getattr(evals[n].results.params, f)
+                        for f in ("observation", "action", "detector")} for n in names},
+            **provenance.simulator(),
+            "summaries": {n: evals[n].summary for n in names}, "paired": comparisons})
+        console.print(f"results written to {out}/")
