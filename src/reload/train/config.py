@@ -17,20 +17,48 @@ from typing import Any
 
 import yaml
 
-ALGOS = ("sac", "ppo", "dqn", "ppo-set", "ppo-rnn", "ppo-cnn")
-SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3", "ppo")
-ACTION_OF = {"sac": "continuous", "ppo": "continuous", "dqn": "discrete",
-             "ppo-set": "continuous", "ppo-rnn": "continuous", "ppo-cnn": "continuous"}
-#: the observation each algorithm trains on unless told otherwise
-DEFAULT_OBSERVATION = {"sac": "relative", "ppo": "relative", "dqn": "relative",
-                       "ppo-set": "relative+counts", "ppo-rnn": "relative",
-                       "ppo-cnn": "map+counts"}
-#: algorithms trained by reload's own JAX PPO (reload.train.ppo_set), not rejax or sb3
-OWN_ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
+
+@dataclasses.dataclass(frozen=True)
+class AlgoSpec:
+    """The facts about one algorithm, in one place: the action format it acts in, the
+    observation it trains on unless told otherwise, the backend that trains it
+    (``rejax``, with ``sb3`` as the alternative, or reload's own ``jax`` PPO), its
+    network, the hidden activation of its default network (rejax/sb3) and its packaged
+    config, ``reload/configs/<name>.yaml`` (the schema: :data:`SECTIONS`)."""
+
+    name: str
+    action: str = "continuous"
+    observation: str = "relative"
+    backend: str = "rejax"
+    network: str = "mlp"
+    activation: str | None = None
+    #: the only observations it reads (None: any vector observation)
+    observations: tuple[str, ...] | None = None
+
+
 #: the observations that hold a map image (reload.sim.map_obs), read by ppo-cnn only
 MAP_OBSERVATIONS = ("map", "map+counts")
-DEFAULT_ACTIVATION = {"ppo": "swish", "sac": "relu", "dqn": "swish"}
 
+#: every algorithm ``reload train`` knows
+ALGORITHMS: dict[str, AlgoSpec] = {a.name: a for a in (
+    AlgoSpec("sac", activation="relu"),
+    AlgoSpec("ppo", activation="swish"),
+    AlgoSpec("dqn", action="discrete", activation="swish"),
+    AlgoSpec("ppo-set", observation="relative+counts", backend="jax", network="set"),
+    AlgoSpec("ppo-rnn", backend="jax", network="rnn"),
+    AlgoSpec("ppo-cnn", observation="map+counts", backend="jax", network="cnn",
+             observations=MAP_OBSERVATIONS),
+)}
+SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3", "ppo")
+
+# views of ALGORITHMS under their earlier names
+ALGOS = tuple(ALGORITHMS)
+ACTION_OF = {n: a.action for n, a in ALGORITHMS.items()}
+#: the observation each algorithm trains on unless told otherwise
+DEFAULT_OBSERVATION = {n: a.observation for n, a in ALGORITHMS.items()}
+#: algorithms trained by reload's own JAX PPO (reload.train.ppo_set), not rejax or sb3
+OWN_ALGOS = tuple(n for n, a in ALGORITHMS.items() if a.backend == "jax")
+DEFAULT_ACTIVATION = {n: a.activation for n, a in ALGORITHMS.items() if a.activation}
 
 class ConfigError(ValueError):
     """A training config file or value is invalid."""

@@ -49,11 +49,11 @@ from reload.envs.reward import reward_part
 from reload.policies import networks
 from reload.sim import core
 from reload.sim.params import SimParams
-from reload.train.config import ConfigError, EnvConfig
+from reload.train.config import OWN_ALGOS, ConfigError, EnvConfig
 from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
 from reload.train.spec import RunSpec
 
-ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
+ALGOS = OWN_ALGOS  # the algorithms this module trains (reload.train.config.ALGORITHMS)
 #: SimParams fields that change what the network reads (the observation's layout,
 #: scales and decoding): the worlds of a mix must agree on them (set them with -e)
 NETWORK_FIELDS = ("observation", "action", "max_targets", "num_classes", "world_size",

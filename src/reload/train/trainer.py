@@ -26,11 +26,12 @@ from typing import Any
 import yaml
 
 from reload.fileio import atomic_write_bytes, lock_run_dir
+from reload.sim import registry
 from reload.sim.params import SimParams
 from reload.train.config import (
     ACTION_OF,
+    ALGORITHMS,
     DEFAULT_OBSERVATION,
-    MAP_OBSERVATIONS,
     OWN_ALGOS,
     ConfigError,
     EnvConfig,
@@ -41,8 +42,6 @@ from reload.train.run import TrainResult
 from reload.train.spec import RunSpec
 
 BACKENDS = ("rejax", "sb3")
-OBSERVATIONS = ("relative", "absolute", "relative+counts", "relative+counts+rays",
-                "relative+counts+map") + MAP_OBSERVATIONS
 
 
 def train(
@@ -146,15 +145,18 @@ def _backend_and_observation(algo: str, backend: str, observation: str | None
                               "no set or recurrent network")
         backend = "jax"
     observation = DEFAULT_OBSERVATION[algo] if observation is None else observation
-    if observation not in OBSERVATIONS:
+    if observation not in registry.names("observation"):
         raise ConfigError(f"unknown observation {observation!r}: choose one of "
-                          f"{list(OBSERVATIONS)}")
-    if (algo == "ppo-cnn") != (observation in MAP_OBSERVATIONS):
-        if algo == "ppo-cnn":
-            raise ConfigError(f"ppo-cnn reads a map image: --observation must be one of "
-                              f"{list(MAP_OBSERVATIONS)}, not {observation!r}")
+                          f"{list(registry.names('observation'))}")
+    only = ALGORITHMS[algo].observations  # the map images: read by their own algorithm
+    if only is not None and observation not in only:
+        raise ConfigError(f"{algo} reads a map image: --observation must be one of "
+                          f"{list(only)}, not {observation!r}")
+    readers = [n for n, a in ALGORITHMS.items() if a.observations and observation in
+               a.observations]
+    if only is None and readers:
         raise ConfigError(f"observation {observation!r} is a map image: train it with "
-                          f"--algo ppo-cnn ({algo} reads a vector observation)")
+                          f"--algo {readers[0]} ({algo} reads a vector observation)")
     return backend, observation
 
 
