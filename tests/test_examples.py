@@ -23,8 +23,12 @@ SMALL = {  # script -> (arguments, a line its output must hold)
 }
 
 
+# run by another module's test, beside what it needs
+ELSEWHERE = {"onnx_policy.py": "tests/test_onnx.py (it needs an exported model)"}
+
+
 def test_every_example_is_covered():
-    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(SMALL)
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted([*SMALL, *ELSEWHERE])
     assert (EXAMPLES / "rl_zoo_ppo.yml").is_file()
 
 

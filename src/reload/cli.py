@@ -71,6 +71,7 @@ _COMMAND_MODULES = [
     "reload.train.cli",
     "reload.train.sweep_cli",
     "reload.train.detector_cli",
+    "reload.policies.cli",
 ]
 
 

@@ -10,15 +10,28 @@ from __future__ import annotations
 import importlib
 import os
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from reload.policies.base import CallablePolicy, ObsView, Policy, RandomPolicy, view
-from reload.policies.handcrafted import HandcraftedPolicy
+if TYPE_CHECKING:
+    from reload.policies.base import Policy
+
+# the protocol and the simple policies, imported on first use (PEP 562): they pull in
+# JAX, and the command line's ``reload --help`` lists policy_names() without it
+_LAZY = {"CallablePolicy": "reload.policies.base", "ObsView": "reload.policies.base",
+         "Policy": "reload.policies.base", "RandomPolicy": "reload.policies.base",
+         "view": "reload.policies.base", "HandcraftedPolicy": "reload.policies.handcrafted"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'reload.policies' has no attribute {name!r}")
+
 
 # name -> "module:attribute" (imported lazily) or a factory
 _REGISTRY: dict[str, str | Callable[..., Policy]] = {
-    "random": RandomPolicy,
-    "handcrafted": HandcraftedPolicy,
+    "random": "reload.policies.base:RandomPolicy",
+    "handcrafted": "reload.policies.handcrafted:HandcraftedPolicy",
     "planner": "reload.policies.planner:PlannerPolicy",
     "oracle": "reload.policies.oracle:OraclePolicy",
     "pretrained": "reload.policies.trained:pretrained_policy",
@@ -46,6 +59,8 @@ def _resolve(factory: str | Callable[..., Policy]) -> Callable[..., Policy]:
 
 def get_policy(spec: str | Policy | Callable[..., Any], **kwargs: Any) -> Policy:
     """A policy from a registered name, a checkpoint path, a Policy, or a callable."""
+    from reload.policies.base import CallablePolicy, Policy
+
     if isinstance(spec, Policy):
         return spec
     if callable(spec) and not isinstance(spec, str):
