@@ -22,6 +22,7 @@ nav:
       - Map-image observations: map-observation.md
       - "Beyond the thesis: one table": beyond.md
       - Rendering, play, videos, figures: rendering.md
+      - "ONNX export: acting without JAX": onnx.md
       - Reliability: reliability.md
       - "Speed: where a step's time goes": speed.md
       - Chapter 5 reproduced: report/report.md

@@ -2,7 +2,7 @@
 level or inside a function) points downward or sideways, never up, and
 module-level imports form no circle.
 
-Layers, lowest first: utilities (fileio, provenance); the simulator (sim/);
+Layers, lowest first: utilities (fileio, provenance, progress); the simulator (sim/);
 the checkpoint file format, Gymnasium/gymnax fronts and policies (ckpt, envs/,
 policies/); evaluation and rendering (evaluate/, render/); training (train/);
 the pipeline and the command line (reproduce/, cli, cliutil, every */cli.py).
@@ -18,7 +18,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "reload"
 
 LAYERS = {
-    "reload.fileio": 0, "reload.provenance": 0,
+    "reload.fileio": 0, "reload.provenance": 0, "reload.progress": 0,
     "reload.sim": 1,
     "reload.ckpt": 2, "reload.envs": 2, "reload.policies": 2, "reload.pretrained": 2,
     "reload.evaluate": 3, "reload.render": 3,

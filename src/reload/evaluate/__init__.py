@@ -153,29 +153,27 @@ def _run(pols, episodes, seed, params, out_dir, progress, record_paths, batch_si
     from reload.evaluate.metrics import summarize
 
     out: dict[str, Evaluation] = {}
-    bar = None
-    if progress:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    for pol in pols:
+        cb, bar, stop = None, None, None
+        if progress:
+            from reload.progress import ProgressBar, heartbeat
 
-        bar = Progress("[progress.description]{task.description}", BarColumn(),
-                       MofNCompleteColumn(), TimeRemainingColumn(), transient=False)
-        bar.start()
-    try:
-        for pol in pols:
-            cb = None
-            if bar is not None:
-                task = bar.add_task(f"evaluate {pol.name}", total=episodes)
-                cb = lambda done, total, task=task: bar.update(task, completed=done)  # noqa: E731
+            bar = ProgressBar(f"evaluate {pol.name}", episodes, "ep")
+            stop = heartbeat(bar)
+            # the first batch compiles the rollout; each later one only runs
+            cb = lambda done, total, bar=bar: bar.update(done, "running")  # noqa: E731
+        try:
             r = evaluate(pol, episodes, seed, params, batch_size=batch_size,
                          record_paths=record_paths, progress=cb)
-            summ = summarize(r)
-            d = None
-            if out_dir is not None:
-                d = str(save_results(r, os.path.join(out_dir, _safe(pol.name)), summ))
-            out[pol.name] = Evaluation(r, summ, d)
-    finally:
-        if bar is not None:
-            bar.stop()
+        finally:
+            if bar is not None:
+                stop()
+                bar.close()
+        summ = summarize(r)
+        d = None
+        if out_dir is not None:
+            d = str(save_results(r, os.path.join(out_dir, _safe(pol.name)), summ))
+        out[pol.name] = Evaluation(r, summ, d)
     return out
 
 

@@ -77,8 +77,16 @@ class Progress:
             self.out = lambda s: print(s, file=sys.stderr, flush=True)
         else:
             self.out = None
+        self.bar = None
+        if enabled is True and sys.stderr.isatty():  # a moving bar (reload.progress)
+            from reload.progress import ProgressBar
+
+            self.bar = ProgressBar(f"train {algo}", total, "steps",
+                                   status="compiling, first chunk")
+            every = 1.0
         self.algo, self.total, self.k, self.every = algo, total, k, every
-        self._last = (time.perf_counter(), 0, 0.0, None)
+        self._t0 = time.perf_counter()
+        self._last = (self._t0, 0, 0.0, None)
         self._stop = threading.Event()
         if self.out is not None:
             threading.Thread(target=self._watch, daemon=True).start()
@@ -91,9 +99,15 @@ class Progress:
                 est = min(self.total, int(step + rate / self.k * (now - t)))
                 self._line(est, rate, ev, "~")
                 self._last = (now, est, rate, ev)
+            elif now - t >= self.every and self.bar is None:  # XLA still compiling
+                self.out(f"[{self.algo}] compiling the training program "
+                         f"({now - self._t0:.0f} s so far)")
+                self._last = (now, step, rate, ev)
 
     def close(self) -> None:
         self._stop.set()
+        if self.bar is not None:
+            self.bar.close()
 
     def __call__(self, step: int, rate: float, eval_mean: float | None) -> None:
         self._last = (time.perf_counter(), step, rate, eval_mean)
@@ -106,6 +120,11 @@ class Progress:
         left = max(self.total - step, 0)
         eta = left * self.k / rate if rate > 0 else float("nan")
         ev = "-" if eval_mean is None else f"{eval_mean:.1f}"
+        if self.bar is not None:
+            self.bar.total = self.total
+            status = "compiling, first chunk" if rate <= 0 else f"eval return {ev}"
+            self.bar.update(step, status, rate=rate / self.k if rate > 0 else None)
+            return
         eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
         self.out(f"[{self.algo}] step {approx}{step:,}/{self.total:,} per seed "
                  f"({100 * step / max(self.total, 1):.1f}%) | {rate:,.0f} env-steps/s "

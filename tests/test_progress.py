@@ -1,0 +1,83 @@
+"""Progress that moves (issue 32): a rich bar on a terminal that redraws itself while a
+long call runs, plain lines through a pipe, and the same results either way."""
+
+from __future__ import annotations
+
+import io
+import os
+import pty
+import select
+import subprocess
+import sys
+import time
+
+from reload.progress import ProgressBar
+
+
+def test_the_bar_on_a_terminal_moves_without_updates_and_shows_rate_and_eta():
+    out = io.StringIO()
+    bar = ProgressBar("evaluate planner", 200, "ep", file=out, terminal=True)
+    time.sleep(1.0)
+    first = out.getvalue()
+    time.sleep(2.0)  # nothing done: a compilation or a long batch
+    assert len(out.getvalue()) > len(first)  # redrawn: the spinner and the time moved
+    assert "compiling" in out.getvalue() and "\x1b[" in out.getvalue()
+    bar.update(100, "running", rate=50.0)
+    time.sleep(0.6)
+    bar.close()
+    text = out.getvalue()
+    assert "100/200" in text and "50.0 ep/s" in text and "ETA" in text
+    assert "━" in text and "done" not in text  # closed before the end: not "done"
+
+
+def test_plain_lines_when_not_a_terminal():
+    out = io.StringIO()
+    bar = ProgressBar("train ppo", 1000, "steps", file=out, terminal=False, every=3600)
+    bar.update(10, "running")  # a new status: a line
+    bar.update(20)  # within `every`: no line
+    bar.tick()
+    bar.update(1000)  # the end: a line
+    bar.close()
+    lines = out.getvalue().splitlines()
+    assert "\x1b" not in out.getvalue()
+    assert [ln.split(":")[1].split()[0] for ln in lines] == ["0/1,000", "10/1,000",
+                                                             "1,000/1,000", "1,000/1,000"]
+    assert "compiling" in lines[0] and "ETA" in lines[1] and " done, " in lines[-1]
+
+
+def _evaluate(args, tmp_path, stderr):
+    return subprocess.Popen([sys.executable, "-m", "reload", "evaluate", "-p", "handcrafted",
+                             "--episodes", "12", "--seed", "4", *args], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=stderr,
+                            env=dict(os.environ, COLUMNS="120"))
+
+
+def test_evaluate_through_a_pipe_and_a_terminal_same_episodes(tmp_path):
+    piped = _evaluate(["--out", str(tmp_path / "piped")], tmp_path, subprocess.PIPE)
+    err = piped.communicate(timeout=600)[1].decode()
+    assert piped.returncode == 0, err
+    assert "\x1b" not in err
+    assert "evaluate handcrafted: 12/12 ep (100%) done" in err, err
+
+    master, slave = pty.openpty()
+    tty = _evaluate(["--out", str(tmp_path / "tty")], tmp_path, slave)
+    os.close(slave)
+    seen = b""
+    while True:
+        ready, _, _ = select.select([master], [], [], 600)
+        try:
+            chunk = os.read(master, 4096) if ready else b""
+        except OSError:  # the child closed the terminal
+            chunk = b""
+        if not chunk:
+            break
+        seen += chunk
+    os.close(master)
+    assert tty.wait(timeout=60) == 0, seen[-2000:]
+    text = seen.decode(errors="replace")
+    assert "\x1b[" in text and "━" in text and "12/12" in text and "ETA" in text
+
+    quiet = _evaluate(["--quiet", "--out", str(tmp_path / "quiet")], tmp_path, subprocess.PIPE)
+    assert quiet.wait(timeout=600) == 0
+    files = [tmp_path / d / "handcrafted" / "episodes.csv" for d in ("piped", "tty", "quiet")]
+    assert files[0].read_bytes() == files[1].read_bytes() == files[2].read_bytes()
