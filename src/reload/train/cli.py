@@ -72,6 +72,10 @@ def register(app: typer.Typer) -> None:
         resume: bool = typer.Option(False, "--resume", help="continue the run in --out from "
                                     "its last checkpoint"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
+        track: str | None = typer.Option(
+            None, "--track", metavar="wandb", help="also log the TensorBoard scalars to "
+            "Weights & Biases (pip install 'reload[track]'; WANDB_MODE=offline keeps them "
+            "on disk)"),
     ) -> None:
         """Train a policy; writes checkpoints (best.ckpt), curves.csv and TensorBoard events."""
         from reload.cliutil import fail
@@ -87,12 +91,17 @@ def register(app: typer.Typer) -> None:
         for key in ("observation", "action"):
             if key in (env_options or {}):
                 fail(f"-e {key}=...: set by --observation / --algo, not -e")
+        from reload.train.tracking import TrackingError, tracking
+
+        run_config = {"algo": algo.value, "timesteps": timesteps, "seeds": seeds, "seed": seed,
+                      "backend": backend.value, "env_options": env_options or {}}
         try:
-            res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
-                        observation=observation.value if observation else None,
-                        backend=backend.value, resume=resume, progress=not quiet, seed=seed,
-                        env_options=env_options, worlds=worlds, init=init)
-        except (ConfigError, CheckpointError, ParamError) as e:
+            with tracking(track, run_config, out):
+                res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
+                            observation=observation.value if observation else None,
+                            backend=backend.value, resume=resume, progress=not quiet,
+                            seed=seed, env_options=env_options, worlds=worlds, init=init)
+        except (ConfigError, CheckpointError, ParamError, TrackingError) as e:
             fail(str(e))
         typer.echo(f"best checkpoint: {res.best_checkpoint} (seed {res.best_seed}, training "
                    f"evaluation {res.best_eval_return:.1f})")
