@@ -282,3 +282,16 @@ class LearnedDetector(Detector):
             probs = w.probabilities(self.images(u, state, geom, params))
         c = jnp.take_along_axis(probs, state.target_class[:, None], axis=-1)[:, 0]
         return probs, c
+
+
+def resolve(name: str) -> LearnedDetector:
+    """The detector registered as ``name`` = ``"learned:PATH"``: the learned detector
+    with the weights file ``PATH`` (``reload detector train --out PATH``), so that
+    ``-e detector=learned:PATH`` uses them from the command line. The file is read
+    here: a missing or wrong one is a :class:`DetectorWeightsError` naming it."""
+    path = name.split(":", 1)[1]
+    if not path:
+        raise DetectorWeightsError(f"detector {name!r}: give the weights file, "
+                                   "learned:PATH (written by `reload detector train`)")
+    load_weights(path)
+    return LearnedDetector(path, name=name)

@@ -39,10 +39,11 @@ _PARTS: dict[str, dict[str, Any]] = {
 #: ``"module:function"`` listed for it, which returns the part (then registered under
 #: that name). ``"scenario:NAME[,NAME...]"`` is a generator drawing from scenario files
 #: (:mod:`reload.sim.scenarios`); ``"yolo:PATH"`` is an ultralytics YOLO detector
-#: with that weights file (:mod:`reload.sim.yolo`).
+#: with that weights file (:mod:`reload.sim.yolo`); ``"learned:PATH"`` the learned
+#: detector with the weights ``reload detector train`` wrote (:mod:`reload.sim.learned`).
 _RESOLVERS: dict[str, dict[str, str]] = {
     "generator": {"scenario:": "reload.sim.scenarios:resolve"},
-    "detector": {"yolo:": "reload.sim.yolo:resolve"},
+    "detector": {"yolo:": "reload.sim.yolo:resolve", "learned:": "reload.sim.learned:resolve"},
 }
 
 

@@ -35,7 +35,8 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"error: {e}", err=True)
             raise typer.Exit(2) from None
         s = res.summary
-        typer.echo(f"weights: {res.weights}  provenance: {res.provenance}")
+        typer.echo(f"weights: {res.weights}  provenance: {res.provenance}  (use them: "
+                   f"-e detector=learned:{res.weights})")
         typer.echo(f"test accuracy {s['accuracy']:.3f} (near/front {s['accuracy_near_front']:.3f})"
                    f", ECE {s['ece']:.3f}, {s['train_s']:.0f} s of training")
 
