@@ -52,3 +52,22 @@ def test_the_scenario_docs_example_is_its_own_scenario(tmp_path):
     f.write_text(example.group(2))
     s = load_scenario(f)
     assert s.name == f.stem and s.name not in builtin_names()
+
+
+def test_figures_label_an_untrained_policy_as_the_report_does():
+    import pandas as pd
+
+    from reload.render.figures import untrained_labels
+
+    rows = []
+    for seed in (0, 1):
+        for step, sac, ppo in ((0, 900.0, 100.0), (512, 700.0 + seed, 400.0),
+                               (1024, 800.0, 900.0 + seed)):
+            rows += [{"algo": "sac", "observation": "relative", "seed": seed, "step": step,
+                      "eval_return": sac},
+                     {"algo": "sac", "observation": "absolute", "seed": seed, "step": step,
+                      "eval_return": sac - 1000 + step},
+                     {"algo": "ppo", "observation": "relative", "seed": seed, "step": step,
+                      "eval_return": ppo}]
+    labels = untrained_labels(pd.DataFrame(rows))
+    assert labels == {"sac": "SAC (untrained)"}  # sac-absolute and ppo improved

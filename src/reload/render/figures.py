@@ -70,9 +70,12 @@ _RC = {"font.size": 11, "axes.titlesize": 12, "axes.labelsize": 11, "legend.font
        "xtick.labelsize": 10, "ytick.labelsize": 10}
 
 
-def _label(name: str) -> str:
-    """Display name: "sac" -> "SAC", "sac-absolute" -> "SAC-absolute", ..."""
+def _label(name: str, labels: dict[str, str] | None = None) -> str:
+    """Display name: "sac" -> "SAC", "sac-absolute" -> "SAC-absolute", ...; ``labels``
+    overrides it by name (e.g. ``untrained_labels``)."""
     name = str(name)
+    if labels and name in labels:
+        return labels[name]
     head, sep, rest = name.partition("-")
     if name.lower() in _DISPLAY:
         return _DISPLAY[name.lower()]
@@ -156,7 +159,7 @@ def curve_band(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, in
 
 
 def _draw_curves(ax, groups: dict[str, pd.DataFrame], colors: dict[str, str],
-                 seeds_faint: bool) -> None:
+                 seeds_faint: bool, labels: dict[str, str] | None = None) -> None:
     for name, df in groups.items():
         x, mean, std, n = curve_band(df)
         c = colors[name]
@@ -164,7 +167,7 @@ def _draw_curves(ax, groups: dict[str, pd.DataFrame], colors: dict[str, str],
             for _, g in df.groupby(_run_ids(df)):
                 g = g.sort_values("step")
                 ax.plot(g["step"], g["eval_return"], color=c, lw=0.7, alpha=0.35)
-        lab = f"{_label(name)} ({n} seed{'s' if n > 1 else ''})"
+        lab = f"{_label(name, labels)} ({n} seed{'s' if n > 1 else ''})"
         # a short run's few evaluations are marked, so they read as points, not a trend
         ax.plot(x, mean, color=c, lw=2.0, label=lab, marker="o" if len(x) <= 5 else None)
         if n > 1:
@@ -226,6 +229,25 @@ def _prepare_curves(curves: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def untrained_labels(curves: pd.DataFrame | None) -> dict[str, str]:
+    """``{policy: label}`` for the trained policies whose best checkpoint is the
+    untrained network: no later evaluation (over every seed) beat the first one, so
+    the checkpoint evaluated is the one of the first step, as the report says. The
+    policy of a run is its algorithm (``sac``) with ``-absolute`` for absolute
+    observations, as the reproduce pipeline names them."""
+    if curves is None:
+        return {}
+    df = _prepare_curves(curves)
+    out = {}
+    for (algo, obs), g in df.groupby(["algo", "observation"]):
+        first = g["step"].min()
+        if g["step"].nunique() > 1 and g.loc[g["step"] == first, "eval_return"].max() \
+                >= g["eval_return"].max():
+            name = algo if obs == "relative" else f"{algo}-{obs}"
+            out[name] = f"{_label(name)} (untrained)"
+    return out
+
+
 def main_algo(curves: pd.DataFrame) -> str:
     """The algorithm of fig. 5.1: SAC (the thesis's) when present, else the first."""
     algos = list(dict.fromkeys(curves["algo"].astype(str).str.lower()))
@@ -277,8 +299,10 @@ def fig_return_vs_wall_time(runs: dict[str, pd.DataFrame], out, *, max_available
 
 
 def fig_algorithm_comparison(curves: pd.DataFrame, out, *, observation: str = "relative",
-                             max_available: float | None = None) -> Path:
-    """Fig. 5.8: every algorithm's training curve (mean and band over seeds)."""
+                             max_available: float | None = None,
+                             labels: dict[str, str] | None = None) -> Path:
+    """Fig. 5.8: every algorithm's training curve (mean and band over seeds);
+    ``labels`` names algorithms otherwise (:func:`untrained_labels`)."""
     df = _prepare_curves(curves)
     df = df[df["observation"] == observation]
     algos = _ordered(df["algo"].unique())
@@ -287,7 +311,8 @@ def fig_algorithm_comparison(curves: pd.DataFrame, out, *, observation: str = "r
                          f"observations, found {algos}")
     fig = _new_figure()
     ax = fig.add_subplot()
-    _draw_curves(ax, {a: df[df["algo"] == a] for a in algos}, _colors(algos), seeds_faint=False)
+    _draw_curves(ax, {a: df[df["algo"] == a] for a in algos}, _colors(algos), seeds_faint=False,
+                 labels=labels)
     _curve_axes(ax, max_available, short_run_note(df))
     ax.set_title("Learning algorithms compared on the final MDP")
     return _save(fig, out)
@@ -326,13 +351,17 @@ def _prepare_episodes(episodes: pd.DataFrame, what: str) -> pd.DataFrame:
     return df
 
 
-def fig_policy_comparison(episodes: pd.DataFrame, out) -> Path:
+def fig_policy_comparison(episodes: pd.DataFrame, out, *,
+                          labels: dict[str, str] | None = None) -> Path:
     """Fig. 5.2: mean return per policy with 1 s.d. error bars, the mean maximum
-    available reward marked, and each policy's % of it."""
+    available reward marked, and each policy's % of it. The s.d. is over the episodes
+    with ddof=0, as in ``summary.json`` and the report's table (so the two print the
+    same number). ``labels`` names policies otherwise (:func:`untrained_labels`)."""
     df = _prepare_episodes(episodes, "fig 5.2")
     pols = _ordered(df["policy"].unique())
     cols = _colors(pols)
-    stats = df.groupby("policy").agg(mean=("return", "mean"), sd=("return", "std"),
+    stats = df.groupby("policy").agg(mean=("return", "mean"),
+                                     sd=("return", lambda r: r.std(ddof=0)),
                                      n=("return", "size"), avail=("max_available", "mean"))
     fig = _new_figure(max(5.5, 1.3 * len(pols) + 3), 4.8)
     ax = fig.add_subplot()
@@ -350,20 +379,23 @@ def fig_policy_comparison(episodes: pd.DataFrame, out) -> Path:
     for p in pols:
         pct = 100 * stats.loc[p, "mean"] / stats.loc[p, "avail"]
         sd = 0.0 if np.isnan(stats.loc[p, "sd"]) else stats.loc[p, "sd"]
-        ticks.append(f"{_label(p)}\n{stats.loc[p, 'mean']:.0f} ± {sd:.0f}\n"
+        ticks.append(f"{_label(p, labels)}\n{stats.loc[p, 'mean']:.1f} ± {sd:.1f}\n"
                      f"{pct:.1f}% of max")
     ax.set_xticks(x, ticks)
     ax.set_ylabel("episode return")
     n = int(stats["n"].min())
-    ax.set_title(f"Policy comparison ({n} episodes each; error bars: 1 s.d.)")
+    ax.set_title(f"Policy comparison ({n} episodes each; error bars: 1 s.d. over episodes, "
+                 "ddof=0)")
     ax.set_ylim(0, max(avail * 1.12, float(np.max(means + sds)) * 1.05))
     ax.grid(axis="y", alpha=0.3)
     return _save(fig, out)
 
 
-def fig_return_by_targets(episodes: pd.DataFrame, out) -> Path:
+def fig_return_by_targets(episodes: pd.DataFrame, out, *,
+                          labels: dict[str, str] | None = None) -> Path:
     """Fig. 5.5: mean return by number of targets, one bar per policy
-    (error bars 1 s.d.)."""
+    (error bars 1 s.d. over episodes, ddof=0 as in fig. 5.2 and the report's table);
+    ``labels`` names policies otherwise (:func:`untrained_labels`)."""
     df = _prepare_episodes(episodes, "fig 5.5")
     pols = _ordered(df["policy"].unique())
     cols = _colors(pols)
@@ -374,15 +406,15 @@ def fig_return_by_targets(episodes: pd.DataFrame, out) -> Path:
     top = 0.0
     for j, p in enumerate(pols):
         g = df[df["policy"] == p].groupby("num_targets")["return"]
-        mean, sd = g.mean().reindex(ms), g.std().reindex(ms).fillna(0)
+        mean, sd = g.mean().reindex(ms), g.std(ddof=0).reindex(ms).fillna(0)
         top = max(top, float(np.nanmax((mean + sd).to_numpy())))
         xs = np.arange(len(ms)) + (j - (len(pols) - 1) / 2) * w
         ax.bar(xs, mean, width=w * 0.95, yerr=sd, capsize=3, color=cols[p], edgecolor="k",
-               lw=0.5, label=_label(p), error_kw={"lw": 1.0})
+               lw=0.5, label=_label(p, labels), error_kw={"lw": 1.0})
     ax.set_xticks(np.arange(len(ms)), [str(m) for m in ms])
     ax.set_xlabel("number of targets M")
     ax.set_ylabel("episode return")
-    ax.set_title("Return by number of targets (error bars: 1 s.d.)")
+    ax.set_title("Return by number of targets (error bars: 1 s.d. over episodes, ddof=0)")
     ax.set_ylim(0, 1.2 * top if top > 0 else 1.0)  # room for the legend
     ax.grid(axis="y", alpha=0.3)
     ax.legend(ncol=min(4, len(pols)))
@@ -638,20 +670,22 @@ def plot_all(results_dir, out_dir=None, *, params: SimParams | None = None,
         title=f"Target confidence distributions ({_label(ex['policy'])} policy, one episode)"))
 
     avail = float(episodes["max_available"].mean()) if episodes is not None else None
+    untrained = untrained_labels(curves)  # as the report labels them
     if curves is None:
         for k in ("fig5_1", "fig5_8", "fig5_9"):
             res[k] = f"skipped: no curves.csv below {results_dir}"
     else:
         attempt("fig5_1", lambda o: fig_training_curves(curves, o, max_available=avail))
-        attempt("fig5_8", lambda o: fig_algorithm_comparison(curves, o, max_available=avail))
+        attempt("fig5_8", lambda o: fig_algorithm_comparison(curves, o, max_available=avail,
+                                                             labels=untrained))
         attempt("fig5_9", lambda o: fig_observation_ablation(curves, o, max_available=avail))
 
     if episodes is None:
         for k in ("fig5_2", "fig5_5", "fig5_6", "fig5_7"):
             res[k] = f"skipped: no episodes.csv below {results_dir}"
     else:
-        attempt("fig5_2", lambda o: fig_policy_comparison(episodes, o))
-        attempt("fig5_5", lambda o: fig_return_by_targets(episodes, o))
+        attempt("fig5_2", lambda o: fig_policy_comparison(episodes, o, labels=untrained))
+        attempt("fig5_5", lambda o: fig_return_by_targets(episodes, o, labels=untrained))
         attempt("fig5_6", lambda o: fig_looking_fraction(episodes, o))
         attempt("fig5_7", lambda o: fig_observation_share(episodes, o))
 

@@ -251,7 +251,9 @@ def _policies_section(run: _Run) -> list[str]:
         table.append(f"| {run.label[name]} | {s['episodes']} | {s['mean']:.1f} ± {s['std']:.1f} "
                      f"| {_fmt_ci(s['ci95'])} | {s['iqm']:.1f} | {s['pct_max']:.2f}% | "
                      f"{_fmt_ci(s['pct_max_ci95'], 2)} |")
-    return ["## Policies", "", *table, ""]
+    return ["## Policies", "", *table, "",
+            "std: the standard deviation over the episodes (ddof=0), as in each "
+            "policy's summary.json and in the error bars of fig5_2 and fig5_5.", ""]
 
 
 def _by_targets_section(run: _Run) -> list[str]:
@@ -277,6 +279,17 @@ def _training_section(run: _Run) -> list[str]:
     return ["## Training", "", *table, ""]
 
 
+_FIGURE_NOTES = {
+    "fig5_2": "*Error bars: 1 s.d. over the episodes (ddof=0), the table's std; a "
+              "policy whose best checkpoint is its untrained network is labelled "
+              "\"(untrained)\".*",
+    "fig5_5": "*Error bars: 1 s.d. over the episodes of each M (ddof=0); \"(untrained)\" "
+              "as in fig5_2.*",
+    "fig5_8": "*An algorithm labelled \"(untrained)\" never beat its first evaluation: "
+              "its best checkpoint, the one evaluated, is the untrained network.*",
+}
+
+
 def _figures_section(run: _Run, tmp: Path) -> tuple[list[str], int, int]:
     """The section, the number of figures shown and of figures skipped; copies each
     figure shown into ``tmp`` (the report links it by bare name)."""
@@ -289,6 +302,8 @@ def _figures_section(run: _Run, tmp: Path) -> tuple[list[str], int, int]:
         if not v.startswith("skipped") and p.suffix == ".png" and p.is_file():
             shutil.copy(p, tmp / p.name)
             figs_md.append(f"### {name}\n\n![{name}]({p.name})\n")
+            if name in ("fig5_2", "fig5_5") or (name == "fig5_8" and run.untrained):
+                figs_md.append(_FIGURE_NOTES[name] + "\n")
             if run.quick_run and name in ("fig5_1", "fig5_8", "fig5_9"):
                 figs_md.append(f"*A quick run: training stopped after a few evaluations "
                                f"({quick_steps} steps per seed), so these curves show that the "
