@@ -71,3 +71,23 @@ def test_figures_label_an_untrained_policy_as_the_report_does():
                       "eval_return": ppo}]
     labels = untrained_labels(pd.DataFrame(rows))
     assert labels == {"sac": "SAC (untrained)"}  # sac-absolute and ppo improved
+
+
+def test_dqn_replay_buffer_of_the_discrete_action_space_warns_nothing():
+    # `reproduce` printed JAX's "int64 requested in astype" UserWarning mid-run: gymnax's
+    # Discrete said int64, which rejax's replay buffer asked JAX for
+    import warnings
+
+    import jax.numpy as jnp
+    from rejax.buffers import ReplayBuffer
+
+    from reload.envs.gymnax_env import SimpleSimGymnax
+    from reload.sim.params import SimParams
+
+    env = SimpleSimGymnax(SimParams().replace(action="discrete"))
+    space = env.action_space()
+    assert space.dtype == jnp.int32
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        buf = ReplayBuffer.empty(8, env.observation_space(), space)
+    assert buf.action.dtype == jnp.int32

@@ -165,7 +165,12 @@ class SimpleSimGymnax(environment.Environment):
     def action_space(self, params: EnvParams | None = None):
         fmt = action_format(self.sim)
         if fmt.discrete:
-            return spaces.Discrete(fmt.num_actions)
+            space = spaces.Discrete(fmt.num_actions)
+            # gymnax says jnp.int_ (int64), which JAX without x64 truncates to int32 with a
+            # UserWarning wherever it is used as a dtype (rejax's replay buffer): say int32,
+            # the actions' dtype (the same arrays, without the warning)
+            space.dtype = jnp.int32
+            return space
         return spaces.Box(-1.0, 1.0, fmt.shape, jnp.float32)
 
     def observation_space(self, params: EnvParams | None = None):
