@@ -36,6 +36,8 @@ MAX_TARGETS = 64
 MAX_CLASSES = 1000
 MAX_WALLS = 64
 MAX_BUDGET = 100_000
+#: allowed side of the first-person camera frames (:mod:`reload.sim.frames`), in pixels
+MIN_FRAME_SIZE, MAX_FRAME_SIZE = 8, 512
 
 
 class ParamError(ValueError):
@@ -70,6 +72,8 @@ class SimParams:
     :mod:`reload.sim.detectors`) and ``generator`` ("uniform", the thesis's
     worlds, :mod:`reload.sim.generators`); any registered name
     (:mod:`reload.sim.registry`).
+    Camera frames (:mod:`reload.sim.frames`): ``frame_size``, the side in pixels of
+    the square first-person frames (64 by default).
 
     Allowed ranges (checked on construction; a :class:`ParamError` names the
     field and its range). Every float must be finite; the bounds keep the
@@ -90,6 +94,7 @@ class SimParams:
       ``under_robot_eps``: in (0, robot_radius).
     - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
     - ``solid_targets``, ``known_targets``: bool.
+    - ``frame_size``: int in [8, 512].
     - ``observation``, ``action``, ``detector``, ``generator``: a registered name
       (built in: "relative"/"absolute", "continuous"/"discrete", "formula", "uniform").
     """
@@ -124,6 +129,7 @@ class SimParams:
     generator: str = "uniform"
     solid_targets: bool = False
     known_targets: bool = True
+    frame_size: int = 64
 
     def __post_init__(self) -> None:
         def fail(field: str, allowed: str) -> None:
@@ -149,7 +155,7 @@ class SimParams:
         ):
             finite(f)
         for f in ("num_classes", "max_targets", "max_budget", "min_targets", "min_budget",
-                  "num_walls"):
+                  "num_walls", "frame_size"):
             integer(f)
 
         for f in ("solid_targets", "known_targets"):
@@ -167,6 +173,7 @@ class SimParams:
         within("max_targets", 1, MAX_TARGETS)
         within("max_budget", 1, MAX_BUDGET)
         within("num_walls", 0, MAX_WALLS)
+        within("frame_size", MIN_FRAME_SIZE, MAX_FRAME_SIZE)
         within("min_targets", 1, self.max_targets)
         within("min_budget", 1, self.max_budget)
         if self.robot_radius <= 0:
@@ -312,18 +319,93 @@ def coerce_option(name: str, value: str) -> Any:
 def parse_options(items: Any, where: str = "env option") -> dict[str, Any]:
     """``["fov=45", "max_targets=3"]`` (``KEY=VALUE`` strings, as the command line
     gives them) -> typed SimParams fields, or a :class:`ParamError` naming the
-    item. A dict is taken as already parsed; None gives ``{}``."""
+    item. An item ``@PATH`` reads the fields of a params file
+    (:func:`read_params_file`); a ``KEY=VALUE`` item overrides a file's field,
+    wherever it stands (``-e @fit.yaml -e noise_std=0`` changes one fitted
+    field). A KEY given twice as ``KEY=VALUE``, or two files that set one field to
+    different values, are refused. A dict is taken as already parsed; None gives
+    ``{}``."""
     if items is None:
         return {}
     if isinstance(items, dict):
         return dict(items)
-    out = {}
+    out: dict[str, Any] = {}
+    from_files: dict[str, tuple[Any, str]] = {}
     for item in items:
+        if isinstance(item, str) and item.startswith("@"):
+            for k, v in read_params_file(item[1:]).items():
+                if k in from_files and from_files[k][0] != v:
+                    raise ParamError(f"{where} {item!r}: sets {k}={v!r}, but "
+                                     f"{from_files[k][1]!r} set {k}={from_files[k][0]!r}")
+                from_files[k] = (v, item)
+            continue
         if not isinstance(item, str) or "=" not in item:
-            raise ParamError(f"{where} {item!r}: expected KEY=VALUE")
+            raise ParamError(f"{where} {item!r}: expected KEY=VALUE or @FILE (a params file)")
         k, v = item.split("=", 1)
-        out[k.strip()] = coerce_option(k.strip(), v.strip())
-    return out
+        k = k.strip()
+        if k in out:  # the last one silently winning would hide a typo or a clash
+            raise ParamError(f"{where} {item!r}: {k} is given twice ({k}={out[k]!r} before); "
+                             "give each KEY once")
+        out[k] = coerce_option(k, v.strip())
+    return {**{k: v for k, (v, _) in from_files.items()}, **out}
+
+
+PARAMS_FORMAT = "reload-params"
+PARAMS_FORMAT_VERSION = 1
+
+
+def _typed_field(name: str, value: Any, where: str) -> Any:
+    """A params file's value for field ``name``, checked against the field's type."""
+    fields = {f.name for f in dataclasses.fields(SimParams)}
+    if name not in fields:
+        raise ParamError(f"{where}: unknown SimParams field {name!r}; valid fields: "
+                         f"{sorted(fields)}")
+    default = getattr(SimParams(), name)
+    if name == "class_names":
+        ok = value is None or (isinstance(value, list) and all(isinstance(v, str) for v in value))
+        if not ok:
+            raise ParamError(f"{where}: class_names: expected a list of names, got {value!r}")
+        return None if value is None else tuple(value)
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        raise ParamError(f"{where}: {name}: expected {type(default).__name__}, got {value!r}")
+    return value
+
+
+def read_params_file(path: str) -> dict[str, Any]:
+    """The SimParams fields of a params file (YAML or JSON): a mapping with
+    ``format: reload-params``, ``format_version: 1``, ``params:`` (a mapping of
+    SimParams fields) and anything else (``provenance``, measurements) ignored
+    here. ``reload detector calibrate`` writes them; ``-e @PATH`` and
+    ``--world @PATH`` read them. A :class:`ParamError` names the file and the
+    problem."""
+    import yaml
+
+    where = f"params file {path!r}"
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = yaml.safe_load(f)
+    except OSError as e:
+        raise ParamError(f"{where}: cannot read ({e.strerror or e})") from None
+    except yaml.YAMLError as e:
+        raise ParamError(f"{where}: not valid YAML ({getattr(e, 'problem', None) or e})") from None
+    if not isinstance(doc, dict) or doc.get("format") != PARAMS_FORMAT:
+        raise ParamError(f"{where}: not a reload params file (no 'format: {PARAMS_FORMAT}')")
+    if doc.get("format_version") != PARAMS_FORMAT_VERSION:
+        raise ParamError(f"{where}: format_version {doc.get('format_version')!r}, this reload "
+                         f"reads {PARAMS_FORMAT_VERSION}")
+    fields = doc.get("params")
+    if not isinstance(fields, dict):
+        raise ParamError(f"{where}: 'params' must be a mapping of SimParams fields")
+    return {str(k): _typed_field(str(k), v, where) for k, v in fields.items()}
 
 
 # A pytree with no leaves: params are static under jit and vmap.
