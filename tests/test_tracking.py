@@ -63,6 +63,8 @@ def test_track_wandb_offline_logs_the_tensorboard_scalars(tmp_path, monkeypatch)
     pytest.importorskip("tensorboard")
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.delenv("WANDB_DIR", raising=False)
+    monkeypatch.chdir(tmp_path)  # wandb writes ./wandb
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text(yaml.safe_dump(TINY_PPO))
     out = tmp_path / "run"
@@ -70,7 +72,7 @@ def test_track_wandb_offline_logs_the_tensorboard_scalars(tmp_path, monkeypatch)
     res = CliRunner().invoke(app, ["train", "--algo", "ppo", "--timesteps", "1024", "--config",
                                    str(cfg), "--out", str(out), "--quiet", "--track", "wandb"])
     assert res.exit_code == 0, res.output
-    runs = sorted((out / "wandb").glob("offline-run-*/run-*.wandb"))
+    runs = sorted((tmp_path / "wandb").glob("offline-run-*/run-*.wandb"))
     assert len(runs) == 1
     logged = wandb_history(runs[0])
     tb = tensorboard_scalars(out / "tb")

@@ -97,7 +97,7 @@ def register(app: typer.Typer) -> None:
         run_config = {"algo": algo.value, "timesteps": timesteps, "seeds": seeds, "seed": seed,
                       "backend": backend.value, "env_options": env_options or {}}
         try:
-            with tracking(track, run_config, out):
+            with tracking(track, run_config):
                 res = train(algo.value, timesteps, seeds, config=config, out_dir=out,
                             observation=observation.value if observation else None,
                             backend=backend.value, resume=resume, progress=not quiet,

@@ -13,7 +13,6 @@ import contextlib
 import importlib.util
 import os
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 TRACKERS = ("wandb",)
@@ -24,10 +23,10 @@ class TrackingError(ValueError):
 
 
 @contextlib.contextmanager
-def tracking(tracker: str | None, config: dict[str, Any], where: Path | None
-             ) -> Iterator[Any]:
+def tracking(tracker: str | None, config: dict[str, Any]) -> Iterator[Any]:
     """Within it, a ``tracker`` run (None: nothing) receives every TensorBoard scalar
-    written; its files go under ``where/wandb`` (default ``./wandb``)."""
+    written; its files go to wandb's own place, ``./wandb`` (or ``$WANDB_DIR/wandb``),
+    not into the run directory, which holds the run alone (``--resume`` checks it)."""
     if tracker is None:
         yield None
         return
@@ -37,10 +36,8 @@ def tracking(tracker: str | None, config: dict[str, Any], where: Path | None
         raise TrackingError("--track wandb needs wandb: pip install 'reload[track]'")
     import wandb
 
-    if where is not None:
-        where.mkdir(parents=True, exist_ok=True)
     run = wandb.init(project=os.environ.get("WANDB_PROJECT", "reload"), config=config,
-                     dir=str(where) if where is not None else None, sync_tensorboard=True,
+                     sync_tensorboard=True,
                      reinit="finish_previous")
     ok = False
     try:
