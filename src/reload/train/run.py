@@ -32,6 +32,7 @@ from reload.policies.trained import HEAD_OF, net_action
 from reload.sim.params import SimParams
 from reload.sim.rollout import rollout
 from reload.train.config import EnvConfig, activation_of
+from reload.train.spec import Runner, RunSpec
 
 #: ``wall_s``: seconds of wall time since the run started (compilation included;
 #: a resumed run goes on from where the killed one had got to at its last row)
@@ -77,8 +78,16 @@ class Progress:
             self.out = lambda s: print(s, file=sys.stderr, flush=True)
         else:
             self.out = None
+        self.bar = None
+        if enabled is True and sys.stderr.isatty():  # a moving bar (reload.progress)
+            from reload.progress import ProgressBar
+
+            self.bar = ProgressBar(f"train {algo}", total, "steps",
+                                   status="compiling, first chunk")
+            every = 1.0
         self.algo, self.total, self.k, self.every = algo, total, k, every
-        self._last = (time.perf_counter(), 0, 0.0, None)
+        self._t0 = time.perf_counter()
+        self._last = (self._t0, 0, 0.0, None)
         self._stop = threading.Event()
         if self.out is not None:
             threading.Thread(target=self._watch, daemon=True).start()
@@ -91,9 +100,15 @@ class Progress:
                 est = min(self.total, int(step + rate / self.k * (now - t)))
                 self._line(est, rate, ev, "~")
                 self._last = (now, est, rate, ev)
+            elif now - t >= self.every and self.bar is None:  # XLA still compiling
+                self.out(f"[{self.algo}] compiling the training program "
+                         f"({now - self._t0:.0f} s so far)")
+                self._last = (now, step, rate, ev)
 
     def close(self) -> None:
         self._stop.set()
+        if self.bar is not None:
+            self.bar.close()
 
     def __call__(self, step: int, rate: float, eval_mean: float | None) -> None:
         self._last = (time.perf_counter(), step, rate, eval_mean)
@@ -106,6 +121,11 @@ class Progress:
         left = max(self.total - step, 0)
         eta = left * self.k / rate if rate > 0 else float("nan")
         ev = "-" if eval_mean is None else f"{eval_mean:.1f}"
+        if self.bar is not None:
+            self.bar.total = self.total
+            status = "compiling, first chunk" if rate <= 0 else f"eval return {ev}"
+            self.bar.update(step, status, rate=rate / self.k if rate > 0 else None)
+            return
         eta_s = "?" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
         self.out(f"[{self.algo}] step {approx}{step:,}/{self.total:,} per seed "
                  f"({100 * step / max(self.total, 1):.1f}%) | {rate:,.0f} env-steps/s "
@@ -273,22 +293,12 @@ def evaluation_returns(act: Callable, carry: Any, sim: SimParams, episodes: int)
     return jax.vmap(lambda k: rollout(k, unused, act, carry, sim).final.episode_return)(keys)
 
 
-def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_list: list[int],
-                  cfg: dict[str, Any], run_dir: Path, observation: str, resume: bool, progress,
-                  run_args: dict[str, Any], meta_of: Callable[..., dict[str, Any]],
-                  on_eval: Callable[[int, float], None] | None = None) -> TrainResult:
-    """The training loop of every backend whose whole training runs under ``jit`` with
-    the seeds vmapped: chunks of ``runner.chunk_steps`` env steps per seed, an
-    evaluation (logged, policies saved, ``on_eval`` called) and the full training
-    state (``state.ckpt``, for resume) every ``train.eval_every`` chunks and at the
-    end. ``runner`` gives ``init_state(seeds)``, ``chunk(ts)``, ``evaluate(ts)`` ((K, E)
-    returns), ``nets(ts)`` (the acting networks, seed axis first),
-    ``global_step(ts)``, ``extra_meta(ts)`` (per seed, what its checkpoints' meta
-    adds) and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=, best_return=)``
-    is a policy checkpoint's meta."""
-    t_start = time.perf_counter()
-    ts = runner.init_state(seed_list)
-    state_file = run_dir / "state.ckpt"
+def _resume_state(runner: Runner, ts: Any, spec: RunSpec) -> tuple[Any, int]:
+    """``(ts, start step)``: the saved training state of ``spec.run_dir`` when resuming
+    (refused, naming what differs, unless the run's arguments and config match), else
+    ``ts`` at step 0."""
+    algo, cfg, run_args, resume = spec.algo, spec.cfg, spec.run_args, spec.resume
+    state_file = spec.run_dir / "state.ckpt"
     start_step = 0
     if resume and state_file.exists():
         meta, arrays = read_file(state_file)
@@ -315,7 +325,28 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         start_step = runner.global_step(ts)
     elif resume:
         print(f"[{algo}] no {state_file} to resume from; starting a new run", file=sys.stderr)
-    files = RunFiles(run_dir, algo, backend, observation, seed_list,
+    return ts, start_step
+
+
+def train_chunked(runner: Runner, spec: RunSpec, meta_of: Callable[..., dict[str, Any]]
+                  ) -> TrainResult:
+    """The training loop of every backend whose whole training runs under ``jit`` with
+    the seeds vmapped: chunks of ``runner.chunk_steps`` env steps per seed, an
+    evaluation (logged, policies saved, ``on_eval`` called) and the full training
+    state (``state.ckpt``, for resume) every ``train.eval_every`` chunks and at the
+    end. ``runner`` gives ``init_state(seeds)``, ``chunk(ts)``, ``evaluate(ts)`` ((K, E)
+    returns), ``nets(ts)`` (the acting networks, seed axis first),
+    ``global_step(ts)``, ``extra_meta(ts)`` (per seed, what its checkpoints' meta
+    adds) and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=, best_return=)``
+    is a policy checkpoint's meta (:class:`reload.train.spec.Runner`)."""
+    t_start = time.perf_counter()
+    algo, backend, timesteps, seed_list, cfg = (spec.algo, spec.backend, spec.timesteps,
+                                                spec.seed_list, spec.cfg)
+    observation, progress, on_eval = spec.observation, spec.progress, spec.on_eval
+    ts = runner.init_state(seed_list)
+    ts, start_step = _resume_state(runner, ts, spec)
+    state_file = spec.run_dir / "state.ckpt"
+    files = RunFiles(spec.run_dir, algo, backend, observation, seed_list,
                      keep_rows_upto=start_step if start_step else None)
 
     def evaluate_and_save(ts, step):
@@ -333,7 +364,7 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         return returns
 
     def save_state(ts, step):
-        meta = {"kind": "train_state", "run": run_args, "config": cfg, "step": step,
+        meta = {"kind": "train_state", "run": spec.run_args, "config": cfg, "step": step,
                 "best": {str(s): b for s, b in files.best.items()}}
         write_file(state_file, meta, serialization.to_state_dict(jax.device_get(ts)))
 

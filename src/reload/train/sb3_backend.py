@@ -42,6 +42,7 @@ from reload.train.run import (
     policy_meta,
     save_policies,
 )
+from reload.train.spec import RunSpec
 
 TORCH_THREADS_ENV = "RELOAD_TORCH_THREADS"
 
@@ -92,14 +93,13 @@ def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
     import jax
 
     import reload.envs  # noqa: F401  (registers the ids)
-    from reload.envs.reward import RedistributedReward
+    from reload.envs.reward import reward_part
     from reload.policies.features import feature_size, obs_features
 
     # a TimeLimit of the run's own max_budget (the id's is the default budget's)
     env = gym.make(_env_id(algo, sim.observation), params=sim, max_episode_steps=sim.max_budget)
     features = env_cfg.features
-    if env_cfg.reward == "redistributed":
-        env = RedistributedReward(env)
+    env = reward_part(env_cfg.reward).wrap_gym(env)
     if env_cfg.normalize:
         fn = jax.jit(lambda o: obs_features(o, sim, features))
         space = gym.spaces.Box(-2.0, 2.0, (feature_size(sim, features),), np.float32)
@@ -140,15 +140,51 @@ def extract_net(algo: str, model) -> tuple[dict[str, Any], str]:
     return net, _activation_name(pol)
 
 
-def train_sb3(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
-              env: EnvConfig, sim: SimParams, run_dir: Path, observation: str, resume: bool,
-              progress, run_args: dict[str, Any], on_eval=None) -> TrainResult:
-    """The stable-baselines3 training loop of :func:`reload.train.train` (in ``run_dir``,
-    locked), with :func:`torch_threads` torch threads."""
-    threads = torch_threads(cfg["sb3"].get("torch_threads"))
+def train_sb3(spec: RunSpec) -> TrainResult:
+    """The stable-baselines3 training loop of :func:`reload.train.train` (in
+    ``spec.run_dir``, locked), with :func:`torch_threads` torch threads."""
+    threads = torch_threads(spec.cfg["sb3"].get("torch_threads"))
     with _torch_thread_count(threads):
-        return _train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                          resume, progress, run_args, on_eval)
+        return _train_sb3(spec.algo, spec.timesteps, spec.seed_list, spec.cfg, spec.env,
+                          spec.sim, spec.run_dir, spec.observation, spec.resume,
+                          spec.progress, spec.run_args, spec.on_eval)
+
+
+def _eval_callback(BaseCallback, evaluate, prog, eval_every: int, timesteps: int):
+    """The sb3 callback class of a run: ``evaluate`` every ``eval_every`` env steps
+    (the final one is done after ``learn()``), the model saved then, and a progress
+    line every 10 s."""
+
+    class EvalProgress(BaseCallback):
+        def __init__(self, seed, zip_path):
+            super().__init__()
+            self.seed, self.zip_path = seed, zip_path
+            self.next_eval = 0
+            self.last_print = time.perf_counter()
+            self.t0 = time.perf_counter()
+            self.s0 = 0
+            self.latest = None
+            self.last_eval_step = -1
+
+        def _on_training_start(self):
+            self.s0 = self.num_timesteps
+            self.next_eval = (self.num_timesteps // eval_every + 1) * eval_every
+
+        def _on_step(self):
+            n = self.num_timesteps
+            now = time.perf_counter()
+            if n >= self.next_eval and n < timesteps:  # the final one is done after learn()
+                self.latest = evaluate(self.model, self.seed, n)
+                self.last_eval_step = n
+                self.next_eval += eval_every
+                atomic_write(self.zip_path, self.model.save, suffix=".zip")
+            if now - self.last_print >= 10.0:
+                self.last_print = now
+                rate = (n - self.s0) / max(now - self.t0, 1e-9)
+                prog(n, rate, self.latest)
+            return True
+
+    return EvalProgress
 
 
 def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir: Path,
@@ -192,34 +228,7 @@ def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir
             on_eval(step, float(np.mean(list(at_step.values()))))
         return r
 
-    class EvalProgress(BaseCallback):
-        def __init__(self, seed, zip_path):
-            super().__init__()
-            self.seed, self.zip_path = seed, zip_path
-            self.next_eval = 0
-            self.last_print = time.perf_counter()
-            self.t0 = time.perf_counter()
-            self.s0 = 0
-            self.latest = None
-            self.last_eval_step = -1
-
-        def _on_training_start(self):
-            self.s0 = self.num_timesteps
-            self.next_eval = (self.num_timesteps // eval_every + 1) * eval_every
-
-        def _on_step(self):
-            n = self.num_timesteps
-            now = time.perf_counter()
-            if n >= self.next_eval and n < timesteps:  # the final one is done after learn()
-                self.latest = evaluate(self.model, self.seed, n)
-                self.last_eval_step = n
-                self.next_eval += eval_every
-                atomic_write(self.zip_path, self.model.save, suffix=".zip")
-            if now - self.last_print >= 10.0:
-                self.last_print = now
-                rate = (n - self.s0) / max(now - self.t0, 1e-9)
-                prog(n, rate, self.latest)
-            return True
+    EvalProgress = _eval_callback(BaseCallback, evaluate, prog, eval_every, timesteps)
 
     for s in seed_list:
         zip_path = run_dir / f"seed{s}" / "sb3_model.zip"

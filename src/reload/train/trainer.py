@@ -26,11 +26,12 @@ from typing import Any
 import yaml
 
 from reload.fileio import atomic_write_bytes, lock_run_dir
+from reload.sim import registry
 from reload.sim.params import SimParams
 from reload.train.config import (
     ACTION_OF,
+    ALGORITHMS,
     DEFAULT_OBSERVATION,
-    MAP_OBSERVATIONS,
     OWN_ALGOS,
     ConfigError,
     EnvConfig,
@@ -38,10 +39,9 @@ from reload.train.config import (
     load_config,
 )
 from reload.train.run import TrainResult
+from reload.train.spec import RunSpec
 
 BACKENDS = ("rejax", "sb3")
-OBSERVATIONS = ("relative", "absolute", "relative+counts", "relative+counts+rays",
-                "relative+counts+map") + MAP_OBSERVATIONS
 
 
 def train(
@@ -83,24 +83,7 @@ def train(
     (sb3: once every seed has that step). Returns a :class:`TrainResult` (paths to
     ``best.ckpt``, curves, TensorBoard events).
     """
-    check_algo(algo)
-    if backend not in BACKENDS:
-        raise ConfigError(f"unknown backend {backend!r}: choose one of {list(BACKENDS)}")
-    if algo in OWN_ALGOS:
-        if backend == "sb3":
-            raise ConfigError(f"{algo} trains with reload's own JAX PPO; --backend sb3 has "
-                              "no set or recurrent network")
-        backend = "jax"
-    observation = DEFAULT_OBSERVATION[algo] if observation is None else observation
-    if observation not in OBSERVATIONS:
-        raise ConfigError(f"unknown observation {observation!r}: choose one of "
-                          f"{list(OBSERVATIONS)}")
-    if (algo == "ppo-cnn") != (observation in MAP_OBSERVATIONS):
-        if algo == "ppo-cnn":
-            raise ConfigError(f"ppo-cnn reads a map image: --observation must be one of "
-                              f"{list(MAP_OBSERVATIONS)}, not {observation!r}")
-        raise ConfigError(f"observation {observation!r} is a map image: train it with "
-                          f"--algo ppo-cnn ({algo} reads a vector observation)")
+    backend, observation = _backend_and_observation(algo, backend, observation)
     if not isinstance(timesteps, int) or isinstance(timesteps, bool) or timesteps < 1:
         raise ConfigError(f"timesteps={timesteps!r}: must be an integer >= 1")
     if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
@@ -118,24 +101,77 @@ def train(
     sim_kw = dict(env_options or {})
     sim_kw.update(observation=observation, action=ACTION_OF[algo])
     sim = SimParams().replace(**sim_kw)
+    _check_start(algo, backend, cfg, sim, worlds, init)
+    run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    check_run_dir(run_dir, resume)
+    seed_list = [seed + i for i in range(seeds)]
+    run_args = _run_args(algo, timesteps, seed_list, observation, backend, env_options,
+                         worlds, init, _input_hashes(config, sim, worlds, init))
+    spec = RunSpec(algo=algo, backend=backend, timesteps=timesteps, seeds=tuple(seed_list),
+                   cfg=cfg, env=env, sim=sim, run_dir=run_dir, observation=observation,
+                   run_args=run_args, resume=resume, progress=progress, on_eval=on_eval,
+                   worlds=worlds, init=init)
+    # one writer per run directory: a second live train() into it raises RunDirBusy
+    with lock_run_dir(run_dir):
+        return _train_locked(spec)
+
+
+def _run_args(algo, timesteps, seed_list, observation, backend, env_options, worlds, init,
+              inputs) -> dict[str, Any]:
+    """What ``config.yaml`` and ``state.ckpt`` record of the run's arguments."""
+    run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
+                "observation": observation, "backend": backend,
+                "env_options": env_options or {}}
+    # only when used, so that runs without them (and their state files) are unchanged
+    if worlds:
+        run_args["worlds"] = [dict(w) for w in worlds]
+    if init is not None:
+        run_args["init"] = str(init)
+    if inputs:
+        run_args["inputs"] = dict(inputs)
+    return run_args
+
+
+def _backend_and_observation(algo: str, backend: str, observation: str | None
+                             ) -> tuple[str, str]:
+    """The backend that trains ``algo`` and the observation it reads, checked."""
+    check_algo(algo)
+    if backend not in BACKENDS:
+        raise ConfigError(f"unknown backend {backend!r}: choose one of {list(BACKENDS)}")
+    if algo in OWN_ALGOS:
+        if backend == "sb3":
+            raise ConfigError(f"{algo} trains with reload's own JAX PPO; --backend sb3 has "
+                              "no set or recurrent network")
+        backend = "jax"
+    observation = DEFAULT_OBSERVATION[algo] if observation is None else observation
+    if observation not in registry.names("observation"):
+        raise ConfigError(f"unknown observation {observation!r}: choose one of "
+                          f"{list(registry.names('observation'))}")
+    only = ALGORITHMS[algo].observations  # the map images: read by their own algorithm
+    if only is not None and observation not in only:
+        raise ConfigError(f"{algo} reads a map image: --observation must be one of "
+                          f"{list(only)}, not {observation!r}")
+    readers = [n for n, a in ALGORITHMS.items() if a.observations and observation in
+               a.observations]
+    if only is None and readers:
+        raise ConfigError(f"observation {observation!r} is a map image: train it with "
+                          f"--algo {readers[0]} ({algo} reads a vector observation)")
+    return backend, observation
+
+
+def _check_start(algo, backend, cfg, sim, worlds, init) -> None:
+    """Worlds and a start checkpoint only with reload's own PPO; bad ones fail here,
+    before the run directory."""
     if (worlds or init is not None) and backend != "jax":
         raise ConfigError(f"worlds and init (--world, --init) train with reload's own PPO "
                           f"(ppo-set, ppo-rnn, ppo-cnn), not {algo} with {backend}")
-    if backend == "jax":  # bad worlds or a bad start fail here, before the run directory
+    if backend == "jax":
         from reload.train.ppo_set import PPOConfig, init_network, mix_worlds, network_config
 
         mix_worlds(sim, worlds)
         if init is not None:
             init_network(init, algo, network_config(algo, PPOConfig.from_config(cfg)))
-    run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    check_run_dir(run_dir, resume)
-    inputs = _input_hashes(config, sim, worlds, init)
-    # one writer per run directory: a second live train() into it raises RunDirBusy
-    with lock_run_dir(run_dir):
-        return _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend,
-                             resume, progress, seed, seeds, env_options, on_eval,
-                             worlds=worlds, init=init, inputs=inputs)
 
 
 #: the files of a training run directory (and of its seeds' subdirectories)
@@ -171,41 +207,24 @@ def _input_hashes(config, sim: SimParams, worlds, init) -> dict[str, str]:
     return provenance.input_hashes(files)
 
 
-def _train_locked(algo, timesteps, cfg, env, sim, run_dir, observation, backend, resume,
-                  progress, seed, seeds, env_options, on_eval=None, worlds=None,
-                  init=None, inputs=None) -> TrainResult:
-    seed_list = [seed + i for i in range(seeds)]
-    run_args = {"algo": algo, "timesteps": timesteps, "seeds": seed_list,
-                "observation": observation, "backend": backend,
-                "env_options": env_options or {}}
-    # only when used, so that runs without them (and their state files) are unchanged
-    if worlds:
-        run_args["worlds"] = [dict(w) for w in worlds]
-    if init is not None:
-        run_args["init"] = str(init)
-    if inputs:
-        run_args["inputs"] = dict(inputs)
-
+def _train_locked(spec: RunSpec) -> TrainResult:
+    run_dir, cfg = spec.run_dir, spec.cfg
     state_file = run_dir / "state.ckpt"
-    if (state_file.exists() or (run_dir / "result.json").exists()) and not resume:
+    if (state_file.exists() or (run_dir / "result.json").exists()) and not spec.resume:
         raise ConfigError(f"run directory {str(run_dir)!r} already holds a training run; "
                           "pass resume=True (--resume) to continue it or choose another out_dir")
-    if not resume or not (run_dir / "config.yaml").exists():
-        text = yaml.safe_dump({"run": run_args, "config": cfg}, sort_keys=False)
+    if not spec.resume or not (run_dir / "config.yaml").exists():
+        text = yaml.safe_dump({"run": spec.run_args, "config": cfg}, sort_keys=False)
         atomic_write_bytes(run_dir / "config.yaml", text.encode())
 
-    if backend == "jax":
+    if spec.backend == "jax":
         from reload.train.ppo_set import train_set_ppo
 
-        return train_set_ppo(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                             resume, progress, run_args, on_eval=on_eval, worlds=worlds,
-                             init=init)
-    if backend == "sb3":
+        return train_set_ppo(spec)
+    if spec.backend == "sb3":
         from reload.train.sb3_backend import train_sb3
 
-        return train_sb3(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation,
-                         resume, progress, run_args, on_eval=on_eval)
+        return train_sb3(spec)
     from reload.train.rejax_backend import train_rejax
 
-    return train_rejax(algo, timesteps, seed_list, cfg, env, sim, run_dir, observation, resume,
-                       progress, run_args, on_eval=on_eval)
+    return train_rejax(spec)
