@@ -18,8 +18,8 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from reload.cli import _register_all, app
 from reload import ckpt
+from reload.cli import _register_all, app
 from reload.train import train
 
 _register_all()
