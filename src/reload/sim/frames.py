@@ -30,8 +30,9 @@ and a texture lookup. Nothing loops over pixels x targets.
   half of the surface carries the icon's body and front layer, the back half its
   body and back layer (the body mirrored, as a solid object is from behind) and the
   flanks the body and side layer narrowed by ``camera.DEPTH_RATIO`` (the camera's
-  side view), so the front is seen only from the target's front half-plane. They
-  are shaded by a light from a random direction.
+  side view). As in the camera's icons, the front layer shows only to a camera in
+  the target's front half-plane and the back layer only to one behind
+  (:func:`texture_atlas`). They are shaded by a light from a random direction.
 - **Walls** (``num_walls > 0``) are boxes ``WALL_HEIGHT`` radii tall, the world's
   edges a lower fence of ``EDGE_HEIGHT`` radii, both panelled, so their perspective
   shows. A structure is taller than any target, so a target behind one is hidden
@@ -128,30 +129,34 @@ def _paint(img: np.ndarray, prims: np.ndarray, layer: int, iu: np.ndarray, iv: n
 
 @functools.lru_cache(maxsize=1)
 def texture_atlas() -> np.ndarray:
-    """(NUM_ICONS * TEX_U * TEX_V, 3) float32: every class's cylinder texture,
-    texel (u, v) of class k at row ``(k * TEX_U + u) * TEX_V + v``; u runs round the
-    cylinder from the back (-180 degrees off the target's heading) through its front
-    (0) and v from its top down."""
+    """(2 * NUM_ICONS * TEX_U * TEX_V, 3) float32: every class's cylinder texture as
+    seen from the target's front half-plane (view 0) and from its back half-plane
+    (view 1); texel (u, v) of class k in view w at row ``((w * NUM_ICONS + k) * TEX_U
+    + u) * TEX_V + v``. u runs round the cylinder from its back (-180 degrees off the
+    target's heading) through its front (0), v from its top down. Both views carry
+    the icon's body (on the front half, and mirrored on the back half, as a solid
+    object is seen from behind) and its flanks; view 0 adds the front layer round the
+    front, view 1 the back layer round the back, so that, as in the camera's icons,
+    the front is seen only from the front half-plane (at a grazing angle from just
+    behind, a cylinder would otherwise show a strip of its front)."""
     phi = ((np.arange(TEX_U) + 0.5) / TEX_U * 2.0 - 1.0) * np.pi
     v = (np.arange(TEX_V) + 0.5) / TEX_V * 2.0 - 1.0
     ph, iv = np.meshgrid(phi, v, indexing="ij")  # (U, V)
     s, c = np.sin(ph), np.cos(ph)
     flank = np.clip(5.0 * (np.abs(s) - 0.7), 0.0, 1.0)
     side_u = c / camera.DEPTH_RATIO  # a flank shows the icon narrowed, as the camera's side view
-    layers = (  # (layer, icon u, opacity): body and front round the front, mirrored behind
-        (camera.BODY, s, 1.0 - flank),
-        (camera.FRONT, s, np.clip(4.0 * c, 0.0, 1.0)),
-        (camera.BACK, -s, np.clip(-4.0 * c, 0.0, 1.0)),
-        (camera.BODY, side_u, flank),
-        (camera.SIDE, side_u, flank),
-    )
+    common = ((camera.BODY, s, 1.0 - flank), (camera.BODY, side_u, flank),
+              (camera.SIDE, side_u, flank))
+    views = (common[:1] + ((camera.FRONT, s, np.clip(4.0 * c, 0.0, 1.0)),) + common[1:],
+             common[:1] + ((camera.BACK, -s, np.clip(-4.0 * c, 0.0, 1.0)),) + common[1:])
     out = []
-    for k in range(camera.NUM_ICONS):
-        color = FRAME_COLORS[k % len(FRAME_COLORS)]
-        img = np.broadcast_to(0.45 + 0.45 * color, ph.shape + (3,)).astype(np.float64)
-        for layer, iu, weight in layers:
-            img = _paint(img, camera.ICON_TABLE[k], layer, iu, iv, weight, 0.4 + 0.6 * color)
-        out.append(img)
+    for layers in views:  # each (layer, icon u, opacity)
+        for k in range(camera.NUM_ICONS):
+            color = FRAME_COLORS[k % len(FRAME_COLORS)]
+            img = np.broadcast_to(0.45 + 0.45 * color, ph.shape + (3,)).astype(np.float64)
+            for layer, iu, weight in layers:
+                img = _paint(img, camera.ICON_TABLE[k], layer, iu, iv, weight, 0.4 + 0.6 * color)
+            out.append(img)
     return np.clip(np.stack(out), 0.0, 1.0).astype(np.float32).reshape(-1, 3)
 
 
@@ -252,6 +257,17 @@ def _structures(cam: _Camera, state: SimState, params: SimParams):
     return z, height, which, x_face, along
 
 
+def target_views(state: SimState) -> Array:
+    """(T,) int32: the side each target slot shows the camera, 0 where the camera is
+    in the target's front half-plane (on the line included: the viewing angle
+    ``alpha`` of :func:`reload.sim.core.geometry` is at most 90 degrees), 1 where it
+    is behind; the texture view of :func:`texture_atlas` its pixels come from."""
+    rad = jnp.deg2rad(state.target_heading)
+    to_cam = state.robot_pos[None, :] - state.target_pos
+    ahead = to_cam[:, 0] * jnp.cos(rad) + to_cam[:, 1] * jnp.sin(rad)
+    return (ahead < 0.0).astype(jnp.int32)
+
+
 def _shade(normal: Array, look: dict[str, Array]) -> Array:
     """Diffuse light on surfaces with (..., 2) unit normals: ambient plus a light
     from a random azimuth, level with the floor."""
@@ -288,7 +304,8 @@ def _columns(cam: _Camera, state: SimState, params: SimParams, zt: Array,
     phi = jnp.arctan2(normal[:, 1], normal[:, 0]) - jnp.deg2rad(state.target_heading[idx])
     ubin = jnp.floor(jnp.mod(phi + jnp.pi, 2.0 * jnp.pi) * (TEX_U / (2.0 * jnp.pi)))
     ubin = jnp.clip(ubin.astype(jnp.int32), 0, TEX_U - 1)
-    klass = jnp.mod(state.target_class[idx], camera.NUM_ICONS)
+    view = target_views(state)[idx]
+    klass = view * camera.NUM_ICONS + jnp.mod(state.target_class[idx], camera.NUM_ICONS)
     t_top = jnp.where(shows, half - f * (TARGET_HEIGHT - CAMERA_HEIGHT) * r / zsafe, jnp.inf)
     t_bot = jnp.where(shows, half + f * CAMERA_HEIGHT * r / zsafe, jnp.inf)
 
