@@ -41,8 +41,9 @@ def register(app: typer.Typer) -> None:
         keys: str = typer.Option(None, "--keys", help="A scripted key sequence instead of the "
                                  "keyboard, comma separated, e.g. 'up,up,left+up,space,esc' "
                                  "(for demos and headless checks)."),
-        camera: bool = typer.Option(False, "--camera", help="Show the robot's camera view "
-                                    "of each target beside the world."),
+        camera: bool = typer.Option(False, "--camera", help="Show the robot's first-person "
+                                    "camera frame, with boxes and scores, and its view of "
+                                    "each target beside the world."),
         scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
     ) -> None:
         """Drive the robot yourself: arrows = twist, space = stay, P = pause,
@@ -78,8 +79,9 @@ def register(app: typer.Typer) -> None:
         scale: float = typer.Option(None, "--scale", min=0.1, max=2.0,
                                     help="Frame scale (default 1 for mp4, 0.5 for gif)."),
         env: list[str] = typer.Option(None, "--env-option", "-e", help=_ENV_HELP),
-        camera: bool = typer.Option(False, "--camera", help="Add the robot's camera view of "
-                                    "each target beside the world (frames 160 px wider)."),
+        camera: bool = typer.Option(False, "--camera", help="Add the robot's first-person "
+                                    "camera frame, with boxes and scores, and its view of "
+                                    "each target beside the world (frames 320 px wider)."),
         scenario: list[str] = typer.Option(None, "--scenario", help=_SCENARIO_HELP),
     ) -> None:
         """Record videos of any policy with the scoreboard."""

@@ -3,8 +3,12 @@
 The frame is ``HEIGHT x WIDTH`` pixels: on the left the world (square, y up, so
 it is flipped onto pygame's y-down screen), on the right a scoreboard and a
 panel of per-target confidence histograms (the thesis's fig. 4.3). With
-``camera=True`` a column of ``CAMERA_W`` pixels between them shows what the
-robot's camera sees of each target (:mod:`reload.sim.camera`)::
+``camera=True`` a column of ``CAMERA_W`` pixels between them shows the robot's
+first-person camera frame of the whole scene (:mod:`reload.sim.frames`) with boxes
+and scores drawn on it (:func:`reload.render.detections.draw_detections`; the
+renderer's true boxes, scored by their visible fraction, unless ``detections`` is
+given), and below it what the camera sees of each target
+(:mod:`reload.sim.camera`)::
 
     r = SimRenderer(params, mode="rgb_array")
     frame = r.draw(state, info=info, reward=reward, trail=[(x, y), ...])  # (H, W, 3) uint8
@@ -42,8 +46,9 @@ WORLD_PX = 720  # side of the world view in pixels
 PANEL_W = 400  # width of the scoreboard / histogram panel
 WIDTH = WORLD_PX + PANEL_W  # 1120 = 70 * 16 (video encoders like multiples of 16)
 HEIGHT = WORLD_PX  # 720
-CAMERA_W = 160  # the camera column (``camera=True``), between the world and the panel
+CAMERA_W = 320  # the camera column (``camera=True``), between the world and the panel
 CAMERA_TILE = 112  # side of one target's camera image, in pixels
+FIRST_PERSON = 300  # side of the first-person frame in the camera column, in pixels
 
 COLORS: dict[str, tuple[int, int, int]] = {
     "background": (250, 250, 246),
@@ -84,7 +89,7 @@ class SimRenderer:
     ``fps`` frames per second) or ``"rgb_array"`` (``draw`` returns the frame)."""
 
     def __init__(self, params: SimParams | None = None, mode: str = "human", fps: int = 15,
-                 camera: bool = False):
+                 camera: bool = False, detections=None):
         if mode not in MODES:
             raise ValueError(f"SimRenderer: mode={mode!r} must be one of {MODES}")
         if not (isinstance(fps, (int, float)) and fps > 0):
@@ -96,6 +101,10 @@ class SimRenderer:
         self.width, self.height = WIDTH + (CAMERA_W if self.camera else 0), HEIGHT
         self._panel_x = WORLD_PX + (CAMERA_W if self.camera else 0)
         self._camera_fn = None
+        self._frame_fn = None
+        #: None (the true boxes) or a function ``(frame, state) -> (boxes, labels, scores)``
+        #: of a :class:`reload.sim.frames.Frame`: what the first-person view draws
+        self.detections = detections
         self.scale = WORLD_PX / self.params.world_size  # pixels per world unit
         pygame.font.init()
         self._window = None
@@ -389,40 +398,81 @@ class SimRenderer:
         imgs, probs = self._camera_fn(state)
         return np.asarray(imgs), None if probs is None else np.asarray(probs)
 
+    def _first_person(self, state) -> np.ndarray:
+        """The first-person frame of ``state`` with its boxes drawn, (FIRST_PERSON,
+        FIRST_PERSON, 3) uint8. Its look (clutter, light, noise) is drawn from a key of
+        the episode's budget, so it stays steady within an episode."""
+        from reload.render.detections import draw_detections, true_detections
+
+        if self._frame_fn is None:
+            import jax
+
+            from reload.sim import frames
+
+            p = self.params
+
+            def fn(st):
+                key = jax.random.fold_in(jax.random.PRNGKey(0), st.initial_budget)
+                return frames.render_frame(key, st, p)
+
+            self._frame_fn = jax.jit(fn)
+        st = type(state)(*[None if x is None else np.asarray(x) for x in state])
+        frame = self._frame_fn(st)
+        if self.detections is None:
+            boxes, labels, scores = true_detections(frame, _np(state.target_class))
+        else:
+            boxes, labels, scores = self.detections(frame, state)
+        return draw_detections(frame.rgb, boxes, labels, scores, size=FIRST_PERSON,
+                               class_names=self.params.class_names, font_px=17)
+
     def _draw_camera(self, state, info: dict) -> None:
-        """The camera column: each target's camera image, the ones in view first,
-        with the learned detector's top class on it when ``detector="learned"``."""
+        """The camera column: the first-person frame with its boxes, then each
+        target's camera image (two a row, the ones in view first), with the learned
+        detector's top class on it when ``detector="learned"``."""
         p, s = self.params, self.surface
         x0 = WORLD_PX
         pygame.draw.rect(s, (20, 20, 26), pygame.Rect(x0, 0, CAMERA_W, HEIGHT))
-        self._text("camera", (x0 + 10, 8), self._font)
+        what = "true boxes, visible share" if self.detections is None else "detections"
+        self._text(f"first-person camera ({what})", (x0 + 10, 8), self._small)
+        fp = self._first_person(state)
+        s.blit(pygame.surfarray.make_surface(fp.transpose(1, 0, 2)),
+               (x0 + (CAMERA_W - FIRST_PERSON) // 2, 28))
+        top = 28 + FIRST_PERSON + 10
+        self._text("each target, centred", (x0 + 10, top), self._small)
         imgs, probs = self._camera_images(state)
         m = int(_np(state.num_targets))
         in_view = _np(info.get("in_view", np.zeros(p.max_targets, bool))).astype(bool)
         order = sorted(range(m), key=lambda i: (not in_view[i], i))
-        y, tile = 32, CAMERA_TILE
-        x = x0 + (CAMERA_W - tile) // 2
-        for i in order:
+        tile, gap = CAMERA_TILE, (CAMERA_W - 2 * CAMERA_TILE) // 3
+        for n, i in enumerate(order):
+            x = x0 + gap + (n % 2) * (tile + gap)
+            y = top + 22 + (n // 2) * (tile + 22)
             if y + tile + 20 > HEIGHT:
                 break
-            grey = (np.clip(imgs[i], 0, 1) * 255).astype(np.uint8)
-            if not in_view[i]:
-                grey = (grey // 3 + 20).astype(np.uint8)  # dimmed: not seen this step
-            rgb = np.repeat(grey.T[:, :, None], 3, axis=2)  # surfarray is (W, H)
-            surf = pygame.transform.scale(pygame.surfarray.make_surface(rgb), (tile, tile))
-            s.blit(surf, (x, y))
-            pygame.draw.rect(s, icons.IN_VIEW if in_view[i] else (70, 70, 80),
-                             pygame.Rect(x - 2, y - 2, tile + 4, tile + 4), 2)
-            c = int(_np(state.target_class)[i])
-            label = f"#{i} {p.class_names[c][:12]}"
-            if probs is not None and in_view[i]:
-                top = int(probs[i].argmax())
-                label = f"#{i} sees {p.class_names[top][:9]} {probs[i, top]:.2f}"
-            elif not in_view[i]:
-                label = f"#{i} out of view"
-            self._text(label, (x - 4, y + tile + 3), self._tiny,
-                       COLORS["text"] if in_view[i] else COLORS["dim"])
-            y += tile + 22
+            self._camera_tile(state, i, imgs[i], None if probs is None else probs[i],
+                              bool(in_view[i]), (x, y))
+
+    def _camera_tile(self, state, i: int, img, probs, in_view: bool, at) -> None:
+        """One target's camera image at ``at`` with its caption."""
+        p, s, tile = self.params, self.surface, CAMERA_TILE
+        x, y = at
+        grey = (np.clip(img, 0, 1) * 255).astype(np.uint8)
+        if not in_view:
+            grey = (grey // 3 + 20).astype(np.uint8)  # dimmed: not seen this step
+        rgb = np.repeat(grey.T[:, :, None], 3, axis=2)  # surfarray is (W, H)
+        surf = pygame.transform.scale(pygame.surfarray.make_surface(rgb), (tile, tile))
+        s.blit(surf, (x, y))
+        pygame.draw.rect(s, icons.IN_VIEW if in_view else (70, 70, 80),
+                         pygame.Rect(x - 2, y - 2, tile + 4, tile + 4), 2)
+        c = int(_np(state.target_class)[i])
+        label = f"#{i} {p.class_names[c][:12]}"
+        if probs is not None and in_view:
+            top = int(probs.argmax())
+            label = f"#{i} sees {p.class_names[top][:9]} {probs[top]:.2f}"
+        elif not in_view:
+            label = f"#{i} out of view"
+        self._text(label, (x - 4, y + tile + 3), self._tiny,
+                   COLORS["text"] if in_view else COLORS["dim"])
 
     def close(self) -> None:
         if self._closed:
