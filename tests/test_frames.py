@@ -204,3 +204,45 @@ def test_a_bad_frame_size_on_the_command_line_is_one_error_line():
         errors = [ln for ln in res.output.splitlines() if ln.startswith("error: ")]
         assert len(errors) == 1 and "frame_size" in errors[0], res.output
         assert "Traceback" not in res.output
+
+
+def test_draw_detections_outlines_each_box_in_its_class_colour():
+    from reload.render import icons
+    from reload.render.detections import draw_detections
+
+    grey = np.full((8, 8, 3), 0.5, np.float32)
+    img = draw_detections(grey, [[2.0, 4.0, 6.0, 8.0]], [3], [0.5], size=64,
+                          class_names=P.class_names)
+    assert img.shape == (64, 64, 3) and img.dtype == np.uint8
+    color = icons.class_color(3)
+    assert tuple(img[48, 16]) == color and tuple(img[40, 47]) == color  # left, right edges
+    assert tuple(img[48, 32]) == (128, 128, 128)  # inside: the frame, enlarged
+    assert tuple(img[10, 2]) == (128, 128, 128)  # outside
+    empty = draw_detections(grey, np.zeros((0, 4)), [], None, size=16)
+    assert (empty == 128).all()
+    with pytest.raises(ValueError, match="labels"):
+        draw_detections(grey, [[0, 0, 1, 1]], [1, 2])
+
+
+def test_the_camera_column_shows_the_first_person_frame_with_any_detections(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    from reload.render.renderer import CAMERA_W, FIRST_PERSON, WIDTH, WORLD_PX, SimRenderer
+
+    st = scene([(200.0, 250.0)], [180.0], [6])
+    seen = []
+
+    def detections(frame, state):
+        seen.append(np.asarray(frame.visible))
+        return np.array([[0.0, 0.0, 10.0, 10.0]]), np.array([2]), np.array([0.9])
+
+    out = {}
+    for name, fn in (("true", None), ("given", detections)):
+        r = SimRenderer(P, mode="rgb_array", camera=True, detections=fn)
+        out[name] = r.draw(st, info={"in_view": np.array([True] + [False] * 4)})
+        r.close()
+    assert out["true"].shape == (720, WIDTH + CAMERA_W, 3)
+    assert seen and seen[0][0] == pytest.approx(1.0)  # the detections saw the frame
+    x0 = WORLD_PX + (CAMERA_W - FIRST_PERSON) // 2
+    view = out["true"][28:28 + FIRST_PERSON, x0:x0 + FIRST_PERSON].astype(float)
+    assert view.std() > 10
+    assert not np.array_equal(out["true"], out["given"])  # other boxes drawn
