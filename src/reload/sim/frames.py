@@ -359,7 +359,9 @@ def _sky(cam: _Camera, rows: Array, look: dict[str, Array]) -> tuple[Array, Arra
     freq = jnp.floor(1.0 + 6.0 * hills[:, 0])
     elev = jnp.sum(0.02 * hills[:, 1:2] * (1.0 + jnp.sin(freq[:, None] * theta[None, :]
                                                      + 2.0 * jnp.pi * hills[:, 2:3])), axis=0)
-    hill = rows[:, None] > (half - cam.focal * elev)[None, :]
+    # materialised: else XLA fuses the sines into the per-pixel loop, once per pixel
+    hill_row = jax.lax.optimization_barrier(half - cam.focal * elev)
+    hill = rows[:, None] > hill_row[None, :]
     weight = jnp.broadcast_to((rows / half)[:, None], hill.shape)
     return jnp.where(hill, HILL, SKY), weight
 
@@ -420,7 +422,9 @@ def _pass1(cam: _Camera, cols: _Columns, params: SimParams, look: dict[str, Arra
     top = jnp.where(shown, cols.t_top, 0.0)
     scale = TEX_V / jnp.where(shown, cols.t_bot - cols.t_top, 1.0)
     v = jnp.clip(((y - top[None, :]) * scale[None, :]).astype(jnp.int32), 0, TEX_V - 1)
-    texel = jnp.take(jnp.asarray(_packed_atlas()), cols.t_texel[None, :] + v, mode="clip")
+    # the gather gets its own loop: inside the pixel loop it kept that loop scalar
+    index = jax.lax.optimization_barrier(cols.t_texel[None, :] + v)
+    texel = jnp.take(jnp.asarray(_packed_atlas()), index, mode="clip")
     noise = _hash(jnp.arange(s * s, dtype=jnp.uint32).reshape(s, s) + seed[0]) ^ seed[1]
     return jax.lax.optimization_barrier((kind, weight, texel, noise))
 
@@ -429,7 +433,8 @@ def _compose(cam: _Camera, cols: _Columns, params: SimParams, look: dict[str, Ar
              seed: Array) -> Array:
     """The (S, S, 3) frame: targets over structures over the floor and backdrop
     (:func:`_pass1`), coloured; then the light's level, white balance, contrast and
-    per-pixel noise (uniform, one hashed byte per channel)."""
+    per-pixel noise (uniform, one hashed byte per channel). (Colouring channel-first,
+    (3, S, S), and transposing was x1.7 slower, measured.)"""
     kind, weight, texel, noise = _pass1(cam, cols, params, look, seed)
     k, w = kind[..., None], weight[..., None]
     pa, pb = _palette(look)
@@ -495,7 +500,9 @@ def render_frame(key: Array, state: SimState, params: SimParams) -> Frame:
     cam = _camera(state, params)
     look, seed = _look(key)
     zt = _target_depths(cam, state, params)
-    cols = _columns(cam, state, params, zt, look)
+    # per column, then per pixel: the barrier keeps XLA from recomputing the columns'
+    # arithmetic inside the per-pixel loops
+    cols = jax.lax.optimization_barrier(_columns(cam, state, params, zt, look))
     rgb = _compose(cam, cols, params, look, seed)
     boxes, visible, center = _labels(cam, state, params, zt, cols.s_depth)
     return Frame(rgb.astype(jnp.float32), boxes.astype(jnp.float32),
