@@ -18,6 +18,7 @@ nav:
       - Planner: planner.md
       - "Beyond the thesis: walls": world.md
       - Camera and learned detector: detector.md
+      - First-person camera frames: frames.md
       - Solid and unknown targets, scenarios: scenarios.md
       - Map-image observations: map-observation.md
       - "Beyond the thesis: one table": beyond.md
