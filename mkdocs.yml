@@ -10,6 +10,7 @@ theme:
   navigation_depth: 3
 nav:
   - Home: index.md
+  - Quickstart and usage: quickstart.md
   - Guides:
       - Simulator semantics: semantics.md
       - Architecture: architecture.md
@@ -23,10 +24,13 @@ nav:
       - Map-image observations: map-observation.md
       - "Beyond the thesis: one table": beyond.md
       - Rendering, play, videos, figures: rendering.md
+      - "ONNX export: acting without JAX": onnx.md
       - Reliability: reliability.md
       - "Speed: where a step's time goes": speed.md
       - Chapter 5 reproduced: report/report.md
       - Changelog: changelog.md
+  - Results: results.md
+  - Development: development.md
   - API reference:
       - reload.sim: api/sim.md
       - reload.envs: api/envs.md
