@@ -163,7 +163,8 @@ def test_renderer_shows_the_camera_beside_the_world(monkeypatch):
     assert plain.shape == (720, WIDTH, 3) and cam.shape == (720, WIDTH + CAMERA_W, 3)
     np.testing.assert_array_equal(plain[:, :WORLD_PX], cam[:, :WORLD_PX])  # the same world
     np.testing.assert_array_equal(plain[:, WORLD_PX:], cam[:, WORLD_PX + CAMERA_W:])  # panel
-    tile = cam[40:140, WORLD_PX + 30:WORLD_PX + 130].astype(float)
+    # the first target tile, under the first-person frame (300 px from row 28)
+    tile = cam[370:470, WORLD_PX + 38:WORLD_PX + 138].astype(float)
     assert tile.std() > 10  # the in-view target's camera image, not an empty column
 
 
