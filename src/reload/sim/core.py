@@ -432,6 +432,17 @@ def detect(u: Array, state: SimState, params: SimParams) -> tuple[Array, Array, 
     return probs, c, g
 
 
+def detect_observed(u: Array, state: SimState, params: SimParams
+                    ) -> tuple[Array, Array, Array, Geometry]:
+    """:func:`detect` and the detector's ``(T,)`` observed mask
+    (``Detector.detect_observed``): ``(probs, confidence, observed, geometry)``.
+    A slot counts as seen this step where ``geometry.in_fov & observed`` and it is
+    in use."""
+    g = geometry(state, params)
+    probs, c, observed = _parts.detector_of(params).detect_observed(u, state, g, params)
+    return probs, c, observed, g
+
+
 # ---------------------------------------------------------------------------
 # observation
 # ---------------------------------------------------------------------------
@@ -479,9 +490,9 @@ def step_from_uniforms(
         state = move(state, action, params)
     state = state._replace(budget=state.budget - 1, time=state.time + 1)
     with jax.named_scope("detect"):
-        probs, conf, g = detect(u, state, params)
+        probs, conf, observed, g = detect_observed(u, state, params)
     mask = target_mask(state, params)
-    seen = g.in_fov & mask
+    seen = g.in_fov & observed & mask
     with jax.named_scope("entropy"):
         h = entropy(probs, params.num_classes)
     seen_f = seen.astype(jnp.float32)

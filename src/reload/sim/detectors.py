@@ -33,7 +33,8 @@ Array = jax.Array
 
 class Detector:
     """Base class of detectors. Subclasses set ``name`` and implement
-    :meth:`num_draws` and :meth:`detect`."""
+    :meth:`num_draws` and :meth:`detect`; a detector that can miss a target in
+    view also overrides :meth:`detect_observed`."""
 
     name: str = ""
 
@@ -47,6 +48,18 @@ class Detector:
         target slot, from ``num_draws(params)`` uniforms ``u``. Rows of slots out of
         view may hold anything finite: the core masks them with ``geom.in_fov``."""
         raise NotImplementedError
+
+    def detect_observed(self, u: Array, state: core.SimState, geom: core.Geometry,
+                        params: SimParams) -> tuple[Array, Array, Array]:
+        """``(probs, c, observed)``: :meth:`detect`'s two arrays and a ``(T,)`` bool
+        mask of the slots this step observes. The core counts a slot's step
+        (entropy, observation count, probability sum, "in view") where
+        ``geom.in_fov & observed`` and the slot is in use. This default observes
+        every slot (``observed`` all True), which is what the formula and learned
+        detectors do; a box detector that missed a target may say False
+        (``SimParams.missed_detection="unobserved"``, :mod:`reload.sim.association`)."""
+        probs, c = self.detect(u, state, geom, params)
+        return probs, c, jnp.ones(c.shape, bool)
 
 
 class FormulaDetector(Detector):

@@ -36,6 +36,8 @@ MAX_TARGETS = 64
 MAX_CLASSES = 1000
 MAX_WALLS = 64
 MAX_BUDGET = 100_000
+#: values of ``SimParams.missed_detection`` (reload.sim.association.MISSED_RULES)
+MISSED_DETECTION_RULES = ("uniform", "unobserved")
 
 
 class ParamError(ValueError):
@@ -69,7 +71,11 @@ class SimParams:
     Parts: ``detector`` ("formula", the thesis's simulated detector,
     :mod:`reload.sim.detectors`) and ``generator`` ("uniform", the thesis's
     worlds, :mod:`reload.sim.generators`); any registered name
-    (:mod:`reload.sim.registry`).
+    (:mod:`reload.sim.registry`). ``missed_detection``: what a box detector
+    (``detector="frames"``) does with a target in view that no box matched:
+    ``"uniform"`` observes it with the uniform vector, ``"unobserved"`` does not
+    count the step for it (:mod:`reload.sim.association`); the formula and
+    learned detectors never miss, so for them it changes nothing.
 
     Allowed ranges (checked on construction; a :class:`ParamError` names the
     field and its range). Every float must be finite; the bounds keep the
@@ -90,6 +96,7 @@ class SimParams:
       ``under_robot_eps``: in (0, robot_radius).
     - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
     - ``solid_targets``, ``known_targets``: bool.
+    - ``missed_detection``: "uniform" or "unobserved".
     - ``observation``, ``action``, ``detector``, ``generator``: a registered name
       (built in: "relative"/"absolute", "continuous"/"discrete", "formula", "uniform").
     """
@@ -124,6 +131,7 @@ class SimParams:
     generator: str = "uniform"
     solid_targets: bool = False
     known_targets: bool = True
+    missed_detection: str = "uniform"
 
     def __post_init__(self) -> None:
         def fail(field: str, allowed: str) -> None:
@@ -207,6 +215,8 @@ class SimParams:
         within("reward_scale", 0.0, MAX_REWARD_SCALE, lo_open=True)
         within("reference_min_entropy", 0.0, 1.0, hi_open=True)
         within("under_robot_eps", 0.0, self.robot_radius, lo_open=True, hi_open=True)
+        if self.missed_detection not in MISSED_DETECTION_RULES:
+            fail("missed_detection", f"one of {MISSED_DETECTION_RULES}")
         for kind in registry.KINDS:
             value = getattr(self, kind)
             try:
