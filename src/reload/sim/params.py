@@ -38,6 +38,8 @@ MAX_WALLS = 64
 MAX_BUDGET = 100_000
 #: values of ``SimParams.missed_detection`` (reload.sim.association.MISSED_RULES)
 MISSED_DETECTION_RULES = ("uniform", "unobserved")
+#: allowed side of the first-person camera frames (:mod:`reload.sim.frames`), in pixels
+MIN_FRAME_SIZE, MAX_FRAME_SIZE = 8, 512
 
 
 class ParamError(ValueError):
@@ -76,6 +78,8 @@ class SimParams:
     ``"uniform"`` observes it with the uniform vector, ``"unobserved"`` does not
     count the step for it (:mod:`reload.sim.association`); the formula and
     learned detectors never miss, so for them it changes nothing.
+    Camera frames (:mod:`reload.sim.frames`): ``frame_size``, the side in pixels of
+    the square first-person frames (64 by default).
 
     Allowed ranges (checked on construction; a :class:`ParamError` names the
     field and its range). Every float must be finite; the bounds keep the
@@ -97,6 +101,7 @@ class SimParams:
     - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
     - ``solid_targets``, ``known_targets``: bool.
     - ``missed_detection``: "uniform" or "unobserved".
+    - ``frame_size``: int in [8, 512].
     - ``observation``, ``action``, ``detector``, ``generator``: a registered name
       (built in: "relative"/"absolute", "continuous"/"discrete", "formula", "uniform").
     """
@@ -132,6 +137,7 @@ class SimParams:
     solid_targets: bool = False
     known_targets: bool = True
     missed_detection: str = "uniform"
+    frame_size: int = 64
 
     def __post_init__(self) -> None:
         def fail(field: str, allowed: str) -> None:
@@ -157,7 +163,7 @@ class SimParams:
         ):
             finite(f)
         for f in ("num_classes", "max_targets", "max_budget", "min_targets", "min_budget",
-                  "num_walls"):
+                  "num_walls", "frame_size"):
             integer(f)
 
         for f in ("solid_targets", "known_targets"):
@@ -175,6 +181,7 @@ class SimParams:
         within("max_targets", 1, MAX_TARGETS)
         within("max_budget", 1, MAX_BUDGET)
         within("num_walls", 0, MAX_WALLS)
+        within("frame_size", MIN_FRAME_SIZE, MAX_FRAME_SIZE)
         within("min_targets", 1, self.max_targets)
         within("min_budget", 1, self.max_budget)
         if self.robot_radius <= 0:
