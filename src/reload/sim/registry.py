@@ -30,7 +30,8 @@ _PARTS: dict[str, dict[str, Any]] = {
     "action": {"continuous": "reload.sim.formats:ContinuousAction",
                "discrete": "reload.sim.formats:DiscreteAction"},
     "detector": {"formula": "reload.sim.detectors:FormulaDetector",
-                 "learned": "reload.sim.learned:LearnedDetector"},
+                 "learned": "reload.sim.learned:LearnedDetector",
+                 "frames": "reload.sim.frames_detector:FramesDetector"},
     "generator": {"uniform": "reload.sim.generators:UniformGenerator"},
 }
 
@@ -39,10 +40,12 @@ _PARTS: dict[str, dict[str, Any]] = {
 #: ``"module:function"`` listed for it, which returns the part (then registered under
 #: that name). ``"scenario:NAME[,NAME...]"`` is a generator drawing from scenario files
 #: (:mod:`reload.sim.scenarios`); ``"yolo:PATH"`` is an ultralytics YOLO detector
-#: with that weights file (:mod:`reload.sim.yolo`).
+#: with that weights file (:mod:`reload.sim.yolo`); ``"frames:PATH"`` is the box
+#: detector on camera frames with that weights file (:mod:`reload.sim.frames_detector`).
 _RESOLVERS: dict[str, dict[str, str]] = {
     "generator": {"scenario:": "reload.sim.scenarios:resolve"},
-    "detector": {"yolo:": "reload.sim.yolo:resolve"},
+    "detector": {"yolo:": "reload.sim.yolo:resolve",
+                 "frames:": "reload.sim.frames_detector:resolve"},
 }
 
 
