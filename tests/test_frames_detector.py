@@ -185,3 +185,46 @@ def test_cli_evaluates_a_few_episodes_with_the_frames_detector(tmp_path):
                "-e", "detector=frames", "-e", "max_budget=40", "-e",
                "missed_detection=unobserved", "--out", str(tmp_path / "ev2")])
     assert r2.exit_code == 0, r2.output
+
+
+def test_yolo_dataset_of_frames_has_an_image_and_labels_per_frame(tmp_path):
+    from reload.train.frames_yolo import write_yolo_dataset, yolo_label_lines
+
+    lines = yolo_label_lines(np.asarray([[16, 8, 48, 40], [0, 0, 0, 0]], np.float32),
+                             np.asarray([3, 1]), np.asarray([True, False]), 64)
+    assert lines == ["3 0.500000 0.375000 0.500000 0.500000"]
+    data = write_yolo_dataset(tmp_path / "yolo", 5, seed=1, chunk=5)
+    text = data.read_text()
+    assert "train: images/train" in text and "  9: coffee-mug" in text
+    for split, count in (("val", 1), ("train", 4)):
+        imgs = sorted((tmp_path / "yolo" / "images" / split).glob("*.png"))
+        labels = sorted((tmp_path / "yolo" / "labels" / split).glob("*.txt"))
+        assert len(imgs) == len(labels) == count
+    for f in (tmp_path / "yolo" / "labels").rglob("*.txt"):
+        for ln in f.read_text().splitlines():
+            c, *box = ln.split()
+            assert 0 <= int(c) < 10 and all(0.0 <= float(v) <= 1.0 for v in box)
+
+
+def test_yolo_on_frames_through_the_adapter(tmp_path):
+    """Plumbing only (one epoch from the yaml config, not accuracy): skipped
+    without the yolo extra, as in CI."""
+    pytest.importorskip("ultralytics")
+    from ultralytics import YOLO
+
+    from reload.sim.yolo import YoloFramesDetector, offline
+    from reload.train.frames_yolo import write_yolo_dataset
+
+    offline()
+    data = write_yolo_dataset(tmp_path / "yolo", 16, seed=0, chunk=16)
+    YOLO("yolov8n.yaml").train(data=str(data), imgsz=64, epochs=1, batch=8, device="cpu",
+                               workers=0, project=str(tmp_path / "runs"), name="t",
+                               verbose=False, plots=False, amp=False)
+    best = next((tmp_path / "runs").rglob("best.pt"))
+    register_detector(YoloFramesDetector(best, name="yolo-frames-test"))
+    p = SimParams(detector="yolo-frames-test", max_targets=2)
+    states = _states(p, 2)
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    _, s1, _, _, _ = jax.jit(jax.vmap(lambda k, s: core.step(k, s, jnp.zeros(2), p)))(
+        keys, states)
+    assert np.all(np.isfinite(np.asarray(s1.prob_sum)))

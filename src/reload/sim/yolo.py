@@ -40,8 +40,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from reload.sim import camera
+from reload.sim import boxnet, camera
 from reload.sim.detectors import Detector
+from reload.sim.frames_detector import DEFAULT_MAX_BOXES, FramesDetector
 
 Array = jax.Array
 
@@ -186,6 +187,64 @@ def write_dataset(out_dir: str | Path, n: int, seed: int = 0, *,
     data = out / "data.yaml"
     data.write_text("\n".join(lines) + "\n")
     return data
+
+
+def frame_boxes(results: list, num_classes: int, k: int) -> tuple[np.ndarray, ...]:
+    """ultralytics results of B frames -> ``(boxes (B, K, 4), scores (B, K, N),
+    valid (B, K))``: each frame's K most confident boxes, a box's scores its
+    confidence on its class (0 elsewhere), padded with invalid rows."""
+    b = len(results)
+    boxes = np.zeros((b, k, 4), np.float32)
+    scores = np.zeros((b, k, num_classes), np.float32)
+    valid = np.zeros((b, k), bool)
+    for i, r in enumerate(results):
+        xyxy, cls = r.boxes.xyxy.cpu().numpy(), r.boxes.cls.cpu().numpy().astype(int)
+        conf = r.boxes.conf.cpu().numpy()
+        for j, d in enumerate(np.argsort(-conf)[:k]):
+            if 0 <= cls[d] < num_classes:
+                boxes[i, j], scores[i, j, cls[d]], valid[i, j] = xyxy[d], conf[d], True
+    return boxes, scores, valid
+
+
+class YoloFramesDetector(FramesDetector):
+    """An ultralytics YOLO model on the whole camera frame (``detector="frames"``'s
+    frame, association and missed-detection rule; only the boxes come from YOLO,
+    through ``jax.pure_callback``). Train it on
+    :func:`reload.train.frames_yolo.write_yolo_dataset`'s frames, at the frame's
+    size. ``conf``: YOLO's confidence threshold (a box counts above it)."""
+
+    name = "yolo-frames"
+
+    def __init__(self, weights: str | Path, name: str | None = None,
+                 max_boxes: int = DEFAULT_MAX_BOXES, conf: float = 0.25) -> None:
+        super().__init__(None, name=name, max_boxes=max_boxes, threshold=conf)
+        self.weights_path = str(weights)
+
+    def weights(self, params=None):  # the YOLO file is checked when first run
+        return None
+
+    def _host_boxes(self, rgb: np.ndarray, num_classes: int):
+        rgb = np.asarray(rgb)
+        lead = rgb.shape[:-3]
+        flat = rgb.reshape((-1,) + rgb.shape[-3:])
+        model = load_model(self.weights_path)
+        if len(model.names) != num_classes:
+            raise ValueError(f"YOLO weights {self.weights_path!r} detect {len(model.names)} "
+                             f"classes, but SimParams.num_classes={num_classes}")
+        imgs = [np.clip(np.rint(f * 255.0), 0, 255).astype(np.uint8) for f in flat]
+        res = model.predict(imgs, imgsz=flat.shape[-2], conf=self.threshold, device="cpu",
+                            verbose=False) if len(imgs) else []
+        out = frame_boxes(res, num_classes, self.max_boxes)
+        return tuple(a.reshape(lead + a.shape[1:]) for a in out)
+
+    def boxes(self, rgb, params):
+        n, k = params.num_classes, self.max_boxes
+        shapes = (jax.ShapeDtypeStruct((k, 4), jnp.float32),
+                  jax.ShapeDtypeStruct((k, n), jnp.float32),
+                  jax.ShapeDtypeStruct((k,), jnp.bool_))
+        b, s, v = jax.pure_callback(lambda x: self._host_boxes(x, n), shapes, rgb,
+                                    vmap_method="expand_dims")
+        return boxnet.Detections(b, s, jnp.max(s, axis=-1), v)
 
 
 def resolve(name: str) -> YoloDetector:
