@@ -19,14 +19,15 @@ import pytest
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 # (the runs below share compiled programs through tests/conftest.py's persistent cache)
 
+from reload import ckpt  # noqa: E402
 from reload.envs.gymnax_env import SimpleSimGymnax  # noqa: E402
 from reload.evaluate.harness import evaluate  # noqa: E402
 from reload.policies import get_policy  # noqa: E402
+from reload.policies.features import feature_size, obs_features  # noqa: E402
+from reload.policies.trained import pretrained_path  # noqa: E402
 from reload.sim import core  # noqa: E402
-from reload.sim.formats import feature_size, obs_features  # noqa: E402
 from reload.sim.params import SimParams  # noqa: E402
 from reload.train import CheckpointError, ConfigError, load_config, load_policy, train  # noqa
-from reload.train import checkpoint as ckpt  # noqa: E402
 
 TINY = {
     "ppo": {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
@@ -153,7 +154,7 @@ def test_rejax_trains_to_the_bit_as_with_its_own_env_stepping():
 
 
 def ckpt_scale(sim):
-    from reload.sim.formats import observation_format
+    from reload.sim.observations import observation_format
 
     return observation_format(sim).scale(sim)
 
@@ -580,6 +581,52 @@ def test_checkpoints_of_the_old_dynamics_are_refused(good_ckpt, tmp_path):
         load_policy(tmp_path / "none.ckpt")
 
 
+def test_checkpoints_record_the_numerics_and_those_of_numerics_1_still_load(good_ckpt,
+                                                                             tmp_path):
+    """Numerics 1 and 2 share the semantics: a policy of numerics 1 (the field absent,
+    as in every file before it existed, or 1) loads and acts as written; the meta of
+    a file read says which numerics it was written under; an unknown one is refused."""
+    from pathlib import Path
+
+    from reload import ckpt as ckpt_file
+
+    path, net, meta = good_ckpt
+    assert ckpt.read_file(path)[0]["sim_numerics"] == core.NUMERICS_VERSION == 2
+    new = load_policy(path)
+    obs = jnp.linspace(-1.0, 1.0, new.sim.obs_size)
+    for numerics, name in ((1, "one.ckpt"), (None, "none.ckpt")):
+        m = dict(meta, kind="policy", sim_semantics=core.SEMANTICS_VERSION,
+                 versions={"reload": "0.2.0"})
+        if numerics is not None:
+            m["sim_numerics"] = numerics
+        (tmp_path / name).write_bytes(ckpt_file.encode(m, net))
+        old = load_policy(tmp_path / name)
+        assert old.meta["sim_numerics"] == 1
+        k = jax.random.PRNGKey(0)
+        np.testing.assert_array_equal(np.asarray(old.act(k, obs, (), None, old.sim)[0]),
+                                      np.asarray(new.act(k, obs, (), None, new.sim)[0]))
+    # the file reload 0.2 shipped, written under numerics 1 without the field
+    shipped = Path(__file__).parent / "data" / "ppo-mlp-0.2.ckpt"
+    assert "sim_numerics" not in json_meta(shipped)
+    assert load_policy(shipped).meta["sim_numerics"] == 1
+    bad = dict(meta, kind="policy", sim_semantics=core.SEMANTICS_VERSION, sim_numerics=3,
+               versions={"reload": "9.0"})
+    (tmp_path / "three.ckpt").write_bytes(ckpt_file.encode(bad, net))
+    with pytest.raises(CheckpointError, match="under simulator numerics 3; this reload "
+                                              "knows numerics 1, 2"):
+        load_policy(tmp_path / "three.ckpt")
+
+
+def json_meta(path) -> dict:
+    """A checkpoint's meta as written, without read_file's defaults."""
+    import json
+
+    from flax import serialization
+
+    payload = path.read_bytes().split(b"\n", 2)[2]
+    return json.loads(serialization.msgpack_restore(payload)["meta"])
+
+
 def test_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="unknown algorithm"):
         load_config("a2c")
@@ -611,15 +658,15 @@ def test_env_config_is_read_once_checked_and_typed():
 def test_pretrained_policy_loads_and_beats_random():
     pol = get_policy("pretrained")
     assert pol.name == "pretrained" and pol.jittable
-    assert ckpt.pretrained_path().stat().st_size < 5 * 1024 * 1024
-    assert ckpt.pretrained_path().name == "ppo-set.ckpt"  # named after what it is
+    assert pretrained_path().stat().st_size < 5 * 1024 * 1024
+    assert pretrained_path().name == "ppo-set.ckpt"  # named after what it is
     ours = evaluate(pol, 30, seed=0).episode_return.mean()
     rand = evaluate("random", 30, seed=0).episode_return.mean()
     assert ours > rand
     # its provenance is the evaluation a user can rerun (first episodes of seed 0)
     import json
 
-    prov = json.loads(ckpt.pretrained_path().with_suffix(".json").read_text())
+    prov = json.loads(pretrained_path().with_suffix(".json").read_text())
     assert prov["evaluation"]["episodes"] == 1000 and prov["vs_handcrafted"]["ci95"][0] > 0
     assert pol.meta["sim_semantics"] == core.SEMANTICS_VERSION
 
@@ -628,9 +675,9 @@ def test_pretrained_worlds_is_shipped_beside_pretrained_with_its_worlds():
     import json
 
     pol = get_policy("pretrained-worlds")
-    path = ckpt.pretrained_path("worlds")
+    path = pretrained_path("worlds")
     assert pol.name == "pretrained-worlds" and path.parent.name == "worlds"
-    assert path.stat().st_size < 5 * 1024 * 1024 and path != ckpt.pretrained_path()
+    assert path.stat().st_size < 5 * 1024 * 1024 and path != pretrained_path()
     prov = json.loads(path.with_suffix(".json").read_text())
     worlds = [{}, {"solid_targets": True}, {"known_targets": False}]
     assert pol.meta["worlds"] == prov["worlds"] == worlds

@@ -8,6 +8,7 @@ figure or video.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -37,10 +38,23 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], Any], *,
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
         os.replace(tmp, path)
+    except OSError as e:
+        if e.errno == errno.ENOSPC:  # name the file the full disk refused
+            raise DiskFull(e.errno, f"no space left on device: '{path}' was not written "
+                           "(its last whole version, if any, is kept); free space and rerun "
+                           "(train and sweep: with --resume)") from None
+        raise
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+class DiskFull(OSError):
+    """A write refused by a full disk (``ENOSPC``), naming the file not written."""
+
+    def __str__(self) -> str:
+        return str(self.args[1])
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -139,6 +153,8 @@ class RunDirLock:
         self._key = ""
 
     def acquire(self) -> RunDirLock:
+        if self.dir.exists() and not self.dir.is_dir():
+            raise NotADirectoryError(f"run directory '{self.dir}' is a file, not a directory")
         self.dir.mkdir(parents=True, exist_ok=True)
         self._key = str(self.lock.resolve())
         if self._held.get(self._key):
@@ -164,8 +180,15 @@ class RunDirLock:
                     f"(pid {pid}: {cmd or '?'}); wait for it to finish or write to "
                     f"another directory (remove {self.lock} only if that process is gone)"
                 ) from None
-            with os.fdopen(fd, "w") as f:
-                f.write(f"{os.getpid()}\n{self.what}\n")
+            try:
+                with os.fdopen(fd, "w") as f:
+                    f.write(f"{os.getpid()}\n{self.what}\n")
+            except OSError as e:  # e.g. a full disk: leave no empty lock behind
+                self.lock.unlink(missing_ok=True)
+                if e.errno == errno.ENOSPC:
+                    raise DiskFull(e.errno, f"no space left on device: cannot write the "
+                                   f"lock {self.lock}; nothing was written") from None
+                raise
             self._held[self._key] = 1
             return self
         raise RunDirBusy(f"run directory '{self.dir}': could not take {self.lock}")
