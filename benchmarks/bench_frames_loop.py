@@ -1,12 +1,14 @@
 """The frames loop's speed: env-steps/s with detector="frames", batched (issue #29).
 
     python benchmarks/bench_frames_loop.py [--envs 256] [--steps 50] [--weights PATH]
+        [--wide-fov 90]
 
 Steps a batch of environments (vmap over episodes, jit, random twists, a
 ``lax.scan`` of steps) with the box detector on camera frames (every env-step
 renders one frame, runs the CenterNet on it, decodes and associates its boxes),
 warm (compilation excluded, and timed apart), and prints env-steps/s, beside the
-formula detector's in the same run and the frames and network alone. One run;
+formula detector's in the same run and the frames and network alone. The
+speed does not depend on the weights' values, only on their shapes. One run;
 give ``uptime``'s load with its figures (the machine is shared).
 """
 
@@ -72,13 +74,17 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=256)
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--weights", default=None, help="box-detector weights (default: shipped)")
+    ap.add_argument("--wide-fov", type=float, default=0.0,
+                    help="also time a field of view this wide (degrees); 0: no")
     args = ap.parse_args()
     det = register_detector(FramesDetector(args.weights, name="frames-bench"))
     print(f"load average at start: {os.getloadavg()[0]:.1f}  ({os.cpu_count()} cores)")
     print(f"{'detector':<26} {'env-steps/s':>12} {'seen':>7} {'compile s':>10}")
-    for name, p in (("formula", SimParams()),
-                    ("frames", SimParams(detector="frames-bench")),
-                    ("frames, fov 90", SimParams(detector="frames-bench", fov=90.0))):
+    rows = [("formula", SimParams()), ("frames", SimParams(detector="frames-bench"))]
+    if args.wide_fov:
+        rows.append((f"frames, fov {args.wide_fov:g}",
+                     SimParams(detector="frames-bench", fov=args.wide_fov)))
+    for name, p in rows:
         rate, seen, comp = steps_per_s(p, args.envs, args.steps)
         print(f"{name:<26} {rate:>12,.0f} {seen:>7.1%} {comp:>10.1f}")
     r, n = alone_per_s(SimParams(), args.envs, det)
