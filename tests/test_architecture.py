@@ -4,7 +4,7 @@ no circle, counting those inside functions; no module takes another's private
 (underscored) names; and every module says in its docstring's first line what it
 is for.
 
-Layers, lowest first: utilities (fileio, provenance, versions); the simulator (sim/);
+Layers, lowest first: utilities (fileio, provenance, versions, progress); the simulator (sim/);
 the checkpoint file format, Gymnasium/gymnax fronts and policies (ckpt, envs/,
 policies/); evaluation and rendering (evaluate/, render/); training (train/);
 the pipeline and the command line (reproduce/, cli, cliutil, every */cli.py).
@@ -20,7 +20,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "reload"
 
 LAYERS = {
-    "reload.fileio": 0, "reload.provenance": 0, "reload.versions": 0,
+    "reload.fileio": 0, "reload.provenance": 0, "reload.versions": 0, "reload.progress": 0,
     "reload.sim": 1,
     "reload.ckpt": 2, "reload.envs": 2, "reload.policies": 2, "reload.pretrained": 2,
     "reload.evaluate": 3, "reload.render": 3,
@@ -194,3 +194,39 @@ def test_evaluation_never_imports_training():
     for m, path in MODULES.items():
         if m.startswith(("reload.evaluate", "reload.policies", "reload.render")):
             assert not [n for n, _ in imports(path) if n.startswith("reload.train")], m
+
+
+def test_import_reload_changes_no_jax_setting():
+    """``import reload`` leaves every process-wide JAX setting as it found it (the
+    single env's dispatch choice is made where that env is built, reload.envs.dispatch)."""
+    import subprocess
+    import sys
+
+    code = ("import jax, os\n"
+            "os.environ.pop('JAX_CPU_ENABLE_ASYNC_DISPATCH', None)\n"
+            "before = {n: repr(v) for n, v in jax.config.values.items()}\n"
+            "import reload, reload.policies, reload.evaluate, reload.train\n"
+            "after = {n: repr(v) for n, v in jax.config.values.items()}\n"
+            "print(sorted(n for n in after if before.get(n) != after[n]))\n"
+            "from reload.envs import SimpleSimEnv\n"
+            "SimpleSimEnv()\n"
+            "print(jax.config.values['jax_cpu_enable_async_dispatch'])\n")
+    env = {k: v for k, v in __import__("os").environ.items()
+           if k != "JAX_CPU_ENABLE_ASYNC_DISPATCH"}
+    env["PYTHONPATH"] = str(SRC.parent)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("\n")[:2] == ["[]", "False"]  # the env still makes its choice
+
+
+def test_no_function_is_longer_than_a_screen():
+    """At most 80 lines a function (its decorators left out)."""
+    long = []
+    for m, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > 80:
+                    long.append(f"{m}.{node.name}: {n} lines")
+    assert long == []

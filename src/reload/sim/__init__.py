@@ -3,21 +3,7 @@ and its parts by name: observation formats (:mod:`reload.sim.observations`), act
 formats (:mod:`reload.sim.actions`), detectors (:mod:`reload.sim.detectors`), world generators
 (:mod:`reload.sim.generators`), and the one rollout (:mod:`reload.sim.rollout`)."""
 
-import os
-
-import jax
-
-# Run small jitted calls inline on the calling thread. On CPU this cuts the
-# latency of one SimpleSim step from about 100 us to about 35 us (the single
-# Gymnasium env makes one call per step; see benchmarks/bench_sim.py). It only
-# takes effect if set before JAX starts its CPU backend; set the environment
-# variable JAX_CPU_ENABLE_ASYNC_DISPATCH=1 to keep JAX's default. (It is set here,
-# where the simulator is first imported, not in ``import reload``, which imports
-# no JAX so that ``reload --help`` answers at once.)
-if "JAX_CPU_ENABLE_ASYNC_DISPATCH" not in os.environ:
-    jax.config.update("jax_cpu_enable_async_dispatch", False)
-
-from reload.sim.core import (  # noqa: E402
+from reload.sim.core import (
     SimState,
     detect,
     entropy,

@@ -92,7 +92,8 @@ def _train_learned(out, steps, batch, seed, quiet, command) -> None:
     res = train_detector(out, steps=steps, batch=batch, seed=seed, progress=not quiet,
                          command=command)
     s = res.summary
-    typer.echo(f"weights: {res.weights}  provenance: {res.provenance}")
+    typer.echo(f"weights: {res.weights}  provenance: {res.provenance}  (use them: "
+               f"-e detector=learned:{res.weights})")
     typer.echo(f"test accuracy {s['accuracy']:.3f} (near/front {s['accuracy_near_front']:.3f})"
                f", ECE {s['ece']:.3f}, {s['train_s']:.0f} s of training")
 
@@ -103,7 +104,8 @@ def _train_frames(out, steps, batch, seed, quiet, command) -> None:
     res = train_frames_detector(out, steps=steps, batch=batch, seed=seed,
                                 progress=not quiet, command=command)
     s = res.summary
-    typer.echo(f"weights: {res.weights}  provenance: {res.provenance}")
+    typer.echo(f"weights: {res.weights}  provenance: {res.provenance}  (use them: "
+               f"-e detector=frames:{res.weights})")
     typer.echo(f"held-out mAP@0.5 {s['map50']:.3f} on {s['eval']['frames']} frames, "
                f"{s['train_s']:.0f} s of training")
 
