@@ -30,7 +30,8 @@ _PARTS: dict[str, dict[str, Any]] = {
     "action": {"continuous": "reload.sim.actions:ContinuousAction",
                "discrete": "reload.sim.actions:DiscreteAction"},
     "detector": {"formula": "reload.sim.detectors:FormulaDetector",
-                 "learned": "reload.sim.learned:LearnedDetector"},
+                 "learned": "reload.sim.learned:LearnedDetector",
+                 "frames": "reload.sim.frames_detector:FramesDetector"},
     "generator": {"uniform": "reload.sim.generators:UniformGenerator"},
 }
 
@@ -40,10 +41,13 @@ _PARTS: dict[str, dict[str, Any]] = {
 #: that name). ``"scenario:NAME[,NAME...]"`` is a generator drawing from scenario files
 #: (:mod:`reload.sim.scenarios`); ``"yolo:PATH"`` is an ultralytics YOLO detector
 #: with that weights file (:mod:`reload.sim.yolo`); ``"learned:PATH"`` the learned
-#: detector with the weights ``reload detector train`` wrote (:mod:`reload.sim.learned`).
+#: detector with the weights ``reload detector train`` wrote (:mod:`reload.sim.learned`);
+#: ``"frames:PATH"`` the box detector on camera frames with that weights file
+#: (:mod:`reload.sim.frames_detector`).
 _RESOLVERS: dict[str, dict[str, str]] = {
     "generator": {"scenario:": "reload.sim.scenarios:resolve"},
-    "detector": {"yolo:": "reload.sim.yolo:resolve", "learned:": "reload.sim.learned:resolve"},
+    "detector": {"yolo:": "reload.sim.yolo:resolve", "learned:": "reload.sim.learned:resolve",
+                 "frames:": "reload.sim.frames_detector:resolve"},
 }
 
 
