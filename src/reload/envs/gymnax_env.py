@@ -16,7 +16,9 @@ raw observation: the same network input is built by
 ``features`` adds fixed functions of the observation (the format's ``features``:
 "polar", and "near" for resolution within a target's radius), and
 ``reward="redistributed"`` pays the thesis reward when it is earned, with the
-same return per episode (:mod:`reload.envs.reward`); both are for training.
+same return per episode (:mod:`reload.envs.reward`); both are for training. Its
+states keep no ``prob_sum`` (it stays 0: nothing in training reads it; the
+Gymnasium fronts keep it).
 
     env = SimpleSimGymnax(SimParams())
     obs, state = env.reset(key, env.default_params)
@@ -111,7 +113,8 @@ class SimpleSimGymnax(environment.Environment):
                  params: EnvParams) -> tuple[jax.Array, core.SimState, jax.Array, jax.Array,
                                              dict[str, Any]]:
         before = state
-        obs, state, reward, done, info = core.step(key, state, action, self.sim)
+        # training reads no prob_sum (the renderer's fig. 4.3), so it is not kept
+        obs, state, reward, done, info = core.step(key, state, action, self.sim, prob_sum=False)
         info = {"max_available": info["max_available"], "return": state.episode_return}
         if self.reward == "redistributed":
             reward = redistribute(reward, core.reward_level(before, self.sim), state.budget)

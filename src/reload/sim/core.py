@@ -50,6 +50,7 @@ import jax
 import jax.numpy as jnp
 
 from reload.sim import registry as _parts
+from reload.sim import stream
 from reload.sim.params import SimParams
 
 Array = jax.Array
@@ -98,9 +99,38 @@ class SimState(NamedTuple):
 # ---------------------------------------------------------------------------
 # small geometry helpers
 # ---------------------------------------------------------------------------
+def mod360(deg: Array) -> Array:
+    """``jnp.mod(deg, 360.0)`` (the same values, bar the last bit where ``deg / 360``
+    rounds to an integer), as ``deg - 360 floor(deg / 360)``: XLA's CPU code for
+    ``rem`` is a scalar call per element, 10% of a batched step's kernel time."""
+    r = deg - 360.0 * jnp.floor(deg / 360.0)
+    r = jnp.where(r < 0.0, r + 360.0, r)
+    return jnp.where(r >= 360.0, r - 360.0, r)
+
+
 def wrap_angle(deg: Array) -> Array:
     """Wrap degrees to (-180, 180]."""
-    return 180.0 - jnp.mod(180.0 - deg, 360.0)
+    return 180.0 - mod360(180.0 - deg)
+
+
+def arctan2(y: Array, x: Array) -> Array:
+    """``jnp.arctan2(y, x)`` in radians, to float32 accuracy (at most 2.7e-7 rad from
+    the exact value over 2M random points, as XLA's own), signs and zeros as
+    ``jnp.arctan2``. Written out because XLA's CPU code for ``atan2`` does not
+    vectorise: it was a quarter of a batched step's kernel time, 8x this one.
+    Reduction to [0, tan(pi/8)] and Cephes' ``atanf`` polynomial."""
+    ax, ay = jnp.abs(x), jnp.abs(y)
+    hi, lo = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
+    r = jnp.where(hi > 0, lo / jnp.where(hi > 0, hi, 1.0), 0.0)  # in [0, 1]
+    big = r > 0.41421356237309503  # tan(pi/8)
+    t = jnp.where(big, (r - 1.0) / (r + 1.0), r)
+    z = t * t
+    p = (((8.05374449538e-2 * z - 1.38776856032e-1) * z + 1.99777106478e-1) * z
+         - 3.33329491539e-1) * z * t + t
+    a = jnp.where(big, 0.7853981633974483 + p, p)
+    a = jnp.where(ay > ax, 1.5707963267948966 - a, a)
+    a = jnp.where(x < 0, 3.141592653589793 - a, a)
+    return jnp.where(jnp.signbit(y), -a, a)
 
 
 def target_mask(state: SimState, params: SimParams) -> Array:
@@ -233,23 +263,31 @@ def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
 # ---------------------------------------------------------------------------
 # reset
 # ---------------------------------------------------------------------------
-def bits_to_uniform(bits: Array) -> Array:
-    """uint32 random bits -> float32 uniforms in the open interval (0, 1)
-    (23 mantissa bits, offset by half a step so that 0 and 1 never occur, which
-    keeps the inverse normal CDF finite)."""
-    return ((bits >> 9).astype(jnp.float32) + 0.5) * (1.0 / (1 << 23))
+bits_to_uniform = stream.bits_to_uniform
 
 
-def _uniform_draws(key: Array, n: int, with_key: bool) -> tuple[Array | None, Array]:
-    """One RNG call: ``n`` uniforms in (0, 1), and (if ``with_key``) the next
-    stream key from the same call. Each RNG call costs several small kernels on
-    CPU, so one call per reset or step is what keeps the simulator fast; taking
-    the next key from the generator's output is what ``jax.random.split`` does."""
-    extra = 2 if with_key else 0
+def _uniform_draws(key: Array, n: int, with_key: bool, coarse: int = 0
+                   ) -> tuple[Array | None, Array]:
+    """One draw from the stream (:mod:`reload.sim.stream`): ``n`` uniforms in (0, 1),
+    the last ``coarse`` of them with 16 bits, and (if ``with_key``) the stream's next
+    key. The words are a counter hash of the key, a few integer operations each."""
     with jax.named_scope("random_bits"):  # named scopes only label profiles (benchmarks/)
-        bits = jax.random.bits(key, (n + extra,), jnp.uint32)
-    nxt = bits[:2] if with_key else None
-    return nxt, bits_to_uniform(bits[extra:])
+        nxt = stream.next_key(key) if with_key else None
+        return nxt, stream.uniforms(key, n - coarse, coarse)
+
+
+def num_coarse_step_draws(params: SimParams) -> int:
+    """How many of a step's ``num_step_draws(params)`` uniforms (the last ones) have
+    16 bits: the detector's ``coarse_draws(params)`` if it has that method, else 0."""
+    coarse = getattr(_parts.detector_of(params), "coarse_draws", None)
+    return 0 if coarse is None else int(coarse(params))
+
+
+def step_uniforms(key: Array, params: SimParams) -> Array:
+    """The ``num_step_draws(params)`` uniforms a step from ``key`` gives the detector
+    (:func:`step` and :func:`step_from_uniforms` agree on them)."""
+    return _uniform_draws(key, num_step_draws(params), False,
+                          num_coarse_step_draws(params))[1]
 
 
 def _named(flat: Array, shapes: dict[str, tuple[int, ...]]) -> dict[str, Array]:
@@ -358,7 +396,7 @@ def move(state: SimState, action: Array, params: SimParams) -> SimState:
     dist, turn = action_to_twist(action, params)
     rad = jnp.deg2rad(state.robot_heading)
     pos = state.robot_pos + dist * jnp.stack([jnp.cos(rad), jnp.sin(rad)])
-    heading = jnp.mod(state.robot_heading + turn, 360.0)
+    heading = mod360(state.robot_heading + turn)
     pos = jnp.clip(pos, params.lo, params.hi)
     if params.num_walls:
         pos = push_out_of_walls(pos, state.walls, params.robot_radius)
@@ -407,7 +445,7 @@ def geometry(state: SimState, params: SimParams) -> Geometry:
     # keep the arithmetic finite (arctan2(0, 0) has no direction)
     under = dist < params.under_robot_eps
     safe = jnp.where(under[:, None], fwd[None, :], delta)
-    bearing = jnp.rad2deg(jnp.arctan2(safe[:, 1], safe[:, 0]))
+    bearing = jnp.rad2deg(arctan2(safe[:, 1], safe[:, 0]))
     err = wrap_angle(bearing - state.robot_heading)
     to_robot = bearing + 180.0  # direction from the target to the robot
     alpha = jnp.abs(wrap_angle(to_robot - state.target_heading))
@@ -469,36 +507,75 @@ def max_available(initial_budget: Array, params: SimParams) -> Array:
 # step
 # ---------------------------------------------------------------------------
 def step(
-    key: Array, state: SimState, action: Array, params: SimParams = SimParams()
+    key: Array, state: SimState, action: Array, params: SimParams = SimParams(),
+    prob_sum: bool = True,
 ) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
     """One step: move, clamp, budget -= 1, sense every target, reward (semantics §2-4).
 
     ``done`` is True when the budget reaches 0 (a truncation: the episode has
-    exactly B steps). No auto-reset.
+    exactly B steps). No auto-reset. ``prob_sum=False`` leaves ``state.prob_sum``
+    as it was (nothing but the renderer's fig. 4.3 reads it; the trainers step
+    without it), which spares the formula detector its (T, N) vectors.
     """
-    _, u = _uniform_draws(key, num_step_draws(params), with_key=False)
-    return step_from_uniforms(u, state, action, params)
+    return _advance(lambda st: sense(key, st, params, prob_sum), state, action, params)
+
+
+def sense(key: Array, state: SimState, params: SimParams, with_probs: bool = True
+          ) -> tuple[Array | None, Array, Array, Geometry]:
+    """A step's detections from the stream key ``key``: ``((T, N) probability vectors
+    or None, (T,) noisy true-class confidence, (T,) entropies, geometry)``.
+
+    A detector with a ``detect_entropy(key, state, geom, params, with_probs)`` method
+    (the formula detector: its entropies from its shares, batch-minor under
+    ``vmap``) computes them itself; any other gets :func:`step_uniforms` through
+    ``detect(u, state, geom, params)``, and the entropy of its vectors."""
+    with jax.named_scope("detect"):
+        g = geometry(state, params)
+        det = _parts.detector_of(params)
+        fast = getattr(det, "detect_entropy", None)
+        if fast is not None:
+            probs, c, h = fast(key, state, g, params, with_probs)
+            return probs, c, h, g
+        probs, c = det.detect(step_uniforms(key, params), state, g, params)
+    with jax.named_scope("entropy"):
+        h = entropy(probs, params.num_classes)
+    return (probs if with_probs else None), c, h, g
 
 
 def step_from_uniforms(
     u: Array, state: SimState, action: Array, params: SimParams
 ) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
-    """:func:`step` given its ``num_step_draws(params)`` uniforms in (0, 1)."""
+    """:func:`step` given its ``num_step_draws(params)`` uniforms in (0, 1) (those of
+    :func:`step_uniforms`): the detector's ``detect`` and the entropy of its vectors.
+    For the formula detector this is the reference :func:`step` is tested against
+    (the same values; the last bits of the entropy may differ)."""
+
+    def generic(st):
+        with jax.named_scope("detect"):
+            probs, c, g = detect(u, st, params)
+        with jax.named_scope("entropy"):
+            return probs, c, entropy(probs, params.num_classes), g
+
+    return _advance(generic, state, action, params)
+
+
+def _advance(sense_fn, state: SimState, action: Array, params: SimParams
+             ) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
+    """Move, then ``sense_fn(state) -> (probs or None, conf, entropy, geometry)``, then
+    the running sums, the reward and the observation."""
     with jax.named_scope("move"):
         state = move(state, action, params)
     state = state._replace(budget=state.budget - 1, time=state.time + 1)
-    with jax.named_scope("detect"):
-        probs, conf, g = detect(u, state, params)
+    probs, conf, h, g = sense_fn(state)
     mask = target_mask(state, params)
     seen = g.in_fov & mask
-    with jax.named_scope("entropy"):
-        h = entropy(probs, params.num_classes)
     seen_f = seen.astype(jnp.float32)
     state = state._replace(
         entropy_sum=state.entropy_sum + h * seen_f,
         obs_count=state.obs_count + seen.astype(jnp.int32),
-        prob_sum=state.prob_sum + probs * seen_f[:, None],
     )
+    if probs is not None:
+        state = state._replace(prob_sum=state.prob_sum + probs * seen_f[:, None])
     if not params.known_targets:
         state = state._replace(target_known=state.target_known | seen)
     hbar = mean_entropy(state)
@@ -520,22 +597,27 @@ def step_from_uniforms(
 # key streams: how the Gymnasium fronts (and the evaluation harness) draw
 # ---------------------------------------------------------------------------
 def reset_stream(key: Array, params: SimParams = SimParams()) -> tuple[Array, Array, SimState]:
-    """Reset from a stream key: ``(next_key, obs, state)``, one RNG call."""
+    """Reset from a stream key: ``(next_key, obs, state)``."""
     nxt, u = _uniform_draws(key, num_reset_draws(params), with_key=True)
     obs, state = reset_from_uniforms(u, params)
     return nxt, obs, state
 
 
 def step_stream(
-    key: Array, state: SimState, action: Array, params: SimParams = SimParams()
+    key: Array, state: SimState, action: Array, params: SimParams = SimParams(),
+    prob_sum: bool = True,
 ) -> tuple[Array, Array, SimState, Array, Array, dict[str, Any]]:
-    """Step from a stream key: ``(next_key, obs, state, reward, done, info)``."""
-    nxt, u = _uniform_draws(key, num_step_draws(params), with_key=True)
-    return (nxt, *step_from_uniforms(u, state, action, params))
+    """Step from a stream key: ``(next_key, obs, state, reward, done, info)``, the
+    step's draws and the next key from one key (:mod:`reload.sim.stream`);
+    ``prob_sum`` as in :func:`step`."""
+    with jax.named_scope("random_bits"):
+        nxt = stream.next_key(key)
+    return (nxt, *step(key, state, action, params, prob_sum))
 
 
 def step_autoreset(
-    key: Array, state: SimState, action: Array, params: SimParams = SimParams()
+    key: Array, state: SimState, action: Array, params: SimParams = SimParams(),
+    prob_sum: bool = True,
 ) -> tuple[Array, Array, SimState, Array, Array, dict[str, Any]]:
     """:func:`step_stream`, then, when the episode ends, :func:`reset_stream`
     from the next key, exactly as a single env would on ``reset()``.
@@ -544,7 +626,7 @@ def step_autoreset(
     ``final_obs`` (the last observation of the ended episode, or the current one)
     and ``final_return``.
     """
-    key, obs, state, reward, done, info = step_stream(key, state, action, params)
+    key, obs, state, reward, done, info = step_stream(key, state, action, params, prob_sum)
     key_re, obs_re, state_re = reset_stream(key, params)
     info = dict(info, final_obs=obs, final_return=state.episode_return)
     with jax.named_scope("autoreset_select"):
@@ -556,7 +638,7 @@ def step_autoreset(
 
 def step_autoreset_batch(
     keys: Array, state: SimState, action: Array, params: SimParams = SimParams(),
-    max_resets: int | None = None,
+    max_resets: int | None = None, prob_sum: bool = True,
 ) -> tuple[Array, Array, SimState, Array, Array, dict[str, Any]]:
     """``jax.vmap(step_autoreset)`` over the leading axis of ``keys``, ``state`` and
     ``action`` (one batch of envs), with the same results to the last bit, but
@@ -571,9 +653,10 @@ def step_autoreset_batch(
     """
     n = keys.shape[0]
     if max_resets is not None and int(max_resets) >= n:
-        return jax.vmap(lambda kk, s, a: step_autoreset(kk, s, a, params))(keys, state, action)
+        return jax.vmap(lambda kk, s, a: step_autoreset(kk, s, a, params, prob_sum))(
+            keys, state, action)
     keys, obs, state, reward, done, info = jax.vmap(
-        lambda kk, s, a: step_stream(kk, s, a, params))(keys, state, action)
+        lambda kk, s, a: step_stream(kk, s, a, params, prob_sum))(keys, state, action)
     info = dict(info, final_obs=obs, final_return=state.episode_return)
     keys, obs, state = reset_where_done(lambda kk: reset_stream(kk, params), keys,
                                         (keys, obs, state), done, max_resets)

@@ -372,9 +372,10 @@ class SetPPO:
         """Every env's step (auto-reset), each group in its own world, with the
         config's reward: ``(env_key, obs, states, reward, done)``."""
         def one_world(sim, keys, act, before):
-            # the same bits as vmap(core.step_autoreset), resetting only the ended envs
+            # the same bits as vmap(core.step_autoreset), resetting only the ended envs;
+            # training never reads prob_sum (the renderer's), so it is not kept
             env_key, obs, state, reward, done, _ = core.step_autoreset_batch(
-                keys, before, act, sim)
+                keys, before, act, sim, prob_sum=False)
             if self.env.reward == "redistributed":
                 level = jax.vmap(lambda s: core.reward_level(s, sim))(before)
                 reward = redistribute(reward, level, before.budget - 1)
