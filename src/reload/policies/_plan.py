@@ -185,7 +185,7 @@ def lookup_da(table: np.ndarray, d: jax.Array, alpha: jax.Array) -> jax.Array:
 
 
 def wrap(deg: jax.Array) -> jax.Array:
-    return 180.0 - jnp.mod(180.0 - deg, 360.0)
+    return core.wrap_angle(deg)  # vectorised mod (docs/speed.md, numerics 2)
 
 
 def contact(params: SimParams) -> float:
@@ -213,7 +213,7 @@ def push_out(qx, qy, mask, params: SimParams):
 
 def psi(x: jax.Array, y: jax.Array) -> jax.Array:
     """Angle (deg, counter-clockwise) of a body-frame vector from the forward axis."""
-    return jnp.rad2deg(jnp.arctan2(-x, y))
+    return jnp.rad2deg(core.arctan2(-x, y))
 
 
 def _motion(params: SimParams) -> tuple[float, float]:
@@ -601,7 +601,7 @@ def update_memory(o, carry: PlanCarry, params: SimParams, cfg: PlanConfig, learn
         ll = -0.5 * ((h_last[:, None] - pred) / cfg.entropy_noise) ** 2
         facing_ll = facing_ll + jnp.where(seen[:, None], ll, 0.0)
     if facing is not None:  # the oracle: all weight on the true facing
-        true = jnp.mod(carry.heading + facing, 360.0)
+        true = core.mod360(carry.heading + facing)
         near = jnp.abs(wrap(true[:, None] - hyp[None, :]))
         w = jax.nn.one_hot(jnp.argmin(near, axis=1), FACING_BINS)
         return Memory(count, visited, w, facing_ll)
@@ -827,7 +827,7 @@ def predict(o, s, tau, heading, params: SimParams, pose=None,
         q = jax.vmap(lambda x: core.push_out_of_walls(x, o.walls, r))(q)
         new_pos = jnp.clip(q, lo, hi)
         px, py = _walls.world_to_body(new_pos[:, 0], new_pos[:, 1], o.frame)
-        heading_w = jnp.rad2deg(jnp.arctan2(sn, c)) + tau
+        heading_w = jnp.rad2deg(core.arctan2(sn, c)) + tau
     elif pose is not None:
         pos, head = pose
         hr = jnp.deg2rad(head)
@@ -947,7 +947,7 @@ def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
     length, hop, direct, j = _walls.path_length_from(gr, pred.pos, g)
     nxt, later_turns = _walls.corner_costs(gr, g, turn_cost)
     rel = hop - pred.pos
-    hop_b = wrap(jnp.rad2deg(jnp.arctan2(rel[:, 1], rel[:, 0])) - pred.heading_w)
+    hop_b = wrap(jnp.rad2deg(core.arctan2(rel[:, 1], rel[:, 0])) - pred.heading_w)
     at_hop = jnp.where(nxt[j] == j, 0.0,
                        turn_cost(_walls.turn_angle(pred.pos, hop, gr.nodes[nxt[j]])))
     around = (approach_cost(table, length, jnp.zeros_like(length), hop_b, params)
@@ -999,7 +999,7 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     visited = mem.visited | (give_up & (jnp.arange(params.max_targets) == goal.index))
     stall = jnp.where(give_up, 0, stall)
 
-    heading = jnp.mod(carry.heading + tau[best], 360.0)
+    heading = core.mod360(carry.heading + tau[best])
     new = PlanCarry(jnp.array(True), jnp.where(goal.has, goal.index, -1).astype(jnp.int32),
                     visited, mem.count, jnp.where(o.mask, o.entropy, 1.0), heading,
                     mem.facing_ll, best_cost, stall.astype(jnp.int32))
