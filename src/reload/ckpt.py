@@ -49,7 +49,7 @@ from flax import serialization
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes
-from reload.sim.core import NUMERICS_VERSION, SEMANTICS_VERSION
+from reload.versions import NUMERICS_VERSION, SEMANTICS_VERSION
 
 MAGIC = b"RELOAD-CKPT"
 FORMAT_VERSION = 1
@@ -143,3 +143,12 @@ def read_file(path: str | os.PathLike) -> tuple[dict[str, Any], Any]:
             f"this reload knows numerics {', '.join(map(str, KNOWN_NUMERICS))} "
             f"(it computes {NUMERICS_VERSION}). Upgrade reload to load it")
     return meta, arrays
+
+
+def save_policy(path: str | os.PathLike, net: Any, meta: dict[str, Any]) -> Path:
+    """Write a policy checkpoint (``meta`` must hold algo, sim, activation, head)."""
+    meta = dict(meta, kind="policy")
+    for k in ("algo", "sim", "activation", "head"):
+        if k not in meta:
+            raise ValueError(f"save_policy: meta lacks {k!r}")
+    return write_file(path, meta, net)

@@ -53,13 +53,14 @@ import jax
 import jax.numpy as jnp
 import mctx
 
-from reload.envs.reward import redistribute
-from reload.policies import _plan, networks
-from reload.policies._plan import PlanCarry
+from reload.envs.reward import REWARDS, reward_part
+from reload.policies import networks
 from reload.policies.base import Policy
 from reload.policies.planner import PlannerPolicy
+from reload.policies.planner.belief import PlanCarry, init_carry
+from reload.policies.planner.decide import act as plan_act
 from reload.sim import core
-from reload.sim.formats import action_format
+from reload.sim.actions import action_format
 from reload.sim.params import SimParams
 
 
@@ -100,7 +101,8 @@ class SearchPolicy(Policy):
         self.name = name or f"{trained.name}{tag}{num_simulations}"
         cfg = trained.meta["config"]
         self.gamma = float(cfg["ppo"]["gamma"])
-        self.redistributed = cfg.get("env", {}).get("reward", "thesis") == "redistributed"
+        # the reward the network was trained on (its value's units)
+        self.reward = reward_part(cfg.get("env", {}).get("reward", "thesis"))
         self.reward_std = float(trained.meta["reward_std"])
 
     def cache_key(self):
@@ -131,8 +133,7 @@ class SearchPolicy(Policy):
 
         def sample(rng, st, cand, action):
             _, nst, reward, done, _ = core.step(rng, st, cand[action], params)
-            if self.redistributed:
-                reward = redistribute(reward, core.reward_level(st, params), nst.budget)
+            reward = self.reward.step_reward(reward, st, nst.budget, params)
             nlogits, nvalue, ncand = self._evaluate(nst, params)
             return nst, reward, done, nlogits, nvalue, ncand
 
@@ -189,7 +190,7 @@ class OptionSearchPolicy(Policy):
     mean simulated return until the next decision.
 
     **The model** is the simulator. The facings, which no observation holds, are
-    drawn from the planner's facing posterior (:func:`reload.policies._plan.update_memory`:
+    drawn from the planner's facing posterior (:func:`reload.policies.planner.belief.update_memory`:
     a bin of its 24 hypotheses by its weight, then uniformly within the bin), so
     the search knows of them what the looks so far say and no more. The robot's
     pose, the targets' positions, M, B and the looks so far are the true ones, as
@@ -201,7 +202,7 @@ class OptionSearchPolicy(Policy):
     units it was trained in (the redistributed reward over the reward scale,
     discounted by the training discount).
 
-    **The planner's memory** (:class:`reload.policies._plan.PlanCarry`) is updated
+    **The planner's memory** (:class:`reload.policies.planner.belief.PlanCarry`) is updated
     from every observation whichever option acts. When the network acts, the
     planner's integrated heading follows the network's turn and its goal
     bookkeeping restarts (as it does while the planner explores), so the planner
@@ -274,7 +275,7 @@ class OptionSearchPolicy(Policy):
         return params
 
     def init(self, params: SimParams) -> OptionCarry:
-        return OptionCarry(_plan.init_carry(params), jnp.zeros((), jnp.int32),
+        return OptionCarry(init_carry(params), jnp.zeros((), jnp.int32),
                            jnp.array(NETWORK, jnp.int32))
 
     def _network(self, obs, params):
@@ -311,10 +312,11 @@ class OptionSearchPolicy(Policy):
             if option == NETWORK:
                 a, _ = self._network(o, params)
             else:
-                a, pc = _plan.act(o, pc, params, self.planner.config)
+                a, pc = plan_act(o, pc, params, self.planner.config)
             no, nst, r, _, _ = core.step(jax.random.fold_in(key, h), st, a, params)
             if self.horizon is not None:
-                r = redistribute(r, core.reward_level(st, params), nst.budget) / self.reward_std
+                pay = REWARDS["redistributed"].step_reward
+                r = pay(r, st, nst.budget, params) / self.reward_std
             return h + 1, no, pc, nst, ret + disc * r, disc * self.gamma
 
         init = (jnp.zeros((), jnp.int32), obs, plan, state, jnp.zeros(()), jnp.ones(()))
@@ -374,7 +376,7 @@ class OptionSearchPolicy(Policy):
         return choose
 
     def act(self, key, obs, carry: OptionCarry, state, params):
-        plan_action, plan = _plan.act(obs, carry.plan, params, self.planner.config)
+        plan_action, plan = plan_act(obs, carry.plan, params, self.planner.config)
         net_action, _ = self._network(obs, params)
         # an ended episode (no budget) never decides: the harness keeps its memory, so
         # its step count stays where it ended, maybe on a multiple of the interval

@@ -44,6 +44,7 @@ Semantics decided here where docs/semantics.md leaves a choice:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -52,24 +53,10 @@ import jax.numpy as jnp
 from reload.sim import registry as _parts
 from reload.sim import stream
 from reload.sim.params import SimParams
+from reload.versions import NUMERICS_VERSION, SEMANTICS_VERSION  # noqa: F401 (re-exported)
 
 Array = jax.Array
 
-#: Version of the simulator's semantics (what a return means). 1: reload 0.1
-#: (turn, then drive; a target under the robot in view at any heading).
-#: 2: reload 0.2, the original's (drive, then turn; a target under the robot
-#: never in view). Checkpoints record it; a policy trained on other semantics
-#: is refused (see CHANGELOG.md).
-SEMANTICS_VERSION = 2
-
-#: Version of the simulator's numerics (which random stream and float code compute
-#: a result; docs/reliability.md). 1: reload up to 0.2 (threefry, N + 1 uniforms
-#: per target, the (T, N) probability vectors' entropy). 2: a counter-hash stream,
-#: the N - 1 class shares at 16 bits, the formula detector's entropy from its shares
-#: in a batch-minor layout under ``vmap`` (docs/speed.md). The semantics are the
-#: same: the same distributions, other bits. Checkpoints, result files and reports
-#: record it; a checkpoint of numerics 1 still loads.
-NUMERICS_VERSION = 2
 
 
 class SimState(NamedTuple):
@@ -224,13 +211,31 @@ def push_out_of_targets(pos: Array, target_pos: Array, mask: Array, min_dist: fl
     """Push a robot centre that is closer than ``min_dist`` to a target in use
     (``mask``) radially out to exactly ``min_dist``, target after target (in slot
     order); ``back``, a unit vector, is the direction used when the centres coincide."""
-    for i in range(target_pos.shape[0]):  # T is static and small
+    def push(i, pos):
         d = pos - target_pos[i]
         dist = jnp.sqrt(jnp.sum(d**2))
         direction = jnp.where(dist > 1e-6, d / jnp.maximum(dist, 1e-6), back)
         overlap = mask[i] & (dist < min_dist)
-        pos = jnp.where(overlap, target_pos[i] + min_dist * direction, pos)
-    return pos
+        return jnp.where(overlap, target_pos[i] + min_dist * direction, pos)
+
+    return in_order(target_pos.shape[0], push, pos)
+
+
+#: up to this many walls or targets, :func:`in_order` writes its loop out (the
+#: program every figure so far was computed with); above it, a ``fori_loop``: a
+#: written-out chain of 64 pushes took XLA minutes to compile (docs/reliability.md)
+UNROLL_MAX = 16
+
+
+def in_order(n: int, body: Callable[[int, Array], Array], x: Array) -> Array:
+    """``x = body(i, x)`` for ``i`` in ``0 .. n-1`` (``n`` static): written out for
+    ``n <= UNROLL_MAX``, else a ``lax.fori_loop`` (the same operations in the same
+    order, compiled once: its compile time does not grow with ``n``)."""
+    if n <= UNROLL_MAX:
+        for i in range(n):
+            x = body(i, x)
+        return x
+    return jax.lax.fori_loop(0, n, body, x)
 
 
 def overlaps_targets(pos: Array, target_pos: Array, mask: Array, min_dist: float,
@@ -243,8 +248,8 @@ def overlaps_targets(pos: Array, target_pos: Array, mask: Array, min_dist: float
 
 def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
     """Push a robot that overlaps a wall out along the axis of larger centre
-    offset (semantics §1). The robot is taken as its bounding square."""
-    for i in range(walls.shape[0]):  # W is static and small
+    offset (semantics §1), wall after wall. The robot is taken as its bounding square."""
+    def push(i, pos):
         xmin, ymin, xmax, ymax = walls[i, 0], walls[i, 1], walls[i, 2], walls[i, 3]
         cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
         hw, hh = 0.5 * (xmax - xmin) + radius, 0.5 * (ymax - ymin) + radius
@@ -256,8 +261,9 @@ def push_out_of_walls(pos: Array, walls: Array, radius: float) -> Array:
         pushed = jnp.where(
             along_x, jnp.stack([cx + sx * hw, pos[1]]), jnp.stack([pos[0], cy + sy * hh])
         )
-        pos = jnp.where(overlap, pushed, pos)
-    return pos
+        return jnp.where(overlap, pushed, pos)
+
+    return in_order(walls.shape[0], push, pos)
 
 
 # ---------------------------------------------------------------------------

@@ -45,14 +45,15 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from reload.envs.reward import redistribute
+from reload.envs.reward import reward_part
 from reload.policies import networks
 from reload.sim import core
 from reload.sim.params import SimParams
-from reload.train.config import ConfigError, EnvConfig
+from reload.train.config import OWN_ALGOS, ConfigError, EnvConfig
 from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
+from reload.train.spec import RunSpec
 
-ALGOS = ("ppo-set", "ppo-rnn", "ppo-cnn")
+ALGOS = OWN_ALGOS  # the algorithms this module trains (reload.train.config.ALGORITHMS)
 #: SimParams fields that change what the network reads (the observation's layout,
 #: scales and decoding): the worlds of a mix must agree on them (set them with -e)
 NETWORK_FIELDS = ("observation", "action", "max_targets", "num_classes", "world_size",
@@ -192,7 +193,7 @@ def mix_worlds(sim: SimParams, worlds: list[dict[str, Any]] | None
     with its overrides (``[]`` or None: the one world ``sim``). The network's sim is
     ``sim`` with ``known_targets`` off if any world has it off (its decoding then
     skips the empty slots of unknown targets; a known target's slot is never all
-    zeros, :func:`reload.sim.formats.known_slots`). Raises :class:`ConfigError`
+    zeros, :func:`reload.sim.observations.known_slots`). Raises :class:`ConfigError`
     naming the world whose options are invalid or change what the network reads."""
     if not worlds:
         return sim, [sim]
@@ -223,11 +224,14 @@ def format_world(overrides: dict[str, Any]) -> str:
 
 def parse_world(text: str) -> dict[str, Any]:
     """``--world`` text -> SimParams overrides: ``plain`` (none), or
-    ``KEY=VALUE[,KEY=VALUE...]``; a :class:`ConfigError` names the bad item."""
+    ``KEY=VALUE[,KEY=VALUE...]``; a :class:`ConfigError` names the bad item (an
+    empty text is one: the plain world is written ``plain``)."""
     from reload.sim.params import ParamError, parse_options
 
     text = text.strip()
-    if text in ("", "plain"):
+    if not text:  # an unset shell variable, most likely: not silently the plain world
+        raise ConfigError("--world '': empty; pass --world plain for the world of -e alone")
+    if text == "plain":
         return {}
     try:
         return parse_options([t for t in text.split(",") if t.strip()],
@@ -376,9 +380,9 @@ class SetPPO:
             # training never reads prob_sum (the renderer's), so it is not kept
             env_key, obs, state, reward, done, _ = core.step_autoreset_batch(
                 keys, before, act, sim, prob_sum=False)
-            if self.env.reward == "redistributed":
-                level = jax.vmap(lambda s: core.reward_level(s, sim))(before)
-                reward = redistribute(reward, level, before.budget - 1)
+            pay = reward_part(self.env.reward).step_reward
+            reward = jax.vmap(lambda r, s, b: pay(r, s, b, sim))(reward, before,
+                                                                 before.budget - 1)
             return env_key, obs, state, reward, done
 
         return self._by_world(one_world, env_key, action, states=env_states)
@@ -538,13 +542,12 @@ class SetPPO:
                                 for w in self.worlds])
 
 
-def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str, Any],
-                  env: EnvConfig, sim: SimParams, run_dir: Path, observation: str,
-                  resume: bool, progress, run_args: dict[str, Any],
-                  on_eval=None, worlds: list[dict[str, Any]] | None = None,
-                  init: str | Path | None = None) -> TrainResult:
+def train_set_ppo(spec: RunSpec) -> TrainResult:
     """The ``ppo-set`` / ``ppo-rnn`` / ``ppo-cnn`` training of :func:`reload.train.train`
-    (``worlds`` and ``init``: the module docstring)."""
+    (``spec.worlds`` and ``spec.init``: the module docstring)."""
+    algo, cfg, env, sim, worlds, init = (spec.algo, spec.cfg, spec.env, spec.sim, spec.worlds,
+                                         spec.init)
+    timesteps = spec.timesteps
     net_cfg = network_config(algo, PPOConfig.from_config(cfg))
     start = None if init is None else init_network(init, algo, net_cfg)
     runner = SetPPO(algo, cfg, env, sim, timesteps, worlds=worlds, init_params=start)
@@ -559,8 +562,7 @@ def train_set_ppo(algo: str, timesteps: int, seed_list: list[int], cfg: dict[str
             extra["init"] = str(init)
         return dict(meta, **extra)
 
-    return train_chunked(runner, algo, "jax", timesteps, seed_list, cfg, run_dir,
-                         observation, resume, progress, run_args, meta_of, on_eval)
+    return train_chunked(runner, spec, meta_of)
 
 
 def init_network(path: str | Path, algo: str, net_cfg: dict[str, Any]) -> Any:

@@ -26,13 +26,13 @@ import numpy as np
 from flax import serialization
 
 from reload import provenance
-from reload.ckpt import CheckpointError, read_file, write_file
+from reload.ckpt import CheckpointError, read_file, save_policy, write_file
 from reload.fileio import atomic_write, atomic_write_bytes
 from reload.policies.trained import HEAD_OF, net_action
 from reload.sim.params import SimParams
 from reload.sim.rollout import rollout
-from reload.train.checkpoint import save_policy
 from reload.train.config import EnvConfig, activation_of
+from reload.train.spec import Runner, RunSpec
 
 #: ``wall_s``: seconds of wall time since the run started (compilation included;
 #: a resumed run goes on from where the killed one had got to at its last row)
@@ -274,10 +274,43 @@ def evaluation_returns(act: Callable, carry: Any, sim: SimParams, episodes: int)
     return jax.vmap(lambda k: rollout(k, unused, act, carry, sim).final.episode_return)(keys)
 
 
-def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_list: list[int],
-                  cfg: dict[str, Any], run_dir: Path, observation: str, resume: bool, progress,
-                  run_args: dict[str, Any], meta_of: Callable[..., dict[str, Any]],
-                  on_eval: Callable[[int, float], None] | None = None) -> TrainResult:
+def _resume_state(runner: Runner, ts: Any, spec: RunSpec) -> tuple[Any, int]:
+    """``(ts, start step)``: the saved training state of ``spec.run_dir`` when resuming
+    (refused, naming what differs, unless the run's arguments and config match), else
+    ``ts`` at step 0."""
+    algo, cfg, run_args, resume = spec.algo, spec.cfg, spec.run_args, spec.resume
+    state_file = spec.run_dir / "state.ckpt"
+    start_step = 0
+    if resume and state_file.exists():
+        meta, arrays = read_file(state_file)
+        where = f"checkpoint {str(state_file)!r}"
+        if meta.get("kind") != "train_state":
+            raise CheckpointError(f"{where}: not a training state")
+        theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
+                                                   "env_options", "worlds", "init",
+                                                   "inputs")}
+        mine = {k: run_args.get(k) for k in theirs}
+        if theirs != mine or meta.get("config") != cfg:
+            diff = [k for k in theirs if theirs[k] != mine[k]]
+            if meta.get("config") != cfg:
+                diff.append("config")
+            why = ""
+            if "inputs" in diff:  # name the file whose content changed
+                why = f": {provenance.input_difference(theirs['inputs'], mine['inputs'])}"
+            raise CheckpointError(f"{where}: incompatible with this run: {diff} differ "
+                                  f"from the saved run's{why} (resume with the same arguments)")
+        try:
+            ts = serialization.from_state_dict(ts, arrays)
+        except Exception as e:
+            raise CheckpointError(f"{where}: incompatible training state ({e})") from None
+        start_step = runner.global_step(ts)
+    elif resume:
+        print(f"[{algo}] no {state_file} to resume from; starting a new run", file=sys.stderr)
+    return ts, start_step
+
+
+def train_chunked(runner: Runner, spec: RunSpec, meta_of: Callable[..., dict[str, Any]]
+                  ) -> TrainResult:
     """The training loop of every backend whose whole training runs under ``jit`` with
     the seeds vmapped: chunks of ``runner.chunk_steps`` env steps per seed, an
     evaluation (logged, policies saved, ``on_eval`` called) and the full training
@@ -286,33 +319,15 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
     returns), ``nets(ts)`` (the acting networks, seed axis first),
     ``global_step(ts)``, ``extra_meta(ts)`` (per seed, what its checkpoints' meta
     adds) and ``chunk_steps``; ``meta_of(seed=, step=, eval_return=, best_return=)``
-    is a policy checkpoint's meta."""
+    is a policy checkpoint's meta (:class:`reload.train.spec.Runner`)."""
     t_start = time.perf_counter()
+    algo, backend, timesteps, seed_list, cfg = (spec.algo, spec.backend, spec.timesteps,
+                                                spec.seed_list, spec.cfg)
+    observation, progress, on_eval = spec.observation, spec.progress, spec.on_eval
     ts = runner.init_state(seed_list)
-    state_file = run_dir / "state.ckpt"
-    start_step = 0
-    if resume and state_file.exists():
-        meta, arrays = read_file(state_file)
-        where = f"checkpoint {str(state_file)!r}"
-        if meta.get("kind") != "train_state":
-            raise CheckpointError(f"{where}: not a training state")
-        theirs = {k: meta["run"].get(k) for k in ("algo", "seeds", "observation", "backend",
-                                                   "env_options", "worlds", "init")}
-        mine = {k: run_args.get(k) for k in theirs}
-        if theirs != mine or meta.get("config") != cfg:
-            diff = [k for k in theirs if theirs[k] != mine[k]]
-            if meta.get("config") != cfg:
-                diff.append("config")
-            raise CheckpointError(f"{where}: incompatible with this run: {diff} differ "
-                                  "from the saved run's (resume with the same arguments)")
-        try:
-            ts = serialization.from_state_dict(ts, arrays)
-        except Exception as e:
-            raise CheckpointError(f"{where}: incompatible training state ({e})") from None
-        start_step = runner.global_step(ts)
-    elif resume:
-        print(f"[{algo}] no {state_file} to resume from; starting a new run", file=sys.stderr)
-    files = RunFiles(run_dir, algo, backend, observation, seed_list,
+    ts, start_step = _resume_state(runner, ts, spec)
+    state_file = spec.run_dir / "state.ckpt"
+    files = RunFiles(spec.run_dir, algo, backend, observation, seed_list,
                      keep_rows_upto=start_step if start_step else None)
 
     def evaluate_and_save(ts, step):
@@ -330,7 +345,7 @@ def train_chunked(runner: Any, algo: str, backend: str, timesteps: int, seed_lis
         return returns
 
     def save_state(ts, step):
-        meta = {"kind": "train_state", "run": run_args, "config": cfg, "step": step,
+        meta = {"kind": "train_state", "run": spec.run_args, "config": cfg, "step": step,
                 "best": {str(s): b for s, b in files.best.items()}}
         write_file(state_file, meta, serialization.to_state_dict(jax.device_get(ts)))
 
