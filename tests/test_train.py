@@ -90,7 +90,7 @@ def test_gymnax_env_matches_core_and_autoresets():
 
 
 @pytest.mark.parametrize(("max_resets", "seeds"), [(None, 0), (1, 0), (None, 3)])
-def test_gymnax_step_batch_is_vmap_of_step_to_the_bit(max_resets, seeds):
+def test_gymnax_step_batch_is_vmap_of_step(max_resets, seeds):
     # short budgets, so that many episodes end in one step: with max_resets=1 the
     # loop takes several rounds; seeds > 0 puts it under a further vmap, as the
     # trainers do, where lanes need different numbers of rounds
@@ -118,7 +118,14 @@ def test_gymnax_step_batch_is_vmap_of_step_to_the_bit(max_resets, seeds):
         ended += int(d1.sum())
         for x, y in zip(jax.tree.leaves((o1, s1, r1, d1, i1)),
                         jax.tree.leaves((o2, s2, r2, d2, i2)), strict=True):
-            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+            x, y = np.asarray(x), np.asarray(y)
+            if np.issubdtype(x.dtype, np.floating):
+                # two programs: under numerics 2 XLA compiles the formula detector's
+                # entropy to other last bits in each (1 ulp of entropy_sum at the first
+                # step, 5e-7 of a return after 12); every integer and flag is exact
+                np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-5)
+            else:
+                np.testing.assert_array_equal(x, y)
     assert ended > 2 * n  # episodes did end, several in one step
 
 
