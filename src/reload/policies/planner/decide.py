@@ -13,6 +13,7 @@ from reload.policies.planner.goal import choose_goal, goal_cost
 from reload.policies.planner.looks import look_values
 from reload.policies.planner.moves import candidates, predict
 from reload.policies.planner.tables import PlanConfig, motion
+from reload.sim import core
 from reload.sim.actions import action_format
 from reload.sim.params import SimParams
 
@@ -60,7 +61,7 @@ def decide(obs, carry: PlanCarry, params: SimParams, cfg: PlanConfig = PlanConfi
     visited = mem.visited | (give_up & (jnp.arange(params.max_targets) == goal.index))
     stall = jnp.where(give_up, 0, stall)
 
-    heading = jnp.mod(carry.heading + tau[best], 360.0)
+    heading = core.mod360(carry.heading + tau[best])
     new = PlanCarry(jnp.array(True), jnp.where(goal.has, goal.index, -1).astype(jnp.int32),
                     visited, mem.count, jnp.where(o.mask, o.entropy, 1.0), heading,
                     mem.facing_ll, best_cost, stall.astype(jnp.int32))

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from reload.sim import core
 from reload.sim.actions import action_format
 from reload.sim.params import SimParams
 
@@ -147,7 +148,7 @@ def lookup_da(table: np.ndarray, d: jax.Array, alpha: jax.Array) -> jax.Array:
 
 
 def wrap(deg: jax.Array) -> jax.Array:
-    return 180.0 - jnp.mod(180.0 - deg, 360.0)
+    return core.wrap_angle(deg)  # vectorised mod (docs/speed.md, numerics 2)
 
 
 def contact(params: SimParams) -> float:
@@ -175,7 +176,7 @@ def push_out(qx, qy, mask, params: SimParams):
 
 def psi(x: jax.Array, y: jax.Array) -> jax.Array:
     """Angle (deg, counter-clockwise) of a body-frame vector from the forward axis."""
-    return jnp.rad2deg(jnp.arctan2(-x, y))
+    return jnp.rad2deg(core.arctan2(-x, y))
 
 
 def motion(params: SimParams) -> tuple[float, float]:
