@@ -39,6 +39,8 @@ MAX_WALLS = 64
 MAX_BUDGET = 100_000
 #: allowed side of the first-person camera frames (:mod:`reload.sim.frames`), in pixels
 MIN_FRAME_SIZE, MAX_FRAME_SIZE = 8, 512
+#: values of ``SimParams.missed_detection`` (reload.sim.association.MISSED_RULES)
+MISSED_DETECTION_RULES = ("uniform", "unobserved")
 
 
 class ParamError(ValueError):
@@ -74,7 +76,11 @@ class SimParams:
     worlds, :mod:`reload.sim.generators`); any registered name
     (:mod:`reload.sim.registry`).
     Camera frames (:mod:`reload.sim.frames`): ``frame_size``, the side in pixels of
-    the square first-person frames (64 by default).
+    the square first-person frames (64 by default). ``missed_detection``: what a
+    box detector (``detector="frames"``) does with a target in view that no box
+    matched: ``"uniform"`` observes it with the uniform vector, ``"unobserved"``
+    does not count the step for it (:mod:`reload.sim.association`); the formula
+    and learned detectors never miss, so for them it changes nothing.
 
     Allowed ranges (checked on construction; a :class:`ParamError` names the
     field and its range). Every float must be finite; the bounds keep the
@@ -96,6 +102,7 @@ class SimParams:
     - ``reward_scale``: in (0, 1e6]; ``reference_min_entropy``: in [0, 1).
     - ``solid_targets``, ``known_targets``: bool.
     - ``frame_size``: int in [8, 512].
+    - ``missed_detection``: "uniform" or "unobserved".
     - ``observation``, ``action``, ``detector``, ``generator``: a registered name
       (built in: "relative"/"absolute", "continuous"/"discrete", "formula", "uniform").
     """
@@ -131,6 +138,7 @@ class SimParams:
     solid_targets: bool = False
     known_targets: bool = True
     frame_size: int = 64
+    missed_detection: str = "uniform"
 
     def __post_init__(self) -> None:
         for rule in RULES:  # in order: the first broken rule is the error
@@ -457,4 +465,6 @@ RULES: tuple[Rule, ...] = (
     within("reward_scale", 0.0, MAX_REWARD_SCALE, lo_open=True),
     within("reference_min_entropy", 0.0, 1.0, hi_open=True),
     within("under_robot_eps", 0.0, "robot_radius", lo_open=True, hi_open=True),
+    Rule("missed_detection", lambda v, p: v in MISSED_DETECTION_RULES,
+         f"one of {MISSED_DETECTION_RULES}"),
 )

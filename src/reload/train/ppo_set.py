@@ -392,9 +392,10 @@ class SetPPO:
         """Every env's step (auto-reset), each group in its own world, with the
         config's reward: ``(env_key, obs, states, reward, done)``."""
         def one_world(sim, keys, act, before):
-            # the same bits as vmap(core.step_autoreset), resetting only the ended envs
+            # the same bits as vmap(core.step_autoreset), resetting only the ended envs;
+            # training never reads prob_sum (the renderer's), so it is not kept
             env_key, obs, state, reward, done, _ = core.step_autoreset_batch(
-                keys, before, act, sim)
+                keys, before, act, sim, prob_sum=False)
             pay = reward_part(self.env.reward).step_reward
             reward = jax.vmap(lambda r, s, b: pay(r, s, b, sim))(reward, before,
                                                                  before.budget - 1)

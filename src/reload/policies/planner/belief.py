@@ -19,6 +19,7 @@ from reload.policies.planner.tables import (
     psi,
     wrap,
 )
+from reload.sim import core
 from reload.sim.params import SimParams
 
 
@@ -88,7 +89,7 @@ def update_memory(o, carry: PlanCarry, params: SimParams, cfg: PlanConfig, learn
         ll = -0.5 * ((h_last[:, None] - pred) / cfg.entropy_noise) ** 2
         facing_ll = facing_ll + jnp.where(seen[:, None], ll, 0.0)
     if facing is not None:  # the oracle: all weight on the true facing
-        true = jnp.mod(carry.heading + facing, 360.0)
+        true = core.mod360(carry.heading + facing)
         near = jnp.abs(wrap(true[:, None] - hyp[None, :]))
         w = jax.nn.one_hot(jnp.argmin(near, axis=1), FACING_BINS)
         return Memory(count, visited, w, facing_ll)

@@ -29,6 +29,7 @@ from reload.policies.planner.tables import (
     near_index,
     wrap,
 )
+from reload.sim import core
 from reload.sim.params import SimParams
 
 
@@ -141,7 +142,7 @@ def goal_cost(goal: Goal, mem: Memory, pred: Prediction, params: SimParams,
     length, hop, direct, j = wall_paths.path_length_from(gr, pred.pos, g)
     nxt, later_turns = wall_paths.corner_costs(gr, g, turn_cost)
     rel = hop - pred.pos
-    hop_b = wrap(jnp.rad2deg(jnp.arctan2(rel[:, 1], rel[:, 0])) - pred.heading_w)
+    hop_b = wrap(jnp.rad2deg(core.arctan2(rel[:, 1], rel[:, 0])) - pred.heading_w)
     at_hop = jnp.where(nxt[j] == j, 0.0,
                        turn_cost(wall_paths.turn_angle(pred.pos, hop, gr.nodes[nxt[j]])))
     around = (approach_cost(table, length, jnp.zeros_like(length), hop_b, params)

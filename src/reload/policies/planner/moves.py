@@ -65,7 +65,7 @@ def predict(o, s, tau, heading, params: SimParams, pose=None,
         q = jax.vmap(lambda x: core.push_out_of_walls(x, o.walls, r))(q)
         new_pos = jnp.clip(q, lo, hi)
         px, py = wall_paths.world_to_body(new_pos[:, 0], new_pos[:, 1], o.frame)
-        heading_w = jnp.rad2deg(jnp.arctan2(sn, c)) + tau
+        heading_w = jnp.rad2deg(core.arctan2(sn, c)) + tau
     elif pose is not None:
         pos, head = pose
         hr = jnp.deg2rad(head)
