@@ -129,9 +129,9 @@ def test_gymnax_step_batch_is_vmap_of_step(max_resets, seeds):
     assert ended > 2 * n  # episodes did end, several in one step
 
 
-def test_rejax_trains_to_the_bit_as_with_its_own_env_stepping():
+def test_rejax_trains_as_with_its_own_env_stepping():
     # rejax's algorithms step their envs with step_batch (rejax_backend.batched_autoreset):
-    # a PPO iteration gives the same weights to the bit as rejax's vmap(env.step)
+    # a PPO iteration gives the weights rejax's vmap(env.step) gives (to float rounding)
     import rejax
 
     from reload.train.config import EnvConfig
@@ -157,7 +157,15 @@ def test_rejax_trains_to_the_bit_as_with_its_own_env_stepping():
     for x, y in zip(jax.tree.leaves((a.actor_ts.params, a.critic_ts.params, a.env_state)),
                     jax.tree.leaves((b.actor_ts.params, b.critic_ts.params, b.env_state)),
                     strict=True):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        x, y = np.asarray(x), np.asarray(y)
+        if np.issubdtype(x.dtype, np.floating):
+            # numerics 2: the two programs compile the detector's entropy to other last
+            # bits (test_gymnax_step_batch_is_vmap_of_step); after 2 iterations the
+            # weights differ by ulps (2.3e-9, 3.8e-7 relative, measured), far below
+            # what a wrong reset or a wrong key would do
+            np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
+        else:
+            np.testing.assert_array_equal(x, y)
 
 
 def ckpt_scale(sim):

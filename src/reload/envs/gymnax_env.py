@@ -118,8 +118,10 @@ class SimpleSimGymnax(environment.Environment):
     def step_batch(self, keys: jax.Array, state: core.SimState, action: Any,
                    params: EnvParams | None = None, max_resets: int | None = None):
         """``jax.vmap(self.step, in_axes=(0, 0, 0, None))`` over a batch of envs (the
-        leading axis of ``keys``, ``state`` and ``action``), with the same results to
-        the last bit, but drawing new episodes only for the envs whose episode ended.
+        leading axis of ``keys``, ``state`` and ``action``), with the same results (the
+        same integers and flags; under numerics 2 the floats of the two programs may
+        differ in the last bits, as XLA compiles the detector's entropy in each), but
+        drawing new episodes only for the envs whose episode ended.
 
         gymnax's ``step`` resets every env at every step and keeps the reset where
         ``done``: under ``vmap``, a whole batch of resets per step for the 1 env in
