@@ -19,10 +19,12 @@ nav:
       - Planner: planner.md
       - "Beyond the thesis: walls": world.md
       - Camera and learned detector: detector.md
+      - First-person camera frames: frames.md
       - Solid and unknown targets, scenarios: scenarios.md
       - Map-image observations: map-observation.md
       - "Beyond the thesis: one table": beyond.md
       - Rendering, play, videos, figures: rendering.md
+      - "ONNX export: acting without JAX": onnx.md
       - Reliability: reliability.md
       - "Speed: where a step's time goes": speed.md
       - Chapter 5 reproduced: report/report.md

@@ -50,8 +50,9 @@ def _register_play(app: typer.Typer) -> None:
         keys: str = typer.Option(None, "--keys", help="A scripted key sequence instead of the "
                                  "keyboard, comma separated, e.g. 'up,up,left+up,space,esc' "
                                  "(for demos and headless checks)."),
-        camera: bool = typer.Option(False, "--camera", help="Show the robot's camera view "
-                                    "of each target beside the world."),
+        camera: bool = typer.Option(False, "--camera", help="Show the robot's first-person "
+                                    "camera frame, with boxes and scores, and its view of "
+                                    "each target beside the world."),
         scenario: list[str] = typer.Option(None, "--scenario", metavar="SCENARIO",
                                           help=_SCENARIO_HELP),
     ) -> None:
@@ -92,8 +93,9 @@ def _register_record(app: typer.Typer) -> None:
                                     help="Frame scale (default 1 for mp4, 0.5 for gif)."),
         env: list[str] = typer.Option(None, "--env-option", "-e", metavar="KEY=VALUE",
                                      help=_ENV_HELP),
-        camera: bool = typer.Option(False, "--camera", help="Add the robot's camera view of "
-                                    "each target beside the world (frames 160 px wider)."),
+        camera: bool = typer.Option(False, "--camera", help="Add the robot's first-person "
+                                    "camera frame, with boxes and scores, and its view of "
+                                    "each target beside the world (frames 320 px wider)."),
         scenario: list[str] = typer.Option(None, "--scenario", metavar="SCENARIO",
                                           help=_SCENARIO_HELP),
     ) -> None:

@@ -485,6 +485,17 @@ def detect(u: Array, state: SimState, params: SimParams) -> tuple[Array, Array, 
     return probs, c, g
 
 
+def detect_observed(u: Array, state: SimState, params: SimParams
+                    ) -> tuple[Array, Array, Array, Geometry]:
+    """:func:`detect` and the detector's ``(T,)`` observed mask
+    (``Detector.detect_observed``): ``(probs, confidence, observed, geometry)``.
+    A slot counts as seen this step where ``geometry.in_fov & observed`` and it is
+    in use."""
+    g = geometry(state, params)
+    probs, c, observed = _parts.detector_of(params).detect_observed(u, state, g, params)
+    return probs, c, observed, g
+
+
 # ---------------------------------------------------------------------------
 # observation
 # ---------------------------------------------------------------------------
@@ -534,7 +545,8 @@ def sense(key: Array, state: SimState, params: SimParams, with_probs: bool = Tru
     A detector with a ``detect_entropy(key, state, geom, params, with_probs)`` method
     (the formula detector: its entropies from its shares, batch-minor under
     ``vmap``) computes them itself; any other gets :func:`step_uniforms` through
-    ``detect(u, state, geom, params)``, and the entropy of its vectors."""
+    ``detect_observed(u, state, geom, params)``, and the entropy of its vectors; the
+    geometry's ``in_fov`` is then also False where the detector observed nothing."""
     with jax.named_scope("detect"):
         g = geometry(state, params)
         det = _parts.detector_of(params)
@@ -542,7 +554,11 @@ def sense(key: Array, state: SimState, params: SimParams, with_probs: bool = Tru
         if fast is not None:
             probs, c, h = fast(key, state, g, params, with_probs)
             return probs, c, h, g
-        probs, c = det.detect(step_uniforms(key, params), state, g, params)
+        probs, c, observed = det.detect_observed(step_uniforms(key, params), state, g,
+                                                 params)
+        # a target in view that the detector missed (``observed`` False, e.g. the
+        # frames detector's "no observation" rule) is not seen this step
+        g = g._replace(in_fov=g.in_fov & observed)
     with jax.named_scope("entropy"):
         h = entropy(probs, params.num_classes)
     return (probs if with_probs else None), c, h, g
@@ -552,13 +568,14 @@ def step_from_uniforms(
     u: Array, state: SimState, action: Array, params: SimParams
 ) -> tuple[Array, SimState, Array, Array, dict[str, Any]]:
     """:func:`step` given its ``num_step_draws(params)`` uniforms in (0, 1) (those of
-    :func:`step_uniforms`): the detector's ``detect`` and the entropy of its vectors.
+    :func:`step_uniforms`): the detector's ``detect_observed`` and the entropy of its vectors.
     For the formula detector this is the reference :func:`step` is tested against
     (the same values; the last bits of the entropy may differ)."""
 
     def generic(st):
         with jax.named_scope("detect"):
-            probs, c, g = detect(u, st, params)
+            probs, c, observed, g = detect_observed(u, st, params)
+            g = g._replace(in_fov=g.in_fov & observed)  # as in :func:`sense`
         with jax.named_scope("entropy"):
             return probs, c, entropy(probs, params.num_classes), g
 
