@@ -132,9 +132,17 @@ class _HalfBlind(Detector):
         return probs, c, jnp.arange(c.shape[0]) != 0
 
 
+class _Sighted(_HalfBlind):
+    """The same vectors, every slot observed (the base class's detect_observed)."""
+
+    name = "test-sighted"
+    detect_observed = Detector.detect_observed
+
+
 def test_the_core_masks_with_in_fov_and_the_detectors_observed():
     register_detector(_HalfBlind())
-    p = SimParams(max_targets=2, fov=179.0)
+    register_detector(_Sighted())
+    p = SimParams(max_targets=2, fov=179.0, detector="test-sighted")
     blind = p.replace(detector="test-half-blind")
     # both targets straight ahead of the robot, in view
     s = core.make_state(p, robot_pos=[100.0, 250.0], robot_heading=0.0,
@@ -150,6 +158,7 @@ def test_the_core_masks_with_in_fov_and_the_detectors_observed():
     np.testing.assert_array_equal(s_b.entropy_sum[1], s_ref.entropy_sum[1])
     np.testing.assert_array_equal(s_b.prob_sum[1], s_ref.prob_sum[1])
     # the default detect_observed observes every slot
+    p = p.replace(detector="formula")
     g = core.geometry(s, p)
     u = jnp.full((core.num_step_draws(p),), 0.5)
     _, _, obs = FormulaDetector().detect_observed(u, s, g, p)
