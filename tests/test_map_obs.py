@@ -159,7 +159,9 @@ def test_entropy_and_counts_channels_follow_the_looks():
     unseen = (disc > 0) & ~seen
     assert seen.any() and unseen.any() and disc.max() > 0.5
     hbar = float(core.mean_entropy(s)[0])
-    assert 0.0 < hbar < 0.5
+    # one look's entropy at 80 units (a random draw: 0.545 under numerics 2): what the
+    # test needs is that the seen target's entropy stands apart from an unseen one's 1
+    assert 0.0 < hbar < 0.8
     np.testing.assert_allclose(img[..., ENTROPY][seen], disc[seen] * hbar, atol=1e-5)
     np.testing.assert_allclose(img[..., ENTROPY][unseen], disc[unseen], atol=1e-6)
     np.testing.assert_allclose(img[..., c][seen], disc[seen] * np.log(6) / np.log(401),

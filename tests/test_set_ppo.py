@@ -90,8 +90,8 @@ def test_ppo_set_resets_only_ended_envs_to_the_bit(tmp_path, monkeypatch):
         return jax.tree.leaves(read_file(tmp_path / name / "state.ckpt")[1])
 
     fast = run("fast")
-    monkeypatch.setattr(core, "step_autoreset_batch", lambda k, s, a, p: jax.vmap(
-        lambda kk, ss, aa: core.step_autoreset(kk, ss, aa, p))(k, s, a))
+    monkeypatch.setattr(core, "step_autoreset_batch", lambda k, s, a, p, prob_sum=True: jax.vmap(
+        lambda kk, ss, aa: core.step_autoreset(kk, ss, aa, p, prob_sum))(k, s, a))
     plain = run("plain")
     assert len(fast) == len(plain) > 0
     for x, y in zip(fast, plain, strict=True):

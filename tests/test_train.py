@@ -221,15 +221,26 @@ def test_redistributed_reward_keeps_each_episodes_return():
     params = env.default_params
     step = jax.jit(env.step_env)
     thesis_step = jax.jit(thesis.step_env)
-    obs, state = env.reset_env(jax.random.PRNGKey(5), params)
-    total, differs = 0.0, False
-    for i in range(int(state.initial_budget)):
-        key = jax.random.PRNGKey(100 + i)
-        action = jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
-        _, _, r_thesis, _, _ = thesis_step(key, state, action, params)
-        obs, state, r, done, _ = step(key, state, action, params)
-        differs |= abs(float(r) - float(r_thesis)) > 1e-3
-        total += float(r)
+
+    def episode(seed):
+        obs, state = env.reset_env(jax.random.PRNGKey(seed), params)
+        total, differs = 0.0, False
+        for i in range(int(state.initial_budget)):
+            key = jax.random.PRNGKey(100 + i)
+            action = jax.random.uniform(key, (2,), minval=-1.0, maxval=1.0)
+            _, _, r_thesis, _, _ = thesis_step(key, state, action, params)
+            obs, state, r, done, _ = step(key, state, action, params)
+            differs |= abs(float(r) - float(r_thesis)) > 1e-3
+            total += float(r)
+        return total, differs, state, done
+
+    # random actions see no target in some episodes (their rewards are all 0 under
+    # either reward): take the first seed whose episode earns something
+    for seed in range(5, 25):
+        total, differs, state, done = episode(seed)
+        if float(state.episode_return) > 0:
+            break
+    assert float(state.episode_return) > 0
     assert bool(done)
     assert differs  # paid at other times ...
     np.testing.assert_allclose(total, float(state.episode_return), rtol=1e-4)  # ... same sum

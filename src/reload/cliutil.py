@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import signal
+import sys
 import threading
 from collections.abc import Callable
 from typing import NoReturn
@@ -63,17 +65,38 @@ def _raise_interrupted(signum, frame):
     raise Interrupted(signum)
 
 
+def _redeliver(previous_hook: Callable) -> Callable:
+    """A ``sys.unraisablehook`` that delivers an :class:`Interrupted` again when Python
+    swallowed it: a signal that arrives while a gc callback or ``__del__`` runs (JAX's
+    ``_xla_gc_callback``, seen in a test) raises there, where exceptions are only
+    printed, and the command would run on to its end. The signal is sent again, from
+    a timer thread, and raises in the main thread at its next step."""
+
+    def hook(unraisable):
+        exc = unraisable.exc_value
+        if not isinstance(exc, Interrupted):
+            return previous_hook(unraisable)
+        signal.signal(exc.signum, _raise_interrupted)
+        threading.Timer(0.01, os.kill, (os.getpid(), exc.signum)).start()
+
+    return hook
+
+
 @contextlib.contextmanager
 def interruptible():
     """Within: SIGTERM and SIGINT raise :class:`Interrupted` (main thread only;
-    elsewhere nothing changes); the old handlers are restored after."""
+    elsewhere nothing changes), even when they arrive where Python ignores exceptions
+    (:func:`_redeliver`); the old handlers are restored after."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     old = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGTERM, signal.SIGINT)}
+    old_hook = sys.unraisablehook
+    sys.unraisablehook = _redeliver(old_hook)
     try:
         yield
     finally:
+        sys.unraisablehook = old_hook
         for s, h in old.items():
             signal.signal(s, h)
 
