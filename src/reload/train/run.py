@@ -33,6 +33,7 @@ from reload.sim.params import SimParams
 from reload.sim.rollout import rollout
 from reload.train.config import EnvConfig, activation_of
 from reload.train.spec import Runner, RunSpec
+from reload.train.tracking import log_scalars
 
 #: ``wall_s``: seconds of wall time since the run started (compilation included;
 #: a resumed run goes on from where the killed one had got to at its last row)
@@ -184,11 +185,13 @@ class RunFiles:
                      observation=self.observation, backend=self.backend, wall_s=f"{wall:.1f}")
                 for s, r in returns.items()]
         self._write_rows(rows, "a")
+        scalars = {f"eval_return/seed{s}": float(r) for s, r in returns.items()}
+        scalars["eval_return/mean"] = float(np.mean(list(returns.values())))
         if self.tb is not None:
-            for s, r in returns.items():
-                self.tb.add_scalar(f"eval_return/seed{s}", r, step)
-            self.tb.add_scalar("eval_return/mean", float(np.mean(list(returns.values()))), step)
+            for tag, value in scalars.items():
+                self.tb.add_scalar(tag, value, step)
             self.tb.flush()
+        log_scalars(scalars, step)  # the same scalars to a --track run, if one is open
 
     def close(self) -> None:
         if self.tb is not None:

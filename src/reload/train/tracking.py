@@ -1,9 +1,12 @@
 """Experiment tracking beside the run directory's TensorBoard events: ``reload train
 --track wandb`` logs the same scalars to Weights & Biases.
 
-It is wandb's own TensorBoard sync (``wandb.init(sync_tensorboard=True)``): every
-scalar the run writes to its TensorBoard events (``RUN/tb``) also goes to the wandb
-run, so the two never disagree and the training code knows nothing of wandb.
+Every scalar the run writes to its TensorBoard events (``RUN/tb``) is handed, in the
+same call, to :func:`log_scalars`, which logs it with ``wandb.log`` to the active run
+(against the metric ``env_step``, the x-axis of the TensorBoard events). wandb's own
+TensorBoard sync (``sync_tensorboard=True``) is not used: it tails the event files from
+a thread, and a scalar written just before the run finished could be missed (a test
+once lost a tag that way).
 ``WANDB_MODE=offline`` keeps the wandb run on disk (``wandb sync`` uploads it later);
 ``WANDB_PROJECT`` names the project (default ``reload``)."""
 
@@ -16,6 +19,7 @@ from collections.abc import Iterator
 from typing import Any
 
 TRACKERS = ("wandb",)
+_ACTIVE: list[Any] = []  # the tracker runs now open (tracking()'s), innermost last
 
 
 class TrackingError(ValueError):
@@ -37,11 +41,21 @@ def tracking(tracker: str | None, config: dict[str, Any]) -> Iterator[Any]:
     import wandb
 
     run = wandb.init(project=os.environ.get("WANDB_PROJECT", "reload"), config=config,
-                     sync_tensorboard=True,
                      reinit="finish_previous")
+    run.define_metric("env_step")
+    run.define_metric("*", step_metric="env_step")
+    _ACTIVE.append(run)
     ok = False
     try:
         yield run
         ok = True
     finally:
+        _ACTIVE.remove(run)
         run.finish(exit_code=0 if ok else 1)
+
+
+def log_scalars(scalars: dict[str, float], step: int) -> None:
+    """Log ``scalars`` (TensorBoard tag -> value) at env step ``step`` to the open
+    tracker run, if any (called beside every TensorBoard write; nothing otherwise)."""
+    for run in _ACTIVE[-1:]:
+        run.log({"env_step": step, **scalars})
