@@ -26,12 +26,12 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 # list is by measured duration (a CI run's --durations), slowest first; a test not
 # in it keeps its place after them.
 SLOW_FIRST = (
-    "tests/test_reproduce.py",  # the quick pipeline, about 3.5 min on a quiet machine
+    "tests/test_reproduce.py",  # the pipeline at the tests' budget
+    "tests/test_faults.py",  # one uninterrupted run, then kills, signals, full disks
     "tests/test_sweep.py::test_sweep_four_trials_exports_best",
     "tests/test_sweep.py::test_sweep_killed_then_resumed_loses_nothing",
     "tests/test_planner.py",
     "tests/test_set_ppo.py",
-    "tests/test_kill.py",
     "tests/test_behaviour.py",
     "tests/test_detector.py",
     "tests/test_beyond.py",
@@ -39,8 +39,8 @@ SLOW_FIRST = (
     "tests/test_render.py",
     "tests/test_map_obs.py",
 )
-ONE_UNIT = {"test_reproduce.py", "test_planner.py", "test_set_ppo.py", "test_behaviour.py",
-            "test_beyond.py", "test_render.py", "test_packaging.py"}
+ONE_UNIT = {"test_reproduce.py", "test_faults.py", "test_planner.py", "test_set_ppo.py",
+            "test_behaviour.py", "test_beyond.py", "test_render.py", "test_packaging.py"}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,4 +1,4 @@
-"""Faults made to happen: a full disk (a small tmpfs, filled mid-run) and SIGTERM /
+"""Faults made to happen: a full disk (a small tmpfs, filled mid-run), kill -9, and SIGTERM /
 Ctrl-C (SIGINT) during train, evaluate and reproduce. Each command stops with one
 line, leaves every checkpoint and result file whole (no temporary file, no lock)
 and a training run resumes to exactly the evaluations of an uninterrupted one."""
@@ -26,7 +26,10 @@ _register_all()
 TINY_PPO = {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
             "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
                       "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}}
-TOTAL = 512 * 40  # long enough that the fault lands mid-run
+# long enough that the fault (at step 1024 or 2048) lands mid-run, with 16 chunks to
+# spare: each chunk trains, evaluates and writes its checkpoints, tens of ms at the
+# least, against the 50 ms the tests poll at
+TOTAL = 512 * 20
 ENV = dict(os.environ, JAX_PLATFORMS="cpu")
 
 
@@ -249,3 +252,34 @@ def test_a_full_disk_during_reproduce_exits_2(small_disk):
     assert "no space left on device" in _one_error_line(res.stderr).lower()
     assert not (out / "stages" / "eval-baselines").exists()
     assert not (out / ".reload.lock").exists()
+
+
+# --------------------------------------------------------------- kill -9
+def test_kill_9_then_resume_equals_an_uninterrupted_run(tiny, tmp_path):
+    """What survives kill -9: a training run killed mid-way and resumed gives the same
+    evaluations as one that was never interrupted (the module's uninterrupted run)."""
+    cfg, straight = tiny
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(_train_cmd(cfg, killed), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        _wait_for_step(proc, killed / "state.ckpt", 2048)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    # whatever the kill interrupted, the files on disk are whole
+    saved = ckpt.read_file(killed / "state.ckpt")[0]["step"]
+    assert 2048 <= saved < TOTAL
+    for f in killed.glob("**/*.ckpt"):  # every checkpoint file is whole
+        ckpt.read_file(f)
+    # a write the kill cut short may have left its temporary file: resuming
+    # (which takes over the dead run's lock) removes it
+    resumed = train("ppo", TOTAL, seeds=1, config=cfg, out_dir=killed, resume=True,
+                    progress=False)
+    assert not list(killed.glob("**/.*.tmp"))
+    a = _curves(resumed.curves_csv)
+    assert a == straight
+    assert max(s for s, _ in a) == TOTAL and len(set(a.values())) > 1

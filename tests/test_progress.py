@@ -81,3 +81,26 @@ def test_evaluate_through_a_pipe_and_a_terminal_same_episodes(tmp_path):
     assert quiet.wait(timeout=600) == 0
     files = [tmp_path / d / "handcrafted" / "episodes.csv" for d in ("piped", "tty", "quiet")]
     assert files[0].read_bytes() == files[1].read_bytes() == files[2].read_bytes()
+
+
+def test_reproduce_shows_a_bar_over_its_stages_and_plain_lines_off_a_terminal(tmp_path, capsys):
+    from reload.reproduce.pipeline import Pipeline, Stage
+
+    def slow(tmp, deps, work):
+        time.sleep(1.5)  # past the heartbeat's period: the bar is ticked meanwhile
+        return {}
+
+    stages = [Stage("a", {"n": 1}, [], slow), Stage("b", {"n": 2}, ["a"], lambda t, d, w: {})]
+    Pipeline(tmp_path, stages, log=lambda s: None, progress=True).run()
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert "\x1b" not in err
+    assert lines[0].startswith("reproduce: 0/2 stages (0%) starting")
+    assert any(ln.startswith("reproduce: 0/2 stages (0%) a,") for ln in lines)
+    assert any(ln.startswith("reproduce: 1/2 stages (50%) b,") for ln in lines)
+    assert lines[-1].startswith("reproduce: 2/2 stages (100%) done")
+    # a second run skips both stages, and says so on the bar too
+    Pipeline(tmp_path, stages, log=lambda s: None, progress=True).run()
+    assert capsys.readouterr().err.splitlines()[-1].startswith("reproduce: 2/2 stages")
+    Pipeline(tmp_path / "quiet", stages, log=lambda s: None).run()
+    assert capsys.readouterr().err == ""

@@ -3,9 +3,12 @@ figures, the no-op second run, and rerunning one deleted stage."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import re
 import shutil
+from pathlib import Path
 
 import imageio.v2 as imageio
 import pytest
@@ -20,13 +23,41 @@ FIGURES = ["fig4_3", "fig5_1", "fig5_2", "fig5_3", "fig5_4", "fig5_5", "fig5_6",
            "fig5_8", "fig5_9"]
 
 
+# A quick run through the same stages and code as ``reload reproduce --quick``, with
+# the tests' tiny training configs and fewer episodes (the tests check the pipeline's
+# plumbing, not what a quick run learns): about a third of the CPU time of the packaged
+# --quick. The command line's own ``--quick`` runs in tests/test_faults.py (SIGTERM in
+# eval-baselines, a full disk) and in test_the_command_line_finds_the_beyond_stage_done.
+TINY_PPO = {"train": {"chunk_steps": 512, "eval_every": 1, "eval_episodes": 4},
+            "rejax": {"num_envs": 8, "num_steps": 64, "num_epochs": 1, "num_minibatches": 2,
+                      "agent_kwargs": {"hidden_layer_sizes": [16, 16]}}}
+TINY_OFF = {"train": {"chunk_steps": 256, "eval_every": 1, "eval_episodes": 4},
+            "rejax": {"num_envs": 8, "num_epochs": 1, "batch_size": 32, "buffer_size": 2048,
+                      "fill_buffer": 128}}
+TINY_SAC = {**TINY_OFF, "rejax": {**TINY_OFF["rejax"], "hidden_layer_sizes": [16, 16]}}
+TINY_DQN = {**TINY_OFF, "rejax": {**TINY_OFF["rejax"], "target_update_freq": 128}}
+# 32 episodes: the first 16 are recorded (as in QUICK), and with eval seed 0 they hold
+# the 2- and 3-target episodes fig5_4 and fig5_3 draw
+BUDGET = {"timesteps": {"sac": 512, "ppo": 1024, "dqn": 512, "sac-absolute": 512},
+          "train_config": {"sac": TINY_SAC, "ppo": TINY_PPO, "dqn": TINY_DQN,
+                           "sac-absolute": TINY_SAC},
+          "episodes": 32, "eval_seed": 0, "record_paths": 16}  # beyond: --quick's own
+
+
+def _reproduce(out: Path) -> str:
+    """A run of the tests' budget; returns what it printed (stdout and stderr)."""
+    from reload.reproduce import reproduce
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text), contextlib.redirect_stderr(text):
+        reproduce(out, quick=True, seeds=2, budget=BUDGET)
+    return text.getvalue()
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    _register_all()
-    res = CliRunner().invoke(app, ["reproduce", "--quick", "--seeds", "2", "--out", str(out)])
-    assert res.exit_code == 0, res.output
-    OUTPUT["first run"] = res.output
+    OUTPUT["first run"] = _reproduce(out)
     return out
 
 
@@ -56,20 +87,25 @@ def test_report_has_every_section_and_figure(quick_run):
 def test_second_run_is_a_no_op(quick_run):
     # no stage runs again: each reads its stage.json and says so (no wall-clock bound:
     # tests assert behaviour, and this machine may be shared)
+    output = _reproduce(quick_run)
+    assert "running" not in output
+    assert output.count("up to date") >= 10
+
+
+def test_the_command_line_finds_the_beyond_stage_done(quick_run):
+    # --quick's beyond stage is the budget's: the command line finds it up to date
+    _register_all()
     res = CliRunner().invoke(app, ["reproduce", "--quick", "--seeds", "2", "--out",
-                                   str(quick_run)])
+                                   str(quick_run), "--stage", "beyond"])
     assert res.exit_code == 0, res.output
-    assert "running" not in res.output
-    assert res.output.count("up to date") >= 10
+    assert "[beyond]" in res.output and "up to date" in res.output
+    assert "running" not in res.output and "beyond.md" in res.output
 
 
 def test_deleting_one_stage_reruns_only_it(quick_run):
     before = {p.name: p.stat().st_mtime for p in (quick_run / "stages").iterdir()}
     shutil.rmtree(quick_run / "stages" / "eval-dqn")
-    res = CliRunner().invoke(app, ["reproduce", "--quick", "--seeds", "2", "--out",
-                                   str(quick_run)])
-    assert res.exit_code == 0, res.output
-    ran = [line.split("]")[0].strip("[") for line in res.output.splitlines()
+    ran = [line.split("]")[0].strip("[") for line in _reproduce(quick_run).splitlines()
            if "running" in line]
     # keys hash configs, not outputs: the dependents' keys are unchanged, so only it reruns
     assert ran == ["eval-dqn"], ran

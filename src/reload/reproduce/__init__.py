@@ -34,6 +34,7 @@ import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from reload.reproduce.pipeline import Pipeline, Stage
 from reload.reproduce.report import REPORT_SECTIONS, write_report
@@ -46,19 +47,22 @@ __all__ = ["BASELINES", "FULL", "QUICK", "REPORT_SECTIONS", "THESIS", "TRAIN_RUN
 
 def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False, seeds: int = 3,
               stages: list[str] | None = None, log: Callable[[str], None] = print,
-              beyond_policies: list[str] | None = None) -> Path:
+              beyond_policies: list[str] | None = None,
+              budget: dict[str, Any] | None = None, progress: bool = False) -> Path:
     """Run (or resume) the pipeline; returns the path of ``report.md`` (or, when
     ``stages`` leaves the report out, of the last stage's directory's report: the
     ``beyond`` stage alone gives ``OUT/stages/beyond/beyond.md``).
     ``beyond_policies`` are checkpoints (``PATH`` or ``LABEL=PATH``) the ``beyond``
-    stage evaluates beside the built-in policies."""
+    stage evaluates beside the built-in policies; ``budget`` replaces the ``QUICK`` or
+    ``FULL`` budgets (see :func:`build_stages`); ``progress``: a bar over the stages
+    on stderr (:class:`reload.progress.ProgressBar`)."""
     from reload.reproduce.beyond import parse_checkpoints
 
     if seeds < 1:
         raise ValueError(f"seeds={seeds}: must be >= 1")
     out = Path(out)
-    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies)),
-                    log=log)
+    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies), budget),
+                    log=log, progress=progress)
     t0 = time.perf_counter()
     pipe.run(stages)
     report = pipe.stage_dir("report") / "report.md"
@@ -92,13 +96,15 @@ def register(app) -> None:
                                                 "(PATH or LABEL=PATH) the beyond stage "
                                                 "evaluates with the built-in policies; "
                                                 "repeatable"),
+        quiet: bool = typer.Option(False, "--quiet", help="no progress bar (the stages' "
+                                   "lines stay)"),
     ) -> None:
         """Train, evaluate, plot and report the thesis's Chapter 5 (cached, resumable)."""
         from reload.cliutil import fail
 
         try:
             report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None,
-                               beyond_policies=beyond_policy or None)
+                               beyond_policies=beyond_policy or None, progress=not quiet)
         except ValueError as e:
             fail(str(e))
         if report.name == "report.md":

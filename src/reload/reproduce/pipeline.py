@@ -51,10 +51,11 @@ class Pipeline:
     """Stages (in dependency order) run into ``out/stages/``, each skipped while its
     key is unchanged; ``log`` gets a line per stage skipped, started and finished."""
 
-    def __init__(self, out: Path, stages: list[Stage], log: Callable[[str], None] = print):
+    def __init__(self, out: Path, stages: list[Stage], log: Callable[[str], None] = print,
+                 progress: bool = False):
         from reload import __version__
 
-        self.out, self.log = out, log
+        self.out, self.log, self.progress = out, log, progress
         self.stages = {s.name: s for s in stages}
         for s in stages:  # in dependency order
             s.key = stage_hash({"config": s.config, "version": __version__,
@@ -77,14 +78,27 @@ class Pipeline:
         Holds ``OUT/.reload.lock`` meanwhile: a second live pipeline on the same
         ``OUT`` raises :class:`reload.fileio.RunDirBusy`."""
         with lock_run_dir(self.out):
-            return self._run(only)
+            wanted = set(self.stages) if not only else self._with_deps(only)
+            if not self.progress:
+                return self._run(wanted, lambda done, name: None)
+            from reload.progress import ProgressBar, heartbeat
 
-    def _run(self, only: list[str] | None) -> dict[str, dict]:
-        wanted = set(self.stages) if not only else self._with_deps(only)
-        records = {}
+            # one bar over the stages (a rich bar on a terminal, redrawn while a stage
+            # runs; plain lines elsewhere), the stages' own lines above it
+            bar = ProgressBar("reproduce", len(wanted), "stages", status="starting")
+            stop = heartbeat(bar)
+            try:
+                return self._run(wanted, lambda done, name: bar.update(done, name))
+            finally:
+                stop()
+                bar.close()
+
+    def _run(self, wanted: set[str], step: Callable[[int, str], None]) -> dict[str, dict]:
+        records: dict[str, dict] = {}
         for name, st in self.stages.items():
             if name not in wanted:
                 continue
+            step(len(records), name)
             final = self.stage_dir(name)
             if self.is_done(name):
                 self.log(f"[{name}] up to date ({st.key}), skipped")
@@ -113,6 +127,7 @@ class Pipeline:
                 shutil.rmtree(work, ignore_errors=True)
             self.log(f"[{name}] done in {record['wall_time_s']:.1f} s")
             records[name] = record
+        step(len(records), "done")
         try:  # training's scratch folder, once every run in it has moved into its stage
             (self.out / "work").rmdir()
         except OSError:  # absent, or a killed run's state waiting to be resumed

@@ -17,7 +17,8 @@ from reload.reproduce.report import REPORT_SECTIONS, write_report
 from reload.reproduce.thesis import FULL, QUICK, TRAIN_RUNS, available_baselines
 
 
-def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
+def _train_stage(suffix: str, timesteps: int, seeds: int,
+                 config: dict[str, Any] | None = None) -> Stage:
     algo, observation = TRAIN_RUNS[suffix]
 
     def run(tmp: Path, deps: dict[str, Path], work: Path) -> dict[str, Any]:
@@ -25,8 +26,9 @@ def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
 
         resume = (work / "state.ckpt").exists() or any(work.glob("**/state*.ckpt"))
         res = train(algo, timesteps, seeds=seeds, out_dir=work, observation=observation,
-                    resume=resume, progress=lambda s: print(f"  [train-{suffix}] {s}",
-                                                            file=sys.stderr, flush=True))
+                    config=config, resume=resume,
+                    progress=lambda s: print(f"  [train-{suffix}] {s}", file=sys.stderr,
+                                             flush=True))
         for item in work.iterdir():
             shutil.move(str(item), tmp / item.name)
         meta = res.to_json()
@@ -38,8 +40,10 @@ def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
         meta.pop("best_checkpoints", None)
         return meta
 
-    return Stage(f"train-{suffix}", {"algo": algo, "observation": observation,
-                                     "timesteps": timesteps, "seeds": seeds}, [], run)
+    key = {"algo": algo, "observation": observation, "timesteps": timesteps, "seeds": seeds}
+    if config is not None:  # (the packaged config's runs keep the keys they always had)
+        key["config"] = config
+    return Stage(f"train-{suffix}", key, [], run)
 
 
 
@@ -129,12 +133,17 @@ def _figures_stage(deps: list[str]) -> Stage:
 
 
 def build_stages(quick: bool, seeds: int,
-                 beyond_policies: list[tuple[str, str]] | None = None) -> list[Stage]:
+                 beyond_policies: list[tuple[str, str]] | None = None,
+                 budget: dict[str, Any] | None = None) -> list[Stage]:
     """Every stage of a run, in dependency order: ``QUICK`` or ``FULL`` training
     budgets, ``seeds`` training seeds per run; ``beyond_policies`` (``[(label,
-    checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table."""
-    cfg = QUICK if quick else FULL
-    stages = [_train_stage(s, cfg["timesteps"][s], seeds) for s in TRAIN_RUNS]
+    checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table.
+    ``budget`` replaces ``QUICK``/``FULL`` (the same keys, and optionally
+    ``train_config``, each run's config overrides by stage suffix, and ``beyond``, the
+    beyond stage's episodes): a smaller pipeline through the same code, e.g. for tests."""
+    cfg = budget or (QUICK if quick else FULL)
+    configs = cfg.get("train_config", {})
+    stages = [_train_stage(s, cfg["timesteps"][s], seeds, configs.get(s)) for s in TRAIN_RUNS]
     stages.append(_eval_baselines_stage(cfg))
     stages += [_eval_trained_stage(s, cfg) for s in TRAIN_RUNS]
     evals = ["eval-baselines"] + [f"eval-{s}" for s in TRAIN_RUNS]
@@ -142,7 +151,7 @@ def build_stages(quick: bool, seeds: int,
     stages.append(_figures_stage(trains + evals))
     # issue 14's worlds (its cells are not episodes.csv files: the figures stage reads
     # every one below OUT/stages/, and these are not the thesis's world)
-    stages.append(beyond_stage(quick, beyond_policies))
+    stages.append(beyond_stage(quick, beyond_policies, cfg.get("beyond")))
     # format 2: says which policies are untrained or shipped, figures beside report.md
     stages.append(Stage("report", {"quick": quick, "seeds": seeds, "format": 2,
                                    "sections": REPORT_SECTIONS},
