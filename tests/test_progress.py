@@ -11,6 +11,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from reload.progress import ProgressBar
 
 
@@ -104,3 +106,39 @@ def test_reproduce_shows_a_bar_over_its_stages_and_plain_lines_off_a_terminal(tm
     assert capsys.readouterr().err.splitlines()[-1].startswith("reproduce: 2/2 stages")
     Pipeline(tmp_path / "quiet", stages, log=lambda s: None).run()
     assert capsys.readouterr().err == ""
+
+
+def test_detector_train_shows_a_bar_over_its_steps(tmp_path, capsys):
+    from reload.sim.learned import load_weights
+    from reload.train.detector import train_detector
+
+    out = tmp_path / "det.msgpack"
+    train_detector(out, steps=3, batch=4, eval_size=100, features=(4,), hidden=8)
+    err = capsys.readouterr().err
+    bar = [ln for ln in err.splitlines() if ln.startswith("detector train: ")]
+    assert bar[0].startswith("detector train: 0/3 steps (0%) compiling")
+    assert bar[-1].startswith("detector train: 3/3 steps (100%) done")
+    assert "[detector] step 3/3" in err and "\x1b" not in err
+    load_weights(out)  # and the weights it wrote load
+
+
+def test_sweep_bar_moves_with_each_trials_reported_steps():
+    pytest.importorskip("ray.tune", reason="the sweep needs Ray Tune: pip install '.[sweep]'")
+    from types import SimpleNamespace
+
+    from reload.train.sweep.tune import _Lines
+
+    out, said = io.StringIO(), []
+    bar = ProgressBar("sweep", 2 * 2048, "steps", file=out, terminal=False, every=3600)
+    cb = _Lines(said.append, bar, 2048)
+    a, b = (SimpleNamespace(trial_id=t, last_result={"best_return": 1.0, "steps": 1024},
+                            path=t) for t in "ab")
+    cb.on_trial_result(0, [], a, {"steps": 1024})
+    assert bar.done == 1024
+    cb.on_trial_result(0, [], b, {"steps": 512})
+    assert bar.done == 1536
+    cb.on_trial_complete(0, [], a)  # finished (or stopped by ASHA): all its steps
+    assert bar.done == 2048 + 512 and len(said) == 1 and said[0].startswith("[sweep] trial a")
+    cb.on_trial_complete(0, [], b)
+    bar.close()
+    assert out.getvalue().splitlines()[-1].startswith("sweep: 4,096/4,096 steps (100%) done")

@@ -144,3 +144,19 @@ def heartbeat(bar: ProgressBar, period: float = 1.0) -> Callable[[], None]:
 
     threading.Thread(target=run, daemon=True).start()
     return stop.set
+
+
+def started_bar(show: bool, description: str, total: int,
+                unit: str = "it") -> tuple[ProgressBar | None, Callable[[], None]]:
+    """``(bar, stop)``: a :class:`ProgressBar` with its :func:`heartbeat` running and
+    the function that ends both, or ``(None, a no-op)`` when ``show`` is false."""
+    if not show:
+        return None, lambda: None
+    bar = ProgressBar(description, total, unit)
+    stop_beat = heartbeat(bar)
+
+    def stop() -> None:
+        stop_beat()
+        bar.close()
+
+    return bar, stop

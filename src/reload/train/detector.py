@@ -35,6 +35,7 @@ import optax
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes, atomic_write_json
+from reload.progress import started_bar
 from reload.sim import camera
 from reload.sim.learned import DEFAULT_FEATURES, Classifier, weights_bytes
 from reload.sim.params import SimParams
@@ -182,16 +183,20 @@ def train_detector(out: str | Path, *, steps: int = 3500, batch: int = 128, seed
     t0 = time.perf_counter()
     every = max(1, steps // 20)
     loss_acc, acc_acc = 0.0, 0.0
+    bar, stop = started_bar(progress is True, "detector train", steps, "steps")
     for i, key in enumerate(jax.random.split(k_train, steps), start=1):
         net, opt_state, loss, acc = train_step(net, opt_state, key)
         loss_acc += float(loss)
         acc_acc += float(acc)
+        if bar is not None:
+            bar.update(i, "training")
         if i % every == 0 or i == steps:
             k = every if i % every == 0 else i % every
             el = time.perf_counter() - t0
             say(f"[detector] step {i}/{steps}  loss {loss_acc / k:.3f}  train acc "
                 f"{acc_acc / k:.3f}  {i * batch / el:,.0f} renders/s  {el:.0f} s")
             loss_acc, acc_acc = 0.0, 0.0
+    stop()
     train_s = time.perf_counter() - t0
 
     temperature, summary = _calibrate_and_test(held_out, k_cal, k_test, train_s)

@@ -40,6 +40,7 @@ import optax
 from reload import provenance
 from reload.evaluate import box_map
 from reload.fileio import atomic_write_bytes, atomic_write_json
+from reload.progress import started_bar
 from reload.sim import boxnet, core, frames
 from reload.sim.frames_detector import DEFAULT_MAX_BOXES
 from reload.sim.params import SimParams
@@ -220,15 +221,19 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
         f"{params.frame_size}), features {tuple(features)}, seed {seed}")
     t0 = time.perf_counter()
     every, acc = max(1, steps // 20), 0.0
+    bar, stop = started_bar(progress is True, "detector train (frames)", steps, "steps")
     for i, key in enumerate(jax.random.split(k_train, steps), start=1):
         net, opt_state, loss = train_step(net, opt_state, key)
         acc += float(loss)
+        if bar is not None:
+            bar.update(i, "training")
         if i % every == 0 or i == steps:
             el = time.perf_counter() - t0
             k = every if i % every == 0 else i % every
             say(f"[detector] step {i}/{steps}  loss {acc / k:.3f}"
                 f"  {i * batch / el:,.0f} frames/s  {el:.0f} s")
             acc = 0.0
+    stop()
     train_s = time.perf_counter() - t0
     ev = evaluate(net, model, params, k_test, eval_frames)
     say(f"[detector] held-out mAP@0.5 {ev['map50']:.3f} on {ev['frames']} frames "

@@ -287,10 +287,21 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
         cpus = cpus_per_trial or default_cpus_per_trial(args.seeds)
         limit = concurrency or max(1, _cluster_cpus() // cpus)
         trainable = tune.with_resources(tune.with_parameters(_trial, spec=spec), {"cpu": cpus})
+        bar = stop_beat = None
+        if progress is True:  # a bar over every trial's steps (rich on a terminal)
+            from reload.progress import ProgressBar, heartbeat
+
+            bar = ProgressBar("sweep", args.trials * args.steps, "steps", status="starting")
+            stop_beat = heartbeat(bar)
         tuner = _tuner(args, params, out, resume, limit, trainable,
-                       [_Lines(say)] if progress else [], say)
+                       [_Lines(say, bar, args.steps)] if progress else [], say)
         say(plan_line(args, limit, cpus, out))
-        grid = tuner.fit()
+        try:
+            grid = tuner.fit()
+        finally:
+            if bar is not None:
+                stop_beat()
+                bar.close()
     finally:
         if started:
             import ray
@@ -332,13 +343,26 @@ def _printer(progress: bool | Callable[[str], None]) -> Callable[[str], None]:
 
 
 class _Lines:
-    """A Tune callback printing one line per finished or failed trial."""
+    """A Tune callback printing one line per finished or failed trial, and moving
+    ``bar`` (if any) by each trial's steps as it reports (a finished or stopped trial
+    counts all ``steps``: what it leaves is never run)."""
 
-    def __new__(cls, say):
+    def __new__(cls, say, bar=None, steps: int = 0):
         from ray.tune import Callback
 
+        done: dict[str, int] = {}
+
+        def move(trial, n):
+            if bar is not None:
+                done[trial.trial_id] = n
+                bar.update(sum(done.values()), f"{len(done)} trial(s) reported")
+
         class Lines(Callback):
+            def on_trial_result(self, iteration, trials, trial, result, **info):
+                move(trial, int(result.get(TIME_ATTR, 0)))
+
             def on_trial_complete(self, iteration, trials, trial, **info):
+                move(trial, steps)
                 r = trial.last_result or {}
                 say(f"[sweep] trial {trial.trial_id} done: best return "
                     f"{r.get(METRIC, float('nan')):.1f} at {r.get(TIME_ATTR, 0):,} steps")
