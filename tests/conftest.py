@@ -14,7 +14,9 @@ os.environ.setdefault("RELOAD_JAX_CACHE", "0")
 # same executable, so no result changes.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(
     os.environ.get("TMPDIR", "/tmp"), "reload-test-jax-cache"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+# the CLI's own threshold (reload.cli): the evaluations' rollouts compile in 0.2 s and
+# up, and the tests' subprocesses and both workers compile them again otherwise
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
 
 # ---------------------------------------------------------------- scheduling

@@ -73,10 +73,16 @@ def test_bad_space_names_the_key(key, spec, words):
 def test_bad_space_cli_error_line(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("rejax.clip_eps: {type: uniform, low: 0.3, high: 0.1}\n")
-    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space",
-                        str(bad), "--trials", "2", "--out", str(tmp_path / "o")],
-                       capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2, p.stderr
+    # in-process (the command line's real process runs in the kill-and-resume test)
+    from typer.testing import CliRunner
+
+    from reload.cli import _register_all, app
+
+    _register_all()
+    p = CliRunner().invoke(app, ["sweep", "--algo", "ppo", "--space", str(bad), "--trials", "2",
+                                 "--out", str(tmp_path / "o")])
+    assert p.exit_code == 2, p.output
+    assert p.stdout == ""  # the line goes to stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:") and "rejax.clip_eps" in lines[0]
     assert "empty range" in lines[0]
@@ -184,11 +190,17 @@ def test_sweep_four_trials_exports_best(local_ray, tmp_path):
     assert pol.sim.action == "continuous"
     report = (out / "report.md").read_text()
     assert best["trial"] in report and "Parameter importances" in report
-    # an ordinary reload checkpoint: `reload evaluate -p DIR/best.ckpt` takes it
-    p = subprocess.run([sys.executable, "-m", "reload", "evaluate", "-p", str(out / "best.ckpt"),
-                        "--episodes", "4", "--out", str(tmp_path / "ev")],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-2000:]
+    # an ordinary reload checkpoint: `reload evaluate -p DIR/best.ckpt` takes it (in
+    # process: the evaluate command's own process is tested in test_progress and test_cli)
+    from typer.testing import CliRunner
+
+    from reload.cli import _register_all, app
+
+    _register_all()
+    p = CliRunner().invoke(app, ["evaluate", "-p", str(out / "best.ckpt"), "--episodes", "4",
+                                 "--out", str(tmp_path / "ev"), "--quiet"])
+    assert p.exit_code == 0, p.output[-2000:]
+    assert len(list((tmp_path / "ev").glob("*/summary.json"))) == 1
 
 
 def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
