@@ -2,6 +2,7 @@
 ``--variant worlds``, as ``pretrained-worlds``).
 
     python -m reload.train.ship runs/ppo/best.ckpt --command "reload train ..."
+    python -m reload.train.ship --reevaluate [--variant worlds]
 
 copies the checkpoint to ``reload/pretrained/<name>.ckpt``, named after what it
 is (``ppo-mlp`` for an MLP, ``ppo-set`` for a set network, ``ppo-rnn`` for one with
@@ -55,10 +56,42 @@ def describe(meta: dict[str, Any]) -> str:
     return text
 
 
-def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
-         episodes: int = 1000, variant: str | None = None) -> Path:
+def evaluate_shipped(pol: Any, episodes: int = 1000) -> dict[str, Any]:
+    """The provenance's measured part for policy ``pol``: its evaluation and the
+    hand-crafted policy's over ``episodes`` harness episodes (seed 0), their paired
+    comparison, the same in each world of a policy trained in a mix of worlds, and the
+    numerics they were measured under."""
     from reload.evaluate import run_evaluation
     from reload.evaluate.metrics import paired_comparison
+    from reload.train.ppo_set import format_world
+
+    def summary(ev) -> dict[str, Any]:
+        return {k: ev.summary[k] for k in ("episodes", "seed", "mean", "std", "ci95",
+                                           "pct_max", "pct_max_ci95", "by_num_targets")}
+
+    ev = run_evaluation(["handcrafted", pol], episodes, seed=0)
+    out: dict[str, Any] = {
+        "evaluation_sim_numerics": provenance.simulator()["sim_numerics"],
+        "evaluation": summary(ev[pol.name]),
+        "handcrafted_evaluation": summary(ev["handcrafted"]),
+        "vs_handcrafted": paired_comparison(ev[pol.name].results, ev["handcrafted"].results),
+    }
+    by_world = {}
+    for world in pol.meta.get("worlds") or []:
+        w = run_evaluation(["handcrafted", pol], episodes, seed=0, env_options=world)
+        s = w[pol.name].summary
+        by_world[format_world(world)] = {
+            **{k: s[k] for k in ("episodes", "mean", "ci95", "pct_max", "pct_max_ci95")},
+            "handcrafted_pct_max": w["handcrafted"].summary["pct_max"],
+            "vs_handcrafted": paired_comparison(w[pol.name].results, w["handcrafted"].results)}
+    if by_world:
+        out["worlds"] = pol.meta["worlds"]
+        out["evaluation_by_world"] = by_world
+    return out
+
+
+def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
+         episodes: int = 1000, variant: str | None = None) -> Path:
     from reload.policies import trained
 
     pol = trained.load_policy(checkpoint)
@@ -66,18 +99,7 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
     if len(data) >= MAX_BYTES:
         raise ValueError(f"{checkpoint}: {len(data)} bytes; a shipped policy must be < 5 MB")
     pol.name = "pretrained"
-    ev = run_evaluation(["handcrafted", pol], episodes, seed=0)
-    from reload.train.ppo_set import format_world
-
-    by_world = {}  # a policy trained in a mix of worlds: its evaluation in each
-    for world in pol.meta.get("worlds") or []:
-        w = run_evaluation(["handcrafted", pol], episodes, seed=0, env_options=world)
-        s = w["pretrained"].summary
-        by_world[format_world(world)] = {
-            **{k: s[k] for k in ("episodes", "mean", "ci95", "pct_max", "pct_max_ci95")},
-            "handcrafted_pct_max": w["handcrafted"].summary["pct_max"],
-            "vs_handcrafted": paired_comparison(w["pretrained"].results,
-                                                w["handcrafted"].results)}
+    measured = evaluate_shipped(pol, episodes)
     meta = pol.meta
     run_dir = Path(checkpoint).parent
     result_json = run_dir / "result.json"
@@ -85,7 +107,6 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         wall_time_s = json.loads(result_json.read_text()).get("wall_time_s")
     dest = trained.pretrained_dir(variant) / f"{shipped_name(meta)}.ckpt"
     dest.parent.mkdir(parents=True, exist_ok=True)
-    summary = ev["pretrained"].summary
     prov = {
         "file": dest.name, "bytes": len(data), "what": describe(meta),
         "algo": meta["algo"], "backend": meta["backend"], "network": meta.get("network"),
@@ -93,16 +114,9 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
         "training_eval_return": meta.get("eval_return"), "versions": meta.get("versions"),
         # trained under the checkpoint's numerics, evaluated here under this reload's
         "trained_sim_numerics": meta.get("sim_numerics", 1),
-        "evaluation_sim_numerics": provenance.simulator()["sim_numerics"],
         "training_wall_time_s": wall_time_s, "command": command, "machine": provenance.machine(),
-        "evaluation": {k: summary[k] for k in ("episodes", "seed", "mean", "std", "ci95",
-                                               "pct_max", "pct_max_ci95", "by_num_targets")},
-        "vs_handcrafted": paired_comparison(ev["pretrained"].results,
-                                            ev["handcrafted"].results),
+        **measured,
     }
-    if by_world:
-        prov["worlds"] = meta["worlds"]
-        prov["evaluation_by_world"] = by_world
     for old in trained.pretrained_dir(variant).glob("*.ckpt"):
         if old.name != dest.name:
             old.unlink()
@@ -111,6 +125,30 @@ def ship(checkpoint: str | Path, command: str, wall_time_s: float | None = None,
     atomic_write_bytes(dest.with_suffix(".json"), json.dumps(prov, indent=2).encode())
     print(format_provenance(prov))
     return dest
+
+
+def reevaluate(variant: str | None = None, episodes: int = 1000) -> Path:
+    """Measure a shipped policy again under this reload (after a numerics change):
+    its provenance keeps what describes the training and gets the new measured part;
+    the replaced evaluation's headline figures move to ``earlier_evaluations``, so the
+    file says what was measured under which numerics."""
+    from reload.policies import trained
+
+    pol = trained.pretrained_policy(variant)
+    pol.name = "pretrained"
+    path = trained.pretrained_path(variant).with_suffix(".json")
+    prov = json.loads(path.read_text())
+    old = prov["evaluation"]
+    earlier = prov.get("earlier_evaluations", []) + [{
+        "sim_numerics": prov.get("evaluation_sim_numerics", 1), "machine": prov["machine"],
+        **{k: old[k] for k in ("episodes", "seed", "mean", "std", "ci95", "pct_max",
+                               "pct_max_ci95")}}]
+    prov.update(evaluate_shipped(pol, episodes))
+    prov["earlier_evaluations"] = earlier
+    prov["evaluation_machine"] = provenance.machine()
+    atomic_write_bytes(path, json.dumps(prov, indent=2).encode())
+    print(format_provenance(prov))
+    return path
 
 
 def format_provenance(p: dict[str, Any]) -> str:
@@ -132,13 +170,20 @@ def format_provenance(p: dict[str, Any]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description="ship a checkpoint as the pretrained policy")
-    ap.add_argument("checkpoint")
-    ap.add_argument("--command", required=True, help="the command that trained it")
+    ap.add_argument("checkpoint", nargs="?", help="the run's checkpoint to ship")
+    ap.add_argument("--command", help="the command that trained it")
+    ap.add_argument("--reevaluate", action="store_true",
+                    help="measure the shipped policy (of --variant) again under this reload")
     ap.add_argument("--wall-time", type=float, default=None)
     ap.add_argument("--variant", choices=sorted(trained_variants()), default=None,
                     help="ship beside the main policy (worlds: as pretrained-worlds)")
     a = ap.parse_args()
-    ship(a.checkpoint, a.command, a.wall_time, variant=a.variant)
+    if a.reevaluate:
+        reevaluate(a.variant)
+    elif a.checkpoint and a.command:
+        ship(a.checkpoint, a.command, a.wall_time, variant=a.variant)
+    else:
+        ap.error("give CHECKPOINT and --command, or --reevaluate")
 
 
 def trained_variants() -> list[str]:
