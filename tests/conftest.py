@@ -30,6 +30,7 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 SLOW_FIRST = (
     "tests/test_reproduce.py",  # the pipeline at the tests' budget
     "tests/test_faults.py",  # one uninterrupted run, then kills, signals, full disks
+    "tests/test_headline.py",  # 1000 episodes of two policies
     "tests/test_sweep.py::test_sweep_four_trials_exports_best",
     "tests/test_sweep.py::test_sweep_killed_then_resumed_loses_nothing",
     "tests/test_planner.py",
