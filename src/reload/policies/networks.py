@@ -103,6 +103,25 @@ def _heads(module: nn.Module, z: jax.Array, act) -> tuple[jax.Array, jax.Array, 
     return mu, log_std, value
 
 
+class QueryKey(nn.Module):
+    """The attention scores ``(x_t K + b) . q`` of slots ``x`` (..., T, H) against a
+    query ``q`` (..., H), computed as ``x_t . (K q) + b . q``: one matrix-vector product per
+    observation instead of one per slot. Its parameters are an ``nn.Dense``'s (the
+    same names, initialisers and draws), so checkpoints are unchanged."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array, q: jax.Array) -> jax.Array:
+        kernel = self.param("kernel", nn.initializers.lecun_normal(),
+                            (x.shape[-1], self.features))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
+        # K q as q K^T, a plain matrix product under vmap, and the slot sum written out:
+        # the forms jax2onnx converts (a batched matrix-vector product it does not)
+        return (jnp.sum(x * (q @ kernel.T)[..., None, :], axis=-1)
+                + jnp.sum(bias * q, axis=-1, keepdims=True))
+
+
 class SetActorCritic(nn.Module):
     """Deep-sets encoder (mean, max and attention pooling over the slots in use),
     an optional GRU, and Gaussian-actor and critic heads."""
@@ -124,10 +143,14 @@ class SetActorCritic(nn.Module):
         mx = jnp.max(jnp.where(m > 0, x, -1e9), axis=-2)
         mx = jnp.where(jnp.sum(mask, axis=-1, keepdims=True) > 0, mx, 0.0)
         q = nn.Dense(self.hidden, name="query")(g)
-        score = jnp.sum(nn.Dense(self.hidden, name="key")(x) * q[..., None, :], axis=-1)
+        score = QueryKey(self.hidden, name="key")(x, q)
         score = jnp.where(mask > 0, score / math.sqrt(self.hidden), -1e9)
         w = jax.nn.softmax(score, axis=-1) * mask
-        att = jnp.sum(w[..., None] * nn.Dense(self.hidden, name="value_proj")(x), axis=-2)
+        # sum_t w_t (x_t V + b) = (sum_t w_t x_t) V + b, as the weights sum to 1 over
+        # the slots in use (and are all 0 when none is): the projection runs once per
+        # observation instead of once per slot (issue 30: a quarter less training time)
+        att = nn.Dense(self.hidden, name="value_proj")(jnp.sum(w[..., None] * x, axis=-2))
+        att = jnp.where(jnp.sum(mask, axis=-1, keepdims=True) > 0, att, 0.0)
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([g, mean, mx, att], -1)))
         if self.recurrent:
             h, z = nn.GRUCell(self.hidden, name="gru")(h, z)
