@@ -90,7 +90,7 @@ def set_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array,
     return glob, slots * mask[:, None], mask
 
 
-def _heads(module: nn.Module, z: jax.Array, act) -> tuple[jax.Array, jax.Array, jax.Array]:
+def heads(module: nn.Module, z: jax.Array, act) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The actor and critic heads every network here ends in, called inside the
     network's ``__call__`` (the layers become its own, under the names below, which
     checkpoints hold): ``(mu, log_std, value)`` from the trunk's features ``z``."""
@@ -148,13 +148,13 @@ class SetActorCritic(nn.Module):
         w = jax.nn.softmax(score, axis=-1) * mask
         # sum_t w_t (x_t V + b) = (sum_t w_t x_t) V + b, as the weights sum to 1 over
         # the slots in use (and are all 0 when none is): the projection runs once per
-        # observation instead of once per slot (issue 30: a quarter less training time)
+        # observation instead of once per slot (docs/training.md, "Time to quality")
         att = nn.Dense(self.hidden, name="value_proj")(jnp.sum(w[..., None] * x, axis=-2))
         att = jnp.where(jnp.sum(mask, axis=-1, keepdims=True) > 0, att, 0.0)
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([g, mean, mx, att], -1)))
         if self.recurrent:
             h, z = nn.GRUCell(self.hidden, name="gru")(h, z)
-        mu, log_std, value = _heads(self, z, act)
+        mu, log_std, value = heads(self, z, act)
         return h, mu, log_std, value
 
 
@@ -195,7 +195,7 @@ class CNNActorCritic(nn.Module):
         x = x.reshape(x.shape[:-3] + (-1,))
         g = act(nn.Dense(self.hidden, name="global")(glob))
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([x, g], -1)))
-        mu, log_std, value = _heads(self, z, act)
+        mu, log_std, value = heads(self, z, act)
         return h, mu, log_std, value
 
 
