@@ -90,7 +90,7 @@ def set_inputs(obs: jax.Array, params: SimParams) -> tuple[jax.Array, jax.Array,
     return glob, slots * mask[:, None], mask
 
 
-def _heads(module: nn.Module, z: jax.Array, act) -> tuple[jax.Array, jax.Array, jax.Array]:
+def heads(module: nn.Module, z: jax.Array, act) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The actor and critic heads every network here ends in, called inside the
     network's ``__call__`` (the layers become its own, under the names below, which
     checkpoints hold): ``(mu, log_std, value)`` from the trunk's features ``z``."""
@@ -101,6 +101,25 @@ def _heads(module: nn.Module, z: jax.Array, act) -> tuple[jax.Array, jax.Array, 
     value = nn.Dense(1, name="critic_out")(v)[..., 0]
     log_std = module.param("log_std", nn.initializers.zeros, (module.action_dim,))
     return mu, log_std, value
+
+
+class QueryKey(nn.Module):
+    """The attention scores ``(x_t K + b) . q`` of slots ``x`` (..., T, H) against a
+    query ``q`` (..., H), computed as ``x_t . (K q) + b . q``: one matrix-vector product per
+    observation instead of one per slot. Its parameters are an ``nn.Dense``'s (the
+    same names, initialisers and draws), so checkpoints are unchanged."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array, q: jax.Array) -> jax.Array:
+        kernel = self.param("kernel", nn.initializers.lecun_normal(),
+                            (x.shape[-1], self.features))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
+        # K q as q K^T, a plain matrix product under vmap, and the slot sum written out:
+        # the forms jax2onnx converts (a batched matrix-vector product it does not)
+        return (jnp.sum(x * (q @ kernel.T)[..., None, :], axis=-1)
+                + jnp.sum(bias * q, axis=-1, keepdims=True))
 
 
 class SetActorCritic(nn.Module):
@@ -124,14 +143,18 @@ class SetActorCritic(nn.Module):
         mx = jnp.max(jnp.where(m > 0, x, -1e9), axis=-2)
         mx = jnp.where(jnp.sum(mask, axis=-1, keepdims=True) > 0, mx, 0.0)
         q = nn.Dense(self.hidden, name="query")(g)
-        score = jnp.sum(nn.Dense(self.hidden, name="key")(x) * q[..., None, :], axis=-1)
+        score = QueryKey(self.hidden, name="key")(x, q)
         score = jnp.where(mask > 0, score / math.sqrt(self.hidden), -1e9)
         w = jax.nn.softmax(score, axis=-1) * mask
-        att = jnp.sum(w[..., None] * nn.Dense(self.hidden, name="value_proj")(x), axis=-2)
+        # sum_t w_t (x_t V + b) = (sum_t w_t x_t) V + b, as the weights sum to 1 over
+        # the slots in use (and are all 0 when none is): the projection runs once per
+        # observation instead of once per slot (docs/training.md, "Time to quality")
+        att = nn.Dense(self.hidden, name="value_proj")(jnp.sum(w[..., None] * x, axis=-2))
+        att = jnp.where(jnp.sum(mask, axis=-1, keepdims=True) > 0, att, 0.0)
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([g, mean, mx, att], -1)))
         if self.recurrent:
             h, z = nn.GRUCell(self.hidden, name="gru")(h, z)
-        mu, log_std, value = _heads(self, z, act)
+        mu, log_std, value = heads(self, z, act)
         return h, mu, log_std, value
 
 
@@ -172,7 +195,7 @@ class CNNActorCritic(nn.Module):
         x = x.reshape(x.shape[:-3] + (-1,))
         g = act(nn.Dense(self.hidden, name="global")(glob))
         z = act(nn.Dense(self.hidden, name="trunk")(jnp.concatenate([x, g], -1)))
-        mu, log_std, value = _heads(self, z, act)
+        mu, log_std, value = heads(self, z, act)
         return h, mu, log_std, value
 
 
