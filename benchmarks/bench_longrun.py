@@ -6,6 +6,12 @@ compilation and the first allocations are behind it).
 
     python benchmarks/bench_longrun.py [--vector-steps 1e8] [--num-envs 4096]
                                        [--train-steps 1e6] [--algo ppo]
+                                       [--train-chunk STEPS]
+
+``--train-chunk`` (default: a tenth of the run) samples training more often than
+every tenth: one chunk, one evaluation and one sample per STEPS; the samples
+before the first tenth of the run are printed as warm-up and the verdict counts
+from the first sample at or after a tenth.
 
 Prints one row per sample (steps, resident MiB, change from the first sample,
 env-steps/s since the last sample) and the verdict per part. One run on a shared
@@ -32,8 +38,8 @@ def rss_mib() -> float:
 
 
 class Sampler:
-    def __init__(self, part: str):
-        self.part, self.rows = part, []
+    def __init__(self, part: str, baseline_at: int = 0):
+        self.part, self.rows, self.baseline_at = part, [], baseline_at
         self._t, self._step = time.perf_counter(), 0
         print(f"[{part}] {'steps':>13} {'RSS MiB':>9} {'vs first':>9} {'env-steps/s':>12}")
 
@@ -41,6 +47,10 @@ class Sampler:
         now, rss = time.perf_counter(), rss_mib()
         rate = (step - self._step) / max(now - self._t, 1e-9)
         self._t, self._step = now, step
+        if step < self.baseline_at:
+            print(f"[{self.part}] {step:>13,} {rss:>9.1f} {'warm-up':>9} {rate:>12,.0f}",
+                  flush=True)
+            return
         self.rows.append((step, rss))
         first = self.rows[0][1]
         print(f"[{self.part}] {step:>13,} {rss:>9.1f} {100 * (rss / first - 1):>+8.2f}% "
@@ -77,14 +87,14 @@ def vector_part(total: int, num_envs: int) -> bool:
     return sample.verdict()
 
 
-def train_part(total: int, algo: str) -> bool:
+def train_part(total: int, algo: str, chunk: int = 0) -> bool:
     import tempfile
 
     from reload.train import train
 
-    every = total // SAMPLES
-    sample = Sampler(f"train {algo}")
-    # one chunk (and one evaluation, where the sample is taken) per tenth of the run
+    every = chunk or total // SAMPLES
+    sample = Sampler(f"train {algo}", baseline_at=total // SAMPLES)
+    # one chunk (and one evaluation, where the sample is taken) per ``every`` steps
     cfg = {"train": {"chunk_steps": every, "eval_every": 1, "eval_episodes": 8}}
     with tempfile.TemporaryDirectory() as d:
         train(algo, total, seeds=1, config=cfg, out_dir=d, progress=False,
@@ -98,13 +108,15 @@ def main() -> None:
     ap.add_argument("--num-envs", type=int, default=4096)
     ap.add_argument("--train-steps", type=float, default=1e6)
     ap.add_argument("--algo", default="ppo")
+    ap.add_argument("--train-chunk", type=float, default=0,
+                    help="env steps per training chunk and sample (default: a tenth)")
     args = ap.parse_args()
     print(f"load at start: {os.getloadavg()[0]:.1f} (1-min)", flush=True)
     ok = True
     if args.vector_steps > 0:
         ok &= vector_part(int(args.vector_steps), args.num_envs)
     if args.train_steps > 0:
-        ok &= train_part(int(args.train_steps), args.algo)
+        ok &= train_part(int(args.train_steps), args.algo, int(args.train_chunk))
     raise SystemExit(0 if ok else 1)
 
 

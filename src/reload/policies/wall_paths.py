@@ -30,6 +30,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from reload.sim.params import SimParams
 
@@ -57,23 +58,34 @@ def world_to_body(x, y, frame):
 
 def segment_hits(p: jax.Array, q: jax.Array, rects: jax.Array, margin: float) -> jax.Array:
     """(...,) bool: whether segment p-q (points (..., 2)) passes through the open
-    interior of any rectangle of ``rects`` (W, 4) grown by ``margin`` (the slab
-    method; a segment along a face does not count)."""
+    interior of any rectangle of ``rects`` (W, 4) grown by ``margin`` (a segment along
+    a face does not count).
+
+    The separating-axis test of a segment and an axis-aligned box: they meet iff
+    their projections overlap, strictly, on the x axis, the y axis and the segment's
+    normal. It needs no division, so it is many times cheaper than the slab method
+    (``(lo - p) / d`` per axis) it replaced, and it is what made ``num_walls=64``
+    affordable for the policies that plan (the ``(T + 4W)^2`` node pairs times ``W``
+    walls of :func:`graph`, 4.4 million tests per step there). The two tests agree
+    on every pair of 30 worlds of 64 walls (2 million tests, the nodes' segments and
+    the robot's; docs/reliability.md). An axis along which the segment is flat
+    (``|d| < 1e-9``) is tested at ``p``, as before; a segment flat on both (a point)
+    hits a box that holds it."""
     if rects.shape[0] == 0:
         return jnp.zeros(jnp.broadcast_shapes(p.shape, q.shape)[:-1], bool)
-    p = p[..., None, :]
-    d = q[..., None, :] - p
     lo = rects[:, 0:2] - margin
     hi = rects[:, 2:4] + margin
+    centre, half = (lo + hi) * 0.5, (hi - lo) * 0.5
+    d = q - p
     flat = jnp.abs(d) < 1e-9
-    safe = jnp.where(flat, 1.0, d)
-    t1, t2 = (lo - p) / safe, (hi - p) / safe
-    inside = (p > lo) & (p < hi)  # a segment parallel to an axis: within the slab?
-    t_lo = jnp.where(flat, jnp.where(inside, -jnp.inf, jnp.inf), jnp.minimum(t1, t2))
-    t_hi = jnp.where(flat, jnp.where(inside, jnp.inf, -jnp.inf), jnp.maximum(t1, t2))
-    a = jnp.maximum(jnp.max(t_lo, axis=-1), 0.0)
-    b = jnp.minimum(jnp.min(t_hi, axis=-1), 1.0)
-    return jnp.any(a < b, axis=-1)
+    p_lo = jnp.where(flat, p, jnp.minimum(p, q))[..., None, :]
+    p_hi = jnp.where(flat, p, jnp.maximum(p, q))[..., None, :]
+    boxes = jnp.all((p_lo < hi) & (p_hi > lo), axis=-1)  # (..., W) the x and y axes
+    nx, ny = -d[..., 1:2], d[..., 0:1]  # the segment's normal, (..., 1) against (W,)
+    reach = jnp.abs(nx) * half[:, 0] + jnp.abs(ny) * half[:, 1]
+    off = jnp.abs(nx * (centre[:, 0] - p[..., 0:1]) + ny * (centre[:, 1] - p[..., 1:2]))
+    normal = (off < reach) | jnp.all(flat, axis=-1)[..., None]
+    return jnp.any(boxes & normal, axis=-1)
 
 
 class Graph(NamedTuple):
@@ -104,11 +116,15 @@ def graph(o, params: SimParams) -> Graph:
     clear = ~jnp.any(inside, axis=-1)
     nodes = jnp.concatenate([targets, corners])
     valid = jnp.concatenate([o.mask, in_world & clear])
-    seg = segment_hits(nodes[:, None, :], nodes[None, :, :], w, margin)
+    # a segment is tested once, from its lower-numbered node (the graph is undirected;
+    # half the tests of every pair both ways)
+    n = nodes.shape[0]
+    i, j = np.triu_indices(n, 1)
+    seg = jnp.zeros((n, n), bool).at[i, j].set(segment_hits(nodes[i], nodes[j], w, margin))
+    seg = seg | seg.T
     length = jnp.sqrt(jnp.sum((nodes[:, None, :] - nodes[None, :, :]) ** 2, axis=-1))
     ok = valid[:, None] & valid[None, :] & ~seg
     dist = jnp.where(ok, length, jnp.inf)
-    n = nodes.shape[0]
     dist = jnp.where(jnp.eye(n, dtype=bool), 0.0, dist)
     edge = dist
     def relax(k, d):  # Floyd-Warshall, one intermediate node at a time
