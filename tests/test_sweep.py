@@ -5,6 +5,7 @@ best-checkpoint export. The Ray tests need the ``reload[sweep]`` extra."""
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import os
 import signal
@@ -229,3 +230,214 @@ def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
     assert first.parent.name in {r["trial"] for r in rows}
     assert (out / "best.ckpt").is_file() and (out / "report.md").is_file()
     assert json.loads((out / "sweep.json").read_text())["trials"] == 2
+
+
+def _first_state(out: Path, step: int) -> Path | None:
+    """A trial's state.ckpt at ``step`` or later, if one is there yet."""
+    from reload import ckpt
+
+    for f in (out / "runs").glob("*/state.ckpt") if (out / "runs").is_dir() else []:
+        try:
+            if ckpt.read_file(f)[0]["step"] >= step:
+                return f
+        except ckpt.CheckpointError:  # being replaced right now
+            pass
+    return None
+
+
+def _whole_sweep(out: Path) -> None:
+    """Ray Tune's experiment state parses, every trial's checkpoints load, and no
+    temporary file or lock is left in a trial's run."""
+    from reload import ckpt
+
+    states = list((out / "tune").glob("experiment_state*.json"))
+    assert states, sorted(p.name for p in (out / "tune").iterdir())
+    for f in states:
+        json.loads(f.read_text())
+    for f in (out / "runs").glob("*/*.ckpt"):
+        ckpt.read_file(f)
+    left = [str(p) for p in (out / "runs").rglob(".*") if p.is_file()]
+    assert not left, f"left behind: {left}"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_stops_the_sweep_cleanly_and_resume_loses_nothing(tmp_path, sig):
+    """SIGTERM to the sweep, or Ctrl-C (SIGINT to its whole process group, as a
+    terminal sends it) while a trial trains: exit 128 + the signal with one line,
+    Tune's experiment state and every trial's files whole, no report of a part; then
+    ``--resume`` finishes both trials, the interrupted one from its last state."""
+    _need_ray()
+    space, cfg = _write(tmp_path)
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
+           "--config", str(cfg), "--trials", "2", "--timesteps", str(STEPS), "--seeds", "1",
+           "--out", str(out), "--quiet"]
+    log_path = tmp_path / "first.log"
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            deadline, state = time.time() + 900, None
+            while time.time() < deadline and proc.poll() is None and state is None:
+                state = _first_state(out, 1024)
+                time.sleep(0.2)
+            assert state is not None, log_path.read_text()[-3000:]
+            t0 = time.time()
+            if sig == signal.SIGINT:
+                os.killpg(proc.pid, sig)
+            else:
+                proc.send_signal(sig)
+            proc.wait(timeout=120)  # a guard against a hang, not a speed test
+            print(f"{signal.Signals(sig).name}: the sweep stopped in {time.time() - t0:.1f} s")
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+    err = log_path.read_text()
+    assert proc.returncode == 128 + sig, err[-3000:]
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert lines[-1].startswith(f"error: {signal.Signals(sig).name}: stopped;"), err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    assert not (out / "report.md").exists()  # no report of a part of the sweep
+    _whole_sweep(out)
+    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume",
+                        "--quiet"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = _trials(out)
+    assert len(rows) == 2, rows
+    assert all(r["status"] in ("completed", "stopped early (ASHA)") for r in rows), rows
+    with open(state.parent / "curves.csv", newline="") as f:
+        steps = [int(r["step"]) for r in csv.DictReader(f)]
+    # the interrupted trial went on from its state: every evaluation once, none lost
+    assert steps == list(range(0, steps[-1] + 1, 512)) and steps[-1] >= 1024, steps
+    assert (out / "report.md").is_file()
+    _whole_sweep(out)
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 16 MiB tmpfs, mounted for the test (root only; skipped where mounting is not
+    allowed); tests/test_faults.py fills a smaller one the same way."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    try:
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", str(mnt)],
+                           capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        pytest.skip(f"cannot mount a tmpfs to fill: {e}")
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs to fill (needs root): {r.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
+
+
+def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path, small_disk):
+    """The sweep directory's disk fills while a trial trains: exit 2 with one line
+    naming the full disk, every file whole; with space again, ``--resume`` finishes."""
+    _need_ray()
+    space, cfg = _write(tmp_path)
+    out = small_disk / "sweep"
+    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
+           "--config", str(cfg), "--trials", "2", "--timesteps", str(STEPS), "--seeds", "1",
+           "--out", str(out), "--quiet"]
+    log_path = tmp_path / "first.log"
+    filler = small_disk / "filler"
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            deadline, state = time.time() + 900, None
+            while time.time() < deadline and proc.poll() is None and state is None:
+                state = _first_state(out, 1024)
+                time.sleep(0.2)
+            assert state is not None, log_path.read_text()[-3000:]
+            with open(filler, "wb", buffering=0) as f:  # fill the disk to ENOSPC
+                try:
+                    while True:
+                        f.write(b"\0" * 65536)
+                except OSError as e:
+                    assert e.errno == errno.ENOSPC
+            proc.wait(timeout=300)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+    err = log_path.read_text()
+    assert proc.returncode == 2, err[-3000:]
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err[-3000:]
+    assert "no space left on device" in lines[0].lower(), lines
+    assert not (out / "report.md").exists()
+    _whole_sweep(out)
+    filler.unlink()
+    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume",
+                        "--quiet"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rows = _trials(out)
+    assert len(rows) == 2 and all(r["status"] != "error" for r in rows), rows
+    with open(state.parent / "curves.csv", newline="") as f:
+        steps = [int(r["step"]) for r in csv.DictReader(f)]
+    assert steps == list(range(0, steps[-1] + 1, 512)) and steps[-1] >= 1024, steps
+    _whole_sweep(out)
+
+
+def test_the_first_signal_asks_tunes_loop_to_stop_and_a_second_raises():
+    """The sweep's handler (no Ray needed): before Tune's loop runs a signal raises at
+    once; within it the first SIGTERM calls Tune's stop handler (SIGUSR1's) and is
+    remembered, a second raises; the old handlers are back after."""
+    from reload.train.sweep.tune import SweepStopped, _GracefulStop
+
+    before = signal.getsignal(signal.SIGTERM)
+    asked = []
+    with _GracefulStop() as stop:
+        with pytest.raises(SweepStopped) as e:  # Tune's loop is not running yet
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        assert e.value.signum == signal.SIGTERM
+        signal.signal(signal.SIGUSR1, lambda s, f: asked.append(s))  # Tune's loop starts
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.1)
+        assert stop.signals == [signal.SIGINT] and asked == [signal.SIGUSR1]
+        with pytest.raises(SweepStopped) as e:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        assert e.value.signum == signal.SIGINT  # the command exits for the first signal
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_a_full_disk_in_a_trial_is_kept_out_of_the_log_and_stops_the_loop():
+    """Ray wraps a trial's error (``cause``): a full disk anywhere in the chain is
+    held back from Ray's log handlers, remembered, and asks Tune's loop to stop."""
+    import errno
+    import logging
+
+    from reload.fileio import DiskFull
+    from reload.train.sweep.tune import _DiskFullWatch, _GracefulStop
+
+    class Wrapped(Exception):  # a RayTaskError's shape: the trial's error as .cause
+        def __init__(self, cause):
+            super().__init__("task failed")
+            self.cause = cause
+
+    full = DiskFull(errno.ENOSPC, "no space left on device: 'x' was not written")
+    records = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            records.append(record)
+
+    log, handler = logging.getLogger("ray.tune.test_faults"), Keep()
+    logging.getLogger("ray").addHandler(handler)
+    asked = []
+    try:
+        with _GracefulStop():
+            signal.signal(signal.SIGUSR1, lambda s, f: asked.append(s))
+            with _DiskFullWatch() as disk:
+                log.error("Trial task failed", exc_info=Wrapped(full))
+                log.error("Trial task failed", exc_info=Wrapped(RuntimeError("a bug")))
+    finally:
+        logging.getLogger("ray").removeHandler(handler)
+    assert disk.error is full and asked == [signal.SIGUSR1]
+    assert [str(r.exc_info[1].cause) for r in records] == ["a bug"]  # other errors pass

@@ -7,10 +7,14 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import json
+import logging
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -18,7 +22,7 @@ from typing import Any
 
 import yaml
 
-from reload.fileio import atomic_write_text
+from reload.fileio import DiskFull, atomic_write_text
 from reload.train.config import ConfigError, load_config
 from reload.train.sweep.report import SweepResult, trial_rows, write_results
 from reload.train.sweep.space import (
@@ -88,6 +92,127 @@ def _trial(searched: dict[str, Any], *, spec: dict[str, Any]) -> None:
     tune.report({TIME_ATTR: int(steps), ASHA_METRIC: float(final), METRIC: float(best),
                  "run_dir": str(run_dir), "trial_wall_s": time.time() - t0, "done": True,
                  "node": node})
+
+
+# --------------------------------------------------------------------------- stopping
+class SweepStopped(KeyboardInterrupt):
+    """SIGTERM or SIGINT (Ctrl-C) stopped the sweep: Ray Tune saved its experiment
+    state, the trials were stopped (each keeps its last whole ``state.ckpt``), and
+    ``--resume`` continues it. The command line exits with 128 + ``signum``."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _no_tune_loop(signum, frame):  # SIGUSR1's handler until Tune's loop installs its own
+    raise SweepStopped(signal.SIGTERM)
+
+
+class _GracefulStop:
+    """Within (main thread only), once :meth:`arm`ed: the first SIGTERM or SIGINT asks
+    Ray Tune's loop to stop, the way Tune itself stops on Ctrl-C (Tune's SIGUSR1
+    handler: the loop ends, Tune saves the experiment state one last time and stops the
+    trials), and its number is kept in ``signals``. A second signal, or one before
+    Tune's loop runs, raises :class:`SweepStopped` at once. Tune's own SIGINT handler
+    is turned off (``TUNE_DISABLE_SIGINT_HANDLER``): it would return from the loop as if
+    the sweep had finished. :meth:`arm` again after ``ray.init``, which sets a SIGTERM
+    handler of its own (kill Ray's processes, exit 1)."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)
+
+    def __init__(self):
+        self.signals: list[int] = []
+        self.main = threading.current_thread() is threading.main_thread()
+
+    def __enter__(self) -> _GracefulStop:
+        if self.main:
+            self._old = {s: signal.getsignal(s) for s in self.SIGNALS}
+            self._env = os.environ.get("TUNE_DISABLE_SIGINT_HANDLER")
+            os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"
+            signal.signal(signal.SIGUSR1, _no_tune_loop)
+            self.arm()
+        return self
+
+    def arm(self) -> None:
+        if self.main:
+            signal.signal(signal.SIGTERM, self._handler)
+            signal.signal(signal.SIGINT, self._handler)
+
+    def _handler(self, signum, frame):
+        if self.signals or not self.request(frame):
+            raise SweepStopped(self.signals[0] if self.signals else signum)
+        self.signals.append(signum)
+
+    @staticmethod
+    def request(frame=None) -> bool:
+        """Ask Tune's loop to stop (its SIGUSR1 handler); False if it is not running."""
+        tune_stop = signal.getsignal(signal.SIGUSR1)
+        if not callable(tune_stop) or tune_stop is _no_tune_loop:
+            return False
+        tune_stop(signal.SIGUSR1, frame)
+        return True
+
+    def __exit__(self, *exc) -> None:
+        if not self.main:
+            return
+        for s, h in self._old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+        if self._env is None:
+            os.environ.pop("TUNE_DISABLE_SIGINT_HANDLER", None)
+        else:
+            os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = self._env
+
+
+def _disk_full(exc: BaseException | None) -> OSError | None:
+    """The ``ENOSPC`` error in ``exc``'s chain (Ray wraps a trial's error in a
+    ``RayTaskError`` whose ``cause`` is the original), if any."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+            return exc
+        exc = getattr(exc, "cause", None) or exc.__cause__ or exc.__context__
+    return None
+
+
+def _disk_full_error(e: OSError) -> DiskFull:
+    if isinstance(e, DiskFull):
+        return DiskFull(errno.ENOSPC, str(e))
+    return DiskFull(errno.ENOSPC, f"no space left on device: Ray Tune could not write "
+                    f"'{e.filename}'; free space and rerun with --resume")
+
+
+class _DiskFullWatch(logging.Filter):
+    """On Ray's log handlers while a sweep runs: a record whose error is a full disk
+    (a trial's :class:`DiskFull`, Tune's own writes refused with ``ENOSPC``) is kept
+    back, its first error remembered (``error``) and Tune's loop asked to stop, so
+    that the command ends with one line (the trials after it would only fail the
+    same way). Other records pass."""
+
+    def __init__(self):
+        super().__init__()
+        self.error: OSError | None = None
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        e = _disk_full(record.exc_info[1] if record.exc_info else None)
+        if e is None:
+            return True
+        if self.error is None:
+            self.error = e
+            _GracefulStop.request()
+        return False
+
+    def __enter__(self) -> _DiskFullWatch:
+        self._on = [logging.getLogger(n) for n in ("", "ray", "ray.tune")]
+        self._on += [h for lg in self._on for h in lg.handlers]
+        for x in self._on:
+            x.addFilter(self)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for x in self._on:
+            x.removeFilter(self)
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -282,20 +407,33 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
                 base=args.base, runs_dir=str(out / "runs"),
                 space={k: dataclasses.asdict(p) for k, p in params.items()})
     t0 = time.perf_counter()
-    started = _init_ray(address, quiet=not progress)
-    try:
-        cpus = cpus_per_trial or default_cpus_per_trial(args.seeds)
-        limit = concurrency or max(1, _cluster_cpus() // cpus)
-        trainable = tune.with_resources(tune.with_parameters(_trial, spec=spec), {"cpu": cpus})
-        tuner = _tuner(args, params, out, resume, limit, trainable,
-                       [_Lines(say)] if progress else [], say)
-        say(plan_line(args, limit, cpus, out))
-        grid = tuner.fit()
-    finally:
-        if started:
-            import ray
+    with _GracefulStop() as stop:
+        started = _init_ray(address, quiet=not progress)
+        stop.arm()
+        try:
+            cpus = cpus_per_trial or default_cpus_per_trial(args.seeds)
+            limit = concurrency or max(1, _cluster_cpus() // cpus)
+            trainable = tune.with_resources(tune.with_parameters(_trial, spec=spec),
+                                            {"cpu": cpus})
+            tuner = _tuner(args, params, out, resume, limit, trainable,
+                           [_Lines(say)] if progress else [], say)
+            say(plan_line(args, limit, cpus, out))
+            with _DiskFullWatch() as disk:
+                try:
+                    grid = tuner.fit()
+                except OSError as e:
+                    if _disk_full(e) is None:
+                        raise
+                    disk.error = disk.error or _disk_full(e)
+        finally:
+            if started:
+                import ray
 
-            ray.shutdown()
+                ray.shutdown()
+    if disk.error is not None:  # Tune stopped at the first full-disk error
+        raise _disk_full_error(disk.error)
+    if stop.signals:  # Tune saved the experiment, stopped the trials: no report of a part
+        raise SweepStopped(stop.signals[0])
     res = write_results(out, trial_rows(grid, params, args.steps), params, algo=args.algo,
                         timesteps=args.timesteps, steps=args.steps, seeds=args.seeds,
                         base=args.base, wall=time.perf_counter() - t0)
