@@ -4,7 +4,8 @@ checkpoint file (:mod:`reload.ckpt`) acting on the observation alone, pure JAX.
 A policy checkpoint's arrays are the acting network as a plain layer list
 (``{"layers": {"0": {"kernel", "bias"}, ...}}``, flax layout ``(in, out)``),
 whichever library trained it; its meta says how to act with it: ``activation``,
-``head`` (how the network's output becomes an action, see :data:`HEAD_OF`),
+``head`` (how the network's output becomes an action, one of :data:`HEADS`; an
+algorithm's is its :attr:`reload.train.config.AlgoSpec.head`),
 ``normalize`` and ``features`` (the network's input, see
 :func:`reload.policies.features.obs_features`) and the ``sim`` (SimParams) it was
 trained on. :func:`load_policy` checks all of it before acting, naming the file
@@ -30,7 +31,6 @@ from reload.sim.actions import action_format
 from reload.sim.params import SimParams
 
 HEADS = ("gaussian_mean", "tanh_mean", "argmax")
-HEAD_OF = {"ppo": "gaussian_mean", "sac": "tanh_mean", "dqn": "argmax"}  # algo -> head
 _ACTIVATIONS = {
     "tanh": jnp.tanh,
     "relu": jax.nn.relu,

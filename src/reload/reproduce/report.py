@@ -15,7 +15,13 @@ from typing import Any
 
 from reload import provenance
 from reload.fileio import atomic_write_text
-from reload.reproduce.thesis import THESIS, TRAIN_RUNS, available_baselines
+from reload.reproduce.thesis import (
+    ABLATION_RUNS,
+    THESIS,
+    THESIS_RUN,
+    TRAIN_RUNS,
+    available_baselines,
+)
 
 BEYOND_SECTION = "Beyond the thesis: walls, solid and unknown targets"
 REPORT_SECTIONS = [
@@ -179,6 +185,29 @@ def _summary_section(run: _Run) -> list[str]:
     return lines
 
 
+def _algo_label(run_name: str) -> str:
+    """How the report names the algorithm of training run ``run_name`` (its spec's label)."""
+    from reload.train.config import ALGORITHMS
+
+    return ALGORITHMS[TRAIN_RUNS[run_name][0]].label
+
+
+def _ablation_rows(policies: dict[str, dict], untrained: list[str]) -> list[str]:
+    """The comparison row of the observation ablation (:data:`ABLATION_RUNS`), if run."""
+    rel, ab = (policies.get(n) for n in ABLATION_RUNS)
+    if not (rel and ab):
+        return []
+    verdict = "relative better" if rel["mean"] > ab["mean"] else "absolute better"
+    bad = set(ABLATION_RUNS) & set(untrained)
+    if bad:
+        verdict += (" (untrained networks)" if bad == set(ABLATION_RUNS)
+                    else f" ({' and '.join(sorted(bad))} untrained)")
+    return [f"| relative vs absolute positions ({_algo_label(ABLATION_RUNS[0])}) | relative "
+            f"far better | {rel['mean']:.1f} vs {ab['mean']:.1f}: {verdict} | "
+            f"{_fmt_ci(rel['ci95'])} vs {_fmt_ci(ab['ci95'])} | "
+            f"{rel['mean'] - ab['mean']:+.1f} |"]
+
+
 def _comparison_section(run: _Run) -> list[str]:
     policies, untrained, train_meta = run.policies, run.untrained, run.train_meta
     rows = []
@@ -198,46 +227,39 @@ def _comparison_section(run: _Run) -> list[str]:
         row(f"{label}: % of max available", f"{t['pct_max']:.2f}%", f"{s['pct_max']:.2f}%",
             _fmt_ci(s["pct_max_ci95"], 2), f"{s['pct_max'] - t['pct_max']:+.2f} pp")
 
-    policy_rows("sac", "SAC (ReLOaD), untrained network (training never beat its first "
-                "evaluation)" if "sac" in untrained else "SAC (ReLOaD)")
+    # the rows are the thesis's runs, named in reload.reproduce.thesis (data, not parts)
+    main = _algo_label(THESIS_RUN)
+    policy_rows(THESIS_RUN, f"{main} (ReLOaD), untrained network (training never beat its "
+                "first evaluation)" if THESIS_RUN in untrained else f"{main} (ReLOaD)")
     policy_rows("handcrafted", "hand-crafted")
     policy_rows("random", "random")
-    for algo in ("sac", "ppo", "dqn"):
+    for algo, t in THESIS["best_training"].items():
         best = train_meta[algo].get("best_eval_return")
-        t = THESIS["best_training"][algo]
-        row(f"best training average reward, {algo.upper()}", f"{t:.0f}",
+        row(f"best training average reward, {_algo_label(algo)}", f"{t:.0f}",
             f"{best:.1f}" if best is not None else "n/a", "(training evaluations)",
             f"{best - t:+.1f}" if best is not None else "")
-    rel, ab = policies.get("sac"), policies.get("sac-absolute")
-    if rel and ab:
-        verdict = "relative better" if rel["mean"] > ab["mean"] else "absolute better"
-        if {"sac", "sac-absolute"} & set(untrained):
-            verdict += (" (untrained networks)" if {"sac", "sac-absolute"} <= set(untrained)
-                        else f" ({' and '.join(sorted({'sac', 'sac-absolute'} & set(untrained)))}"
-                        " untrained)")
-        row("relative vs absolute positions (SAC)", "relative far better",
-            f"{rel['mean']:.1f} vs {ab['mean']:.1f}: {verdict}",
-            f"{_fmt_ci(rel['ci95'])} vs {_fmt_ci(ab['ci95'])}", f"{rel['mean'] - ab['mean']:+.1f}")
+    rows += _ablation_rows(policies, untrained)
     hc = policies.get("handcrafted")
     if hc:
         ours = ", ".join(f"{v['in_view_fraction'].get('mean', float('nan')):.2f}"
                          for m, v in sorted(hc["by_num_targets"].items()))
         row("mean fraction of the episode looking at each target, hand-crafted, M = 1..5",
             "about 1/M (1, 0.5, 0.33, 0.25, 0.2)", ours, "", "")
+    rel = policies.get(THESIS_RUN)
     if rel:
         # the mean share over a episode's M targets is 1/M by construction (shares sum to 1),
         # so the thesis's figures (below 1/M) are read as medians
         ours = ", ".join(f"{v['observation_share'].get('median', float('nan')):.2f}"
                          for m, v in sorted(rel["by_num_targets"].items()))
-        sac = "SAC (untrained network)" if "sac" in untrained else "SAC"
+        sac = f"{main} (untrained network)" if THESIS_RUN in untrained else main
         row(f"share of observations per target, {sac}, M = 1..5 (median; the mean is 1/M "
             "by construction)", ", ".join(str(x) for x in THESIS["sac_share"]), ours, "", "")
     stage_recs = run.stage_recs
     train_wall = sum(stage_recs[f"train-{s}"]["wall_time_s"] for s in TRAIN_RUNS)
-    sac_m = train_meta["sac"]
+    sac_m = train_meta[THESIS_RUN]
     row("training cost", "4M steps, about 8 h on one RTX 3080",
-        f"SAC {sac_m['steps']:,} steps x {len(sac_m['seeds'])} seeds in "
-        f"{stage_recs['train-sac']['wall_time_s'] / 60:.1f} min; all training "
+        f"{main} {sac_m['steps']:,} steps x {len(sac_m['seeds'])} seeds in "
+        f"{stage_recs[f'train-{THESIS_RUN}']['wall_time_s'] / 60:.1f} min; all training "
         f"{train_wall / 60:.1f} min on {os.cpu_count()} CPU cores", "", "")
     return ["## Comparison with the thesis", "",
             "| what | thesis (1000 episodes) | ours | our 95% CI | difference |",

@@ -14,6 +14,13 @@ THESIS = {
     "sac_share": [1.0, 0.5, 0.16, 0.12, 0.08],
 }
 
+#: the thesis's own learned policy (its SAC, "ReLOaD"), a :data:`TRAIN_RUNS` name: the
+#: run the comparison with the thesis reads first
+THESIS_RUN = "sac"
+#: the thesis's observation ablation (fig. 5.9): the same algorithm trained on
+#: relative and on absolute target positions, two :data:`TRAIN_RUNS` names
+ABLATION_RUNS = ("sac", "sac-absolute")
+
 TRAIN_RUNS = {  # stage suffix -> (algo, observation)
     "sac": ("sac", "relative"),
     "ppo": ("ppo", "relative"),

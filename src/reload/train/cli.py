@@ -1,21 +1,12 @@
 """``reload train``: train SAC, PPO, DQN, or the set and recurrent PPO (see
 :func:`reload.train.train`)."""
 
-from __future__ import annotations
-
 from enum import StrEnum
 from pathlib import Path
 
 import typer
 
-
-class Algo(StrEnum):
-    sac = "sac"
-    ppo = "ppo"
-    dqn = "dqn"
-    ppo_set = "ppo-set"
-    ppo_rnn = "ppo-rnn"
-    ppo_cnn = "ppo-cnn"
+from reload.train.backends import DEFAULT_BACKEND, selectable_backends
 
 
 class Observation(StrEnum):
@@ -28,12 +19,18 @@ class Observation(StrEnum):
     map_counts = "map+counts"
 
 
-class Backend(StrEnum):
-    rejax = "rejax"
-    sb3 = "sb3"
+def _choices() -> tuple[type[StrEnum], type[StrEnum]]:
+    """The ``--algo`` and ``--backend`` choices: every algorithm and backend registered
+    when the command is made (a plugin imported before registers its own)."""
+    from reload.train.config import ALGORITHMS
+
+    return (StrEnum("Algo", {a: a for a in ALGORITHMS}),
+            StrEnum("Backend", {b: b for b in selectable_backends()}))
 
 
 def register(app: typer.Typer) -> None:
+    Algo, Backend = _choices()
+
     @app.command("train")
     def train_cmd(
         algo: Algo = typer.Option(..., "--algo", help="sac and ppo act on the continuous "
@@ -54,7 +51,7 @@ def register(app: typer.Typer) -> None:
             None, "--observation", help="the observation format [default: relative; "
             "relative+counts for ppo-set; map+counts for ppo-cnn, which reads map or "
             "map+counts only]"),
-        backend: Backend = typer.Option(Backend.rejax, "--backend"),
+        backend: Backend = typer.Option(Backend(DEFAULT_BACKEND), "--backend"),
         env_option: list[str] | None = typer.Option(
             None, "--env-option", "-e", metavar="KEY=VALUE",
             help="SimParams field as KEY=VALUE, or @FILE: a params file (repeatable), "

@@ -17,48 +17,81 @@ from typing import Any
 
 import yaml
 
+#: the top-level sections a config may hold (an algorithm's schema, AlgoSpec.sections)
+SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3", "ppo")
+
 
 @dataclasses.dataclass(frozen=True)
 class AlgoSpec:
-    """The facts about one algorithm, in one place: the action format it acts in, the
-    observation it trains on unless told otherwise, the backend that trains it
-    (``rejax``, with ``sb3`` as the alternative, or reload's own ``jax`` PPO), its
-    network, the hidden activation of its default network (rejax/sb3) and its packaged
-    config, ``reload/configs/<name>.yaml`` (the schema: :data:`SECTIONS`)."""
+    """The facts about one algorithm, in one place; code outside the module that
+    registers it asks its spec, never its name.
+
+    ``label``: how figures and reports name it. ``action``: the action format it acts
+    in; ``observation``: the one it trains on unless told otherwise; ``observations``:
+    the only ones it reads (None: any vector observation). ``backends``: the names of
+    the backends that can train it (:data:`reload.train.trainer.BACKENDS`, which hold
+    their runners), the first its default. ``network``: its network's kind (``mlp``,
+    the layer list of :mod:`reload.policies.trained`; ``set``, ``rnn``, ``cnn``: the
+    networks of :mod:`reload.policies.networks`), ``head`` how its output becomes an
+    action (:data:`reload.policies.trained.HEADS`) and ``activation`` the hidden
+    activation of its default network (rejax/sb3). Its config: the packaged defaults
+    ``config_file`` (None: ``reload/configs/<name>.yaml``) and the schema, the
+    top-level ``sections`` a config of it may hold."""
 
     name: str
+    label: str
     action: str = "continuous"
     observation: str = "relative"
-    backend: str = "rejax"
+    backends: tuple[str, ...] = ("rejax", "sb3")
     network: str = "mlp"
+    head: str = "gaussian_mean"
     activation: str | None = None
-    #: the only observations it reads (None: any vector observation)
     observations: tuple[str, ...] | None = None
+    config_file: str | Path | None = None
+    sections: tuple[str, ...] = SECTIONS
+
+    @property
+    def backend(self) -> str:
+        """The backend that trains it unless told otherwise."""
+        return self.backends[0]
+
+    def defaults_path(self) -> Path:
+        """Its packaged config (the defaults every key of :attr:`sections` starts from)."""
+        if self.config_file is not None:
+            return Path(self.config_file)
+        return Path(str(resources.files("reload") / "configs" / f"{self.name}.yaml"))
 
 
 #: the observations that hold a map image (reload.sim.map_obs), read by ppo-cnn only
 MAP_OBSERVATIONS = ("map", "map+counts")
 
-#: every algorithm ``reload train`` knows
+#: every algorithm ``reload train`` knows, by name (:func:`register_algorithm` adds one)
 ALGORITHMS: dict[str, AlgoSpec] = {a.name: a for a in (
-    AlgoSpec("sac", activation="relu"),
-    AlgoSpec("ppo", activation="swish"),
-    AlgoSpec("dqn", action="discrete", activation="swish"),
-    AlgoSpec("ppo-set", observation="relative+counts", backend="jax", network="set"),
-    AlgoSpec("ppo-rnn", backend="jax", network="rnn"),
-    AlgoSpec("ppo-cnn", observation="map+counts", backend="jax", network="cnn",
+    AlgoSpec("sac", "SAC", head="tanh_mean", activation="relu"),
+    AlgoSpec("ppo", "PPO", activation="swish"),
+    AlgoSpec("dqn", "DQN", action="discrete", head="argmax", activation="swish"),
+    AlgoSpec("ppo-set", "PPO-set", observation="relative+counts", backends=("jax",),
+             network="set"),
+    AlgoSpec("ppo-rnn", "PPO-rnn", backends=("jax",), network="rnn"),
+    AlgoSpec("ppo-cnn", "PPO-cnn", observation="map+counts", backends=("jax",), network="cnn",
              observations=MAP_OBSERVATIONS),
 )}
-SECTIONS = ("version", "algo", "env", "train", "rejax", "sb3", "ppo")
 
-# views of ALGORITHMS under their earlier names
-ALGOS = tuple(ALGORITHMS)
-ACTION_OF = {n: a.action for n, a in ALGORITHMS.items()}
-#: the observation each algorithm trains on unless told otherwise
-DEFAULT_OBSERVATION = {n: a.observation for n, a in ALGORITHMS.items()}
-#: algorithms trained by reload's own JAX PPO (reload.train.ppo_set), not rejax or sb3
-OWN_ALGOS = tuple(n for n, a in ALGORITHMS.items() if a.backend == "jax")
-DEFAULT_ACTIVATION = {n: a.activation for n, a in ALGORITHMS.items() if a.activation}
+
+def register_algorithm(spec: AlgoSpec) -> AlgoSpec:
+    """Make ``spec`` trainable by name (``reload train --algo NAME``, :func:`reload.train.train`);
+    its backends must be registered (:func:`reload.train.trainer.register_backend`)."""
+    if not isinstance(spec, AlgoSpec):
+        raise TypeError(f"register_algorithm: {spec!r} is not an AlgoSpec")
+    ALGORITHMS[spec.name] = spec
+    return spec
+
+
+def algorithm(name: str) -> AlgoSpec:
+    """The spec of algorithm ``name``; :class:`ConfigError` naming the choices otherwise."""
+    check_algo(name)
+    return ALGORITHMS[name]
+
 
 class ConfigError(ValueError):
     """A training config file or value is invalid."""
@@ -104,17 +137,17 @@ class EnvConfig:
 def activation_of(algo: str, cfg: dict[str, Any]) -> str:
     """The hidden-layer activation of ``algo``'s network under ``cfg`` (rejax's
     ``agent_kwargs.activation``, else the algorithm's default)."""
-    return cfg["rejax"].get("agent_kwargs", {}).get("activation", DEFAULT_ACTIVATION[algo])
+    return cfg["rejax"].get("agent_kwargs", {}).get("activation",
+                                                    ALGORITHMS[algo].activation)
 
 
 def default_config_path(algo: str) -> Path:
-    check_algo(algo)
-    return Path(str(resources.files("reload") / "configs" / f"{algo}.yaml"))
+    return algorithm(algo).defaults_path()
 
 
 def check_algo(algo: str) -> None:
-    if algo not in ALGOS:
-        raise ConfigError(f"unknown algorithm {algo!r}: choose one of {list(ALGOS)}")
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {algo!r}: choose one of {list(ALGORITHMS)}")
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:
@@ -145,17 +178,18 @@ def merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
 def load_config(algo: str, path: str | Path | None = None,
                 overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The config for ``algo``: packaged defaults <- file at ``path`` <- ``overrides``."""
-    cfg = _read_yaml(default_config_path(algo))
+    spec = algorithm(algo)
+    cfg = _read_yaml(spec.defaults_path())
     sources = []
     if path is not None:
         sources.append((str(path), _read_yaml(Path(path))))
     if overrides:
         sources.append(("overrides", overrides))
     for where, extra in sources:
-        unknown = set(extra) - set(SECTIONS)
+        unknown = set(extra) - set(spec.sections)
         if unknown:
             raise ConfigError(f"config {where!r}: unknown section(s) {sorted(unknown)}; "
-                              f"valid sections: {list(SECTIONS)}")
+                              f"valid sections: {list(spec.sections)}")
         if "algo" in extra and extra["algo"] != algo:
             raise ConfigError(f"config {where!r} is for algo {extra['algo']!r}, "
                               f"but training {algo!r}")

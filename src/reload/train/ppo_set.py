@@ -50,11 +50,10 @@ from reload.envs.reward import reward_part
 from reload.policies import networks
 from reload.sim import core
 from reload.sim.params import SimParams
-from reload.train.config import OWN_ALGOS, ConfigError, EnvConfig
+from reload.train.config import ALGORITHMS, ConfigError, EnvConfig
 from reload.train.run import TrainResult, evaluation_returns, policy_meta, train_chunked
 from reload.train.spec import RunSpec
 
-ALGOS = OWN_ALGOS  # the algorithms this module trains (reload.train.config.ALGORITHMS)
 #: SimParams fields that change what the network reads (the observation's layout,
 #: scales and decoding): the worlds of a mix must agree on them (set them with -e)
 NETWORK_FIELDS = ("observation", "action", "max_targets", "num_classes", "world_size",
@@ -117,13 +116,45 @@ class PPOConfig:
         return c
 
 
+@dataclasses.dataclass(frozen=True)
+class Network:
+    """A network this PPO trains (an :attr:`AlgoSpec.network <reload.train.config.AlgoSpec>`
+    kind): ``config(ppo)`` is the ``network`` meta of its checkpoints
+    (:func:`reload.policies.networks.network_from_config` builds it from that), and
+    ``host_loop`` says that its updates are driven from Python, one jitted call per
+    minibatch, and its seeds vmapped only when there are several: XLA's CPU backend
+    runs the gradients of convolutions many times slower inside a loop (a scan) than
+    at the top level of a program, and with the batched kernels a vmap over the
+    network's parameters makes (measured in docs/map-observation.md)."""
+
+    config: Any
+    host_loop: bool = False
+
+
+#: the networks of reload's own PPO, by kind
+NETWORKS: dict[str, Network] = {
+    "set": Network(lambda p: {"kind": "set", "hidden": p.hidden, "recurrent": False,
+                              "activation": p.activation}),
+    "rnn": Network(lambda p: {"kind": "set", "hidden": p.hidden, "recurrent": True,
+                              "activation": p.activation}),
+    "cnn": Network(lambda p: {"kind": "cnn", "hidden": p.hidden, "recurrent": False,
+                              "activation": p.activation,
+                              "convs": [list(c) for c in CNN_CONVS]}, host_loop=True),
+}
+
+
+def network_of(algo: str) -> Network:
+    """The network ``algo`` trains with this PPO, or :class:`ConfigError` if none."""
+    spec = ALGORITHMS.get(algo)
+    if spec is None or "jax" not in spec.backends or spec.network not in NETWORKS:
+        own = [n for n, a in ALGORITHMS.items() if "jax" in a.backends]
+        raise ConfigError(f"SetPPO: algo {algo!r} must be one of {own}")
+    return NETWORKS[spec.network]
+
+
 def network_config(algo: str, ppo: PPOConfig) -> dict[str, Any]:
     """The ``network`` meta of this run's checkpoints."""
-    if algo == "ppo-cnn":
-        return {"kind": "cnn", "hidden": ppo.hidden, "recurrent": False,
-                "activation": ppo.activation, "convs": [list(c) for c in CNN_CONVS]}
-    return {"kind": "set", "hidden": ppo.hidden, "recurrent": algo == "ppo-rnn",
-            "activation": ppo.activation}
+    return network_of(algo).config(ppo)
 
 
 class RunningStats(NamedTuple):
@@ -273,8 +304,7 @@ class SetPPO:
     def __init__(self, algo: str, cfg: dict[str, Any], env: EnvConfig, sim: SimParams,
                  total_timesteps: int, worlds: list[dict[str, Any]] | None = None,
                  init_params: Any = None):
-        if algo not in ALGOS:
-            raise ConfigError(f"SetPPO: algo {algo!r} must be one of {ALGOS}")
+        network = network_of(algo)
         # self.sim: what the network reads; self.worlds: one SimParams per env group
         self.sim, self.worlds = mix_worlds(sim, worlds)
         self.algo, self.env = algo, env
@@ -297,13 +327,11 @@ class SetPPO:
         self.tx = optax.chain(optax.clip_by_global_norm(p.max_grad_norm),
                               optax.adam(lr, eps=1e-5))
         self.eval_episodes = int(cfg["train"]["eval_episodes"])
-        over_seeds = _one_or_vmap if algo == "ppo-cnn" else jax.vmap
+        over_seeds = _one_or_vmap if network.host_loop else jax.vmap
         self.init = jax.jit(over_seeds(self._init))
-        if algo == "ppo-cnn":
-            # XLA's CPU backend runs the gradients of convolutions many times slower
-            # inside a loop (a scan) than at the top level of a program (measured in
-            # docs/map-observation.md), so the CNN's updates are driven from Python:
-            # one jitted rollout, then one jitted call per minibatch
+        if network.host_loop:
+            # the updates driven from Python (Network.host_loop): one jitted rollout,
+            # then one jitted call per minibatch
             self.collect = jax.jit(over_seeds(self._collect))
             self.shuffle = jax.jit(over_seeds(self._shuffle))
             self.sgd = jax.jit(over_seeds(self._sgd))
@@ -570,7 +598,7 @@ def train_set_ppo(spec: RunSpec) -> TrainResult:
 
     def meta_of(**kw):
         meta = policy_meta(algo, "jax", cfg, env, runner.sim, activation=runner.ppo.activation,
-                           head="gaussian_mean", **kw)
+                           head=spec.algorithm.head, **kw)
         extra = {"network": runner.net_cfg}
         if worlds:
             extra["worlds"] = [dict(w) for w in worlds]

@@ -16,10 +16,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import rejax
+from rejax.algos.mixins import OnPolicyMixin
 from rejax.buffers import ReplayBuffer
 
 from reload.envs.gymnax_env import SimpleSimGymnax
-from reload.policies.trained import HEAD_OF
 from reload.sim.params import SimParams
 from reload.train.config import ConfigError, EnvConfig, activation_of
 from reload.train.run import TrainResult, make_evaluator, policy_meta, train_chunked
@@ -74,19 +74,23 @@ def make_algo(algo: str, cfg: dict[str, Any], env_cfg: EnvConfig, sim: SimParams
         raise ConfigError(f"config section 'rejax' for {algo}: {e}") from None
 
 
-def steps_per_iteration(algo: str, agent: Any) -> int:
-    if algo == "ppo":
+def steps_per_iteration(agent: Any) -> int:
+    """Env steps per seed of one rejax ``train_iteration``: an on-policy algorithm's
+    (rejax's ``OnPolicyMixin``: PPO) rollout of ``num_steps`` in each env, else one
+    step of each env (SAC, DQN)."""
+    if isinstance(agent, OnPolicyMixin):
         return agent.num_envs * agent.num_steps
     return agent.num_envs
 
 
-def iterations_per_chunk(algo: str, agent: Any, cfg: dict[str, Any]) -> int:
-    return max(1, math.ceil(cfg["train"]["chunk_steps"] / steps_per_iteration(algo, agent)))
+def iterations_per_chunk(agent: Any, cfg: dict[str, Any]) -> int:
+    return max(1, math.ceil(cfg["train"]["chunk_steps"] / steps_per_iteration(agent)))
 
 
-def extract_net(algo: str, ts: Any) -> dict[str, Any]:
-    """The acting network of a rejax train state as a plain layer list."""
-    if algo == "dqn":
+def extract_net(ts: Any) -> dict[str, Any]:
+    """The acting network of a rejax train state as a plain layer list: its actor's
+    (``actor_ts``: SAC, PPO), else its Q network's (``q_ts``: DQN acts by argmax)."""
+    if not hasattr(ts, "actor_ts"):
         p = ts.q_ts.params["params"]
         names = sorted(p, key=lambda n: int(n.split("_")[1]))
         layers = [p[n] for n in names]
@@ -130,8 +134,8 @@ class RejaxRunner:
                  total_timesteps: int):
         self.algo_name = algo
         self.agent = make_algo(algo, cfg, env, sim, total_timesteps)
-        self.iters = iterations_per_chunk(algo, self.agent, cfg)
-        self.chunk_steps = self.iters * steps_per_iteration(algo, self.agent)
+        self.iters = iterations_per_chunk(self.agent, cfg)
+        self.chunk_steps = self.iters * steps_per_iteration(self.agent)
         agent, iters = self.agent, self.iters
         evaluate = make_evaluator(algo, cfg, sim, env)
 
@@ -139,12 +143,12 @@ class RejaxRunner:
             return jax.lax.fori_loop(0, iters, lambda _, s: agent.train_iteration(s), ts)
 
         def eval_ts(ts):
-            return evaluate(extract_net(algo, ts))
+            return evaluate(extract_net(ts))
 
         self.init = jax.jit(jax.vmap(lambda k: _uniform_sampling(agent.init_state(k))))
         self.chunk = jax.jit(jax.vmap(chunk))
         self.evaluate = jax.jit(jax.vmap(eval_ts))
-        self.nets = jax.jit(jax.vmap(lambda ts: extract_net(algo, ts)))
+        self.nets = jax.jit(jax.vmap(extract_net))
 
     def init_state(self, seeds: list[int]):
         keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
@@ -163,7 +167,7 @@ def train_rejax(spec: RunSpec) -> TrainResult:
     """The rejax training loop of :func:`reload.train.train` (in ``spec.run_dir``, locked)."""
     algo, cfg, env, sim = spec.algo, spec.cfg, spec.env, spec.sim
     runner = RejaxRunner(algo, cfg, env, sim, spec.timesteps)
-    activation, head = activation_of(algo, cfg), HEAD_OF[algo]
+    activation, head = activation_of(algo, cfg), spec.algorithm.head
 
     def meta_of(**kw):
         return policy_meta(algo, "rejax", cfg, env, sim, activation=activation, head=head, **kw)

@@ -28,10 +28,10 @@ from flax import serialization
 from reload import provenance
 from reload.ckpt import CheckpointError, read_file, save_policy, write_file
 from reload.fileio import atomic_write, atomic_write_bytes
-from reload.policies.trained import HEAD_OF, net_action
+from reload.policies.trained import net_action
 from reload.sim.params import SimParams
 from reload.sim.rollout import rollout
-from reload.train.config import EnvConfig, activation_of
+from reload.train.config import ALGORITHMS, EnvConfig, activation_of
 from reload.train.spec import Runner, RunSpec
 
 #: ``wall_s``: seconds of wall time since the run started (compilation included;
@@ -271,7 +271,7 @@ def make_evaluator(algo: str, cfg: dict[str, Any], sim: SimParams, env: EnvConfi
     if env is None:
         env = EnvConfig.from_config(cfg)
     n = int(cfg["train"]["eval_episodes"])
-    act_kw = dict(activation=activation or activation_of(algo, cfg), head=HEAD_OF[algo],
+    act_kw = dict(activation=activation or activation_of(algo, cfg), head=ALGORITHMS[algo].head,
                   normalize=env.normalize, features=env.features)
     def evaluate(net):
         def act(k, obs, carry, state):

@@ -23,14 +23,12 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from reload.ckpt import CheckpointError
 from reload.fileio import atomic_write
-from reload.policies.trained import HEAD_OF
 from reload.sim.params import SimParams
 from reload.train.config import ConfigError, EnvConfig
 from reload.train.run import (
@@ -78,10 +76,16 @@ def _torch_thread_count(n: int | None):
         torch.set_num_threads(before)
 
 
-def _env_id(algo: str, observation: str) -> str:
-    if algo == "dqn":
-        return "reload/SimpleSimDiscrete-v0"
-    return "reload/SimpleSimAbsolute-v0" if observation == "absolute" else "reload/SimpleSim-v0"
+def env_id(sim: SimParams) -> str:
+    """The registered Gymnasium id (:data:`reload.envs.ENV_IDS`) whose options ``sim``
+    has, the first that names any (the action format before the observation), else
+    the plain ``reload/SimpleSim-v0``; ``gymnasium.make`` is given ``sim`` itself."""
+    from reload.envs import ENV_IDS
+
+    for name, options in ENV_IDS.items():
+        if options and all(getattr(sim, k) == v for k, v in options.items()):
+            return name
+    return "reload/SimpleSim-v0"
 
 
 def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
@@ -97,7 +101,7 @@ def make_env(algo: str, sim: SimParams, env_cfg: EnvConfig):
     from reload.policies.features import feature_size, obs_features
 
     # a TimeLimit of the run's own max_budget (the id's is the default budget's)
-    env = gym.make(_env_id(algo, sim.observation), params=sim, max_episode_steps=sim.max_budget)
+    env = gym.make(env_id(sim), params=sim, max_episode_steps=sim.max_budget)
     features = env_cfg.features
     env = reward_part(env_cfg.reward).wrap_gym(env)
     if env_cfg.normalize:
@@ -125,15 +129,34 @@ def _activation_name(policy) -> str:
     return names[fn]
 
 
-def extract_net(algo: str, model) -> tuple[dict[str, Any], str]:
+def _acting_layers(pol) -> list[Any]:
+    """The linear layers of an SB3 policy's acting network, where its policy class keeps
+    them: an actor (SAC's ``SACPolicy``), an actor-critic's policy branch and action
+    head (PPO's ``ActorCriticPolicy``), else a Q network (DQN's ``DQNPolicy``)."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.sac.policies import SACPolicy
+
+    if isinstance(pol, SACPolicy):
+        return _linear_layers(pol.actor.latent_pi.modules()) + [pol.actor.mu]
+    if isinstance(pol, ActorCriticPolicy):
+        return _linear_layers(pol.mlp_extractor.policy_net.modules()) + [pol.action_net]
+    return _linear_layers(pol.q_net.q_net.modules())
+
+
+def _sb3_class(algo: str):
+    """stable-baselines3's class of the same name (``ppo``: ``sb3.PPO``)."""
+    import stable_baselines3 as sb3
+
+    cls = getattr(sb3, algo.upper(), None)
+    if cls is None:
+        raise ConfigError(f"--backend sb3: stable-baselines3 has no {algo.upper()}")
+    return cls
+
+
+def extract_net(model) -> tuple[dict[str, Any], str]:
     """The acting network of an SB3 model as ``(layer list, activation)``."""
     pol = model.policy
-    if algo == "ppo":
-        layers = _linear_layers(pol.mlp_extractor.policy_net.modules()) + [pol.action_net]
-    elif algo == "sac":
-        layers = _linear_layers(pol.actor.latent_pi.modules()) + [pol.actor.mu]
-    else:
-        layers = _linear_layers(pol.q_net.q_net.modules())
+    layers = _acting_layers(pol)
     net = {"layers": {str(i): {"kernel": lay.weight.detach().cpu().numpy().T.copy(),
                                "bias": lay.bias.detach().cpu().numpy().copy()}
                       for i, lay in enumerate(layers)}}
@@ -145,9 +168,7 @@ def train_sb3(spec: RunSpec) -> TrainResult:
     ``spec.run_dir``, locked), with :func:`torch_threads` torch threads."""
     threads = torch_threads(spec.cfg["sb3"].get("torch_threads"))
     with _torch_thread_count(threads):
-        return _train_sb3(spec.algo, spec.timesteps, spec.seed_list, spec.cfg, spec.env,
-                          spec.sim, spec.run_dir, spec.observation, spec.resume,
-                          spec.progress, spec.run_args, spec.on_eval)
+        return _train_sb3(spec)
 
 
 def _eval_callback(BaseCallback, evaluate, prog, eval_every: int, timesteps: int):
@@ -187,20 +208,24 @@ def _eval_callback(BaseCallback, evaluate, prog, eval_every: int, timesteps: int
     return EvalProgress
 
 
-def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir: Path,
-               observation, resume, progress, run_args, on_eval=None):
+def _train_sb3(spec: RunSpec) -> TrainResult:
     import jax
-    import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
+    algo, timesteps, seed_list, cfg, env_cfg, sim = (spec.algo, spec.timesteps,
+                                                      spec.seed_list, spec.cfg, spec.env,
+                                                      spec.sim)
+    run_dir, observation, resume, on_eval = (spec.run_dir, spec.observation, spec.resume,
+                                             spec.on_eval)
+    head = spec.algorithm.head
     sbcfg = cfg["sb3"]
-    cls = {"ppo": sb3.PPO, "sac": sb3.SAC, "dqn": sb3.DQN}[algo]
+    cls = _sb3_class(algo)
     eval_every = int(cfg["train"]["chunk_steps"]) * int(cfg["train"]["eval_every"])
     eval_every = int(sbcfg.get("eval_freq", eval_every))
     files = RunFiles(run_dir, algo, "sb3", observation, seed_list,
                      keep_rows_upto=None if not resume else 10**18)
-    prog = Progress(progress, algo, timesteps, 1)
+    prog = Progress(spec.progress, algo, timesteps, 1)
     if prog.out is not None:
         import torch
 
@@ -213,13 +238,13 @@ def _train_sb3(algo, timesteps, seed_list, cfg, env_cfg: EnvConfig, sim, run_dir
     by_step: dict[int, dict[int, float]] = {}
 
     def evaluate(model, seed, step):
-        net, act = extract_net(algo, model)
+        net, act = extract_net(model)
         if act not in evaluators:
             evaluators[act] = jax.jit(make_evaluator(algo, cfg, sim, env_cfg, activation=act))
         r = float(np.mean(jax.device_get(evaluators[act](net))))
         files.log_eval(step, {seed: r})
         meta_of = lambda **kw: policy_meta(algo, "sb3", cfg, env_cfg, sim,  # noqa: E731
-                                           activation=act, head=HEAD_OF[algo], **kw)
+                                           activation=act, head=head, **kw)
         save_policies(files, {seed: net}, {seed: r}, step, meta_of)
         last_returns[seed] = r
         at_step = by_step.setdefault(step, {})  # seeds train one after the other

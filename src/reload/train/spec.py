@@ -1,6 +1,7 @@
-"""What one training run is, handed from :func:`reload.train.train` to a backend as
-one frozen :class:`RunSpec`, and what a chunked backend's runner provides
-(:class:`Runner`, read by :func:`reload.train.run.train_chunked`)."""
+"""What one training run is, handed from :func:`reload.train.train` to a backend
+(:mod:`reload.train.backends`) as one frozen :class:`RunSpec`, and what a chunked
+backend's runner provides (:class:`Runner`, read by
+:func:`reload.train.run.train_chunked`)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from reload.sim.params import SimParams
-from reload.train.config import EnvConfig
+from reload.train.config import ALGORITHMS, AlgoSpec, EnvConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +42,11 @@ class RunSpec:
     @property
     def seed_list(self) -> list[int]:
         return list(self.seeds)
+
+    @property
+    def algorithm(self) -> AlgoSpec:
+        """The spec of the algorithm trained (what a backend asks instead of its name)."""
+        return ALGORITHMS[self.algo]
 
 
 class Runner(Protocol):

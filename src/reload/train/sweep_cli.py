@@ -3,19 +3,17 @@
 Expected errors (a bad search space, a bad argument) are :class:`ConfigError`s, which
 the command line prints as one ``error:`` line with exit code 2."""
 
-from __future__ import annotations
-
 from enum import StrEnum
 from pathlib import Path
 
 import typer
 
-from reload.train.config import ALGOS
-
-Algo = StrEnum("Algo", {a: a for a in ALGOS})  # every algorithm train() knows
-
 
 def register(app: typer.Typer) -> None:
+    from reload.train.config import ALGORITHMS
+
+    Algo = StrEnum("Algo", {a: a for a in ALGORITHMS})  # every algorithm train() knows
+
     @app.command("sweep")
     def sweep_cmd(
         algo: Algo | None = typer.Option(None, "--algo", help="the algorithm to tune "

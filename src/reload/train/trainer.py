@@ -28,20 +28,10 @@ import yaml
 from reload.fileio import atomic_write_bytes, lock_run_dir
 from reload.sim import registry
 from reload.sim.params import SimParams
-from reload.train.config import (
-    ACTION_OF,
-    ALGORITHMS,
-    DEFAULT_OBSERVATION,
-    OWN_ALGOS,
-    ConfigError,
-    EnvConfig,
-    check_algo,
-    load_config,
-)
+from reload.train.backends import BACKENDS, DEFAULT_BACKEND, selectable_backends
+from reload.train.config import ALGORITHMS, ConfigError, EnvConfig, algorithm, load_config
 from reload.train.run import TrainResult
 from reload.train.spec import RunSpec
-
-BACKENDS = ("rejax", "sb3")
 
 
 def train(
@@ -51,7 +41,7 @@ def train(
     config: str | Path | dict[str, Any] | None = None,
     out_dir: str | Path | None = None,
     observation: str | None = None,
-    backend: str = "rejax",
+    backend: str = DEFAULT_BACKEND,
     resume: bool = False,
     progress: bool | Callable[[str], None] = True,
     seed: int = 0,
@@ -60,7 +50,8 @@ def train(
     worlds: list[dict[str, Any]] | None = None,
     init: str | Path | None = None,
 ) -> TrainResult:
-    """Train ``algo`` ("sac", "ppo", "dqn", "ppo-set", "ppo-rnn" or "ppo-cnn") for ``timesteps``
+    """Train ``algo`` (a name of :data:`reload.train.config.ALGORITHMS`: "sac", "ppo", "dqn",
+    "ppo-set", "ppo-rnn", "ppo-cnn", or one registered since) for ``timesteps``
     env steps per seed.
 
     ``seeds`` runs K seeds (``seed, seed + 1, ...``) in parallel (vmapped) with the
@@ -99,7 +90,7 @@ def train(
         cfg["env"]["features"] = "raw"
         env = dataclasses.replace(env, features="raw")
     sim_kw = dict(env_options or {})
-    sim_kw.update(observation=observation, action=ACTION_OF[algo])
+    sim_kw.update(observation=observation, action=ALGORITHMS[algo].action)
     sim = SimParams().replace(**sim_kw)
     _check_start(algo, backend, cfg, sim, worlds, init)
     run_dir = Path(out_dir or f"runs/{algo}-{backend}-{observation}")
@@ -136,19 +127,20 @@ def _run_args(algo, timesteps, seed_list, observation, backend, env_options, wor
 def _backend_and_observation(algo: str, backend: str, observation: str | None
                              ) -> tuple[str, str]:
     """The backend that trains ``algo`` and the observation it reads, checked."""
-    check_algo(algo)
-    if backend not in BACKENDS:
-        raise ConfigError(f"unknown backend {backend!r}: choose one of {list(BACKENDS)}")
-    if algo in OWN_ALGOS:
-        if backend == "sb3":
-            raise ConfigError(f"{algo} trains with reload's own JAX PPO; --backend sb3 has "
-                              "no set or recurrent network")
-        backend = "jax"
-    observation = DEFAULT_OBSERVATION[algo] if observation is None else observation
+    spec = algorithm(algo)
+    if backend not in selectable_backends():
+        raise ConfigError(f"unknown backend {backend!r}: choose one of "
+                          f"{selectable_backends()}")
+    if backend not in spec.backends:
+        if backend != DEFAULT_BACKEND:  # asked for by name: say why not
+            raise ConfigError(f"{algo} trains with {BACKENDS[spec.backend].description}; "
+                              f"--backend {backend} has no {spec.network} network")
+        backend = spec.backend
+    observation = spec.observation if observation is None else observation
     if observation not in registry.names("observation"):
         raise ConfigError(f"unknown observation {observation!r}: choose one of "
                           f"{list(registry.names('observation'))}")
-    only = ALGORITHMS[algo].observations  # the map images: read by their own algorithm
+    only = spec.observations  # the map images: read by their own algorithm
     if only is not None and observation not in only:
         raise ConfigError(f"{algo} reads a map image: --observation must be one of "
                           f"{list(only)}, not {observation!r}")
@@ -161,17 +153,16 @@ def _backend_and_observation(algo: str, backend: str, observation: str | None
 
 
 def _check_start(algo, backend, cfg, sim, worlds, init) -> None:
-    """Worlds and a start checkpoint only with reload's own PPO; bad ones fail here,
-    before the run directory."""
-    if (worlds or init is not None) and backend != "jax":
+    """Worlds and a start checkpoint only with a backend that trains them (reload's own
+    PPO); bad ones fail here, before the run directory."""
+    check = BACKENDS[backend].check_start
+    if (worlds or init is not None) and check is None:
+        own = [n for n, a in ALGORITHMS.items()
+               if any(BACKENDS[b].check_start for b in a.backends if b in BACKENDS)]
         raise ConfigError(f"worlds and init (--world, --init) train with reload's own PPO "
-                          f"(ppo-set, ppo-rnn, ppo-cnn), not {algo} with {backend}")
-    if backend == "jax":
-        from reload.train.ppo_set import PPOConfig, init_network, mix_worlds, network_config
-
-        mix_worlds(sim, worlds)
-        if init is not None:
-            init_network(init, algo, network_config(algo, PPOConfig.from_config(cfg)))
+                          f"({', '.join(own)}), not {algo} with {backend}")
+    if check is not None:
+        check(algo, cfg, sim, worlds, init)
 
 
 #: the files of a training run directory (and of its seeds' subdirectories)
@@ -217,14 +208,4 @@ def _train_locked(spec: RunSpec) -> TrainResult:
         text = yaml.safe_dump({"run": spec.run_args, "config": cfg}, sort_keys=False)
         atomic_write_bytes(run_dir / "config.yaml", text.encode())
 
-    if spec.backend == "jax":
-        from reload.train.ppo_set import train_set_ppo
-
-        return train_set_ppo(spec)
-    if spec.backend == "sb3":
-        from reload.train.sb3_backend import train_sb3
-
-        return train_sb3(spec)
-    from reload.train.rejax_backend import train_rejax
-
-    return train_rejax(spec)
+    return BACKENDS[spec.backend].train(spec)
