@@ -4,6 +4,7 @@ plugin module registers a toy part, and the command line (``reload evaluate``,
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import subprocess
@@ -73,9 +74,77 @@ register_reward(Half())
 '''
 
 
+ALGO_PLUGIN = '''
+import jax
+import jax.numpy as jnp
+
+from reload.policies.features import feature_size
+from reload.sim.actions import action_format
+from reload.train.backends import Backend, register_backend
+from reload.train.config import AlgoSpec, register_algorithm
+from reload.train.run import make_evaluator, policy_meta, train_chunked
+
+
+class HillClimb:
+    """The recipe's runner (reload.train.spec.Runner): a linear policy that keeps a
+    random change of its weights when the change evaluates better."""
+
+    def __init__(self, spec):
+        self.spec, self.chunk_steps = spec, int(spec.cfg["train"]["chunk_steps"])
+        n_in = feature_size(spec.sim, spec.env.features)
+        self.shape = (n_in, action_format(spec.sim).output_size)
+        self.score = make_evaluator(spec.algo, spec.cfg, spec.sim, spec.env)
+        self.chunk = jax.jit(jax.vmap(self._chunk))
+        self.evaluate = jax.jit(jax.vmap(lambda ts: self.score(ts["net"])))
+
+    def init_state(self, seeds):
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+        net = {"layers": {"0": {"kernel": jnp.zeros((len(seeds), *self.shape)),
+                                "bias": jnp.zeros((len(seeds), self.shape[1]))}}}
+        return {"net": net, "key": keys, "step": jnp.zeros((len(seeds),), jnp.int32)}
+
+    def _chunk(self, ts):
+        key, k = jax.random.split(ts["key"])
+        leaves, tree = jax.tree.flatten(ts["net"])
+        ks = jax.random.split(k, len(leaves))
+        moved = jax.tree.unflatten(tree, [a + 0.3 * jax.random.normal(q, a.shape)
+                                          for a, q in zip(leaves, ks)])
+        better = self.score(moved).mean() > self.score(ts["net"]).mean()
+        net = jax.tree.map(lambda a, b: jnp.where(better, a, b), moved, ts["net"])
+        return {"net": net, "key": key, "step": ts["step"] + self.chunk_steps}
+
+    def nets(self, ts):
+        return ts["net"]
+
+    def global_step(self, ts):
+        return int(ts["step"][0])
+
+    def extra_meta(self, ts):
+        return [{} for _ in range(ts["step"].shape[0])]
+
+
+def train_hill_climb(spec):
+    meta_of = lambda **kw: policy_meta(spec.algo, spec.backend, spec.cfg, spec.env,  # noqa
+                                       spec.sim, activation=spec.algorithm.activation,
+                                       head=spec.algorithm.head, **kw)
+    return train_chunked(HillClimb(spec), spec, meta_of)
+
+
+register_backend(Backend("recipe-hill-climb", "the recipe's hill climbing", train_hill_climb,
+                         selectable=False))
+register_algorithm(AlgoSpec("recipe-climb", "hill climbing", backends=("recipe-hill-climb",),
+                            activation="tanh", config_file=__file__.replace(".py", ".yaml"),
+                            sections=("version", "algo", "env", "train")))
+'''
+
+ALGO_CONFIG = {"version": 1, "algo": "recipe-climb", "env": {"normalize": True},
+               "train": {"chunk_steps": 100, "eval_every": 1, "eval_episodes": 4}}
+
+
 def _reload(tmp: Path, *args: str, timeout: int = 900) -> subprocess.CompletedProcess:
-    """``reload ARGS`` in a fresh process that first imports the plugin."""
-    (tmp / "recipe_plugin.py").write_text(PLUGIN)
+    """``reload ARGS`` in a fresh process that first imports the plugins."""
+    (tmp / "recipe_plugin.py").write_text(PLUGIN + ALGO_PLUGIN)
+    (tmp / "recipe_plugin.yaml").write_text(yaml.safe_dump(ALGO_CONFIG))
     code = ("import sys, recipe_plugin\n"
             "from reload.cli import main\n"
             f"sys.argv = ['reload', *{list(args)!r}]\n"
@@ -131,6 +200,37 @@ def test_recipe_a_reward_trains_through_the_cli(tmp_path):
                   str(cfg), "--out", str(tmp_path / "bad"), "--quiet")
     assert bad.returncode == 2 and "no-such-reward" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_recipe_an_algorithm_trains_through_the_cli(tmp_path):
+    """An algorithm and its backend registered by a plugin: listed by ``reload train
+    --help``, trained by ``reload train --algo``, evaluated from its checkpoint, with
+    no edit to reload."""
+    helped = _reload(tmp_path, "train", "--help")
+    assert helped.returncode == 0 and "recipe-climb" in helped.stdout, helped.stderr[-2000:]
+    out = tmp_path / "run"
+    r = _reload(tmp_path, "train", "--algo", "recipe-climb", "--timesteps", "500",
+                "--seeds", "2", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr[-3000:]
+    with open(out / "curves.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {(r["algo"], r["backend"]) for r in rows} == {("recipe-climb", "recipe-hill-climb")}
+    for seed in ("0", "1"):  # the runner keeps a change only when it evaluates better
+        rets = [float(r["eval_return"]) for r in rows if r["seed"] == seed]
+        assert len(rets) == 6 and rets == sorted(rets), rets
+    ev = _reload(tmp_path, "evaluate", "-p", str(out / "best.ckpt"), "--episodes", "3",
+                 "--quiet", "--out", str(tmp_path / "ev"))
+    assert ev.returncode == 0, ev.stderr[-2000:]
+    # the spec's schema is its own: a section it does not read is refused, in one line
+    bad = _reload(tmp_path, "train", "--algo", "recipe-climb", "--timesteps", "100",
+                  "--config", str(_write(tmp_path / "bad.yaml", {"rejax": {}})),
+                  "--out", str(tmp_path / "bad"), "--quiet")
+    assert bad.returncode == 2 and "rejax" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def _write(path: Path, data: dict) -> Path:
+    path.write_text(yaml.safe_dump(data))
+    return path
 
 
 def test_the_plugin_is_what_the_docs_show():
