@@ -55,36 +55,40 @@ def _fork_message(what: str) -> str:
             "with multiprocessing, use a 'spawn' or 'forkserver' context.")
 
 
-# Set in a forked child when JAX had started in the parent (cheap, safe at-fork hooks:
-# they only copy a flag; the check that uses it runs when an env is built).
-_jax_started_at_fork = False
-_forked_after_jax = False
+# The process in which a SimpleSim env first ran JAX (None: none has here or in an
+# ancestor). A fork copies it, so a forked child sees its parent's pid here and knows
+# that JAX's thread pools were started before the fork: public facts (the pid), no
+# at-fork hook and no look into JAX's private backend state. JAX started by other code
+# and never by an env is not seen (docs/quickstart.md says so).
+_jax_started_in: int | None = None
 
 
-def _jax_started() -> bool:
-    try:
-        from jax._src import xla_bridge
-
-        return bool(xla_bridge.backends_are_initialized())
-    except Exception:  # a JAX without this private helper: assume it has started
-        return True
+def _note_jax_start() -> None:
+    """Record that this process runs JAX now (called as an env is built)."""
+    global _jax_started_in
+    if _jax_started_in is None:
+        _jax_started_in = os.getpid()
 
 
-def _before_fork() -> None:
-    global _jax_started_at_fork
-    _jax_started_at_fork = _jax_started()
-
-
-def _after_fork_in_child() -> None:
-    global _forked_after_jax
-    _forked_after_jax = _forked_after_jax or _jax_started_at_fork
-
-
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(before=_before_fork, after_in_child=_after_fork_in_child)
+def forked_after_jax() -> bool:
+    """Whether this process is a fork of one in which a SimpleSim env had run JAX."""
+    return _jax_started_in is not None and _jax_started_in != os.getpid()
 
 
 def _calling_frames(depth: int = 8):
+    """The frames of the env's constructor's callers (at most ``depth``).
+
+    Read for two checks that gymnasium 1.4 gives an env no public means to make,
+    which is why they look at its callers (issue 31 asked for public means; none
+    exists, as checked against gymnasium 1.4's source): ``gymnasium.make`` keeps its
+    ``max_episode_steps`` argument to itself (it is not among the env's keyword
+    arguments, and the ``EnvSpec`` it sets on the env says ``max_episode_steps=None``)
+    and adds the ``TimeLimit`` after the env is built; a registered
+    ``additional_wrappers`` entry, which would see that TimeLimit, makes
+    ``make_vec(..., vectorization_mode="vector_entry_point")`` refuse the id. And
+    ``AsyncVectorEnv`` builds an env in the parent before it reads its ``context``
+    and forks, the only moment at which the fork can still be refused (after it,
+    JAX's own at-fork warning has fired and the worker is deadlocked)."""
     f = sys._getframe(2)
     for _ in range(depth):
         if f is None:
@@ -99,7 +103,7 @@ def _check_process(what: str) -> None:
     any worker exists) for a ``gymnasium.vector.AsyncVectorEnv`` about to fork its
     workers. AsyncVectorEnv builds one env in the parent first to read the spaces,
     which is where the second case is caught."""
-    if _forked_after_jax:
+    if forked_after_jax():
         raise ForkError(_fork_message(what))
     from gymnasium.vector import AsyncVectorEnv
 
@@ -210,6 +214,7 @@ class SimpleSimEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, params: SimParams | None = None,
                  **options: Any):
         _check_process(type(self).__name__)
+        _note_jax_start()
         prefer_inline_dispatch()  # one small call per step: inline is 3x faster (dispatch.py)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode={render_mode!r}: must be None or one of {RENDER_MODES}")
@@ -394,6 +399,7 @@ class SimpleSimVectorEnv(VectorEnv):
                  params: SimParams | None = None, max_episode_steps: int | None = None,
                  **options: Any):
         _check_process(type(self).__name__)
+        _note_jax_start()
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r}: must be an integer >= 1")
         if render_mode is not None and render_mode not in RENDER_MODES:
