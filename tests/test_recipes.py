@@ -239,6 +239,8 @@ def test_the_plugin_is_what_the_docs_show():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
     for name in ("class WithTime(RelativeObservation)", "class Perfect(Detector)",
                  "class Half(Reward)", "register_reward(Half())",
-                 "register_detector(Perfect())", "register_observation_format(WithTime())"):
-        assert name in doc and name in PLUGIN, name
+                 "register_detector(Perfect())", "register_observation_format(WithTime())",
+                 "def train_hill_climb(spec)", 'register_backend(Backend("recipe-hill-climb"',
+                 'AlgoSpec("recipe-climb", "hill climbing", backends=("recipe-hill-climb",)'):
+        assert name in doc and name in PLUGIN + ALGO_PLUGIN, name
     assert textwrap.dedent(PLUGIN)  # the plugin is importable text
