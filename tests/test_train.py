@@ -713,3 +713,16 @@ def test_pretrained_worlds_is_shipped_beside_pretrained_with_its_worlds():
     # ahead of the hand-crafted policy in each of its worlds (paired CI above 0)
     assert all(w["episodes"] == 1000 and w["vs_handcrafted"]["ci95"][0] > 0
                for w in by.values())
+
+
+def test_the_sb3_env_id_is_the_registered_one_of_the_runs_formats():
+    """The sb3 backend picks its Gymnasium id from the run's action format and
+    observation (reload.envs.ENV_IDS), not from the algorithm's name."""
+    from reload.sim.params import SimParams
+    from reload.train.sb3_backend import env_id
+
+    base = SimParams()
+    assert env_id(base) == "reload/SimpleSim-v0"
+    assert env_id(base.replace(action="discrete")) == "reload/SimpleSimDiscrete-v0"
+    assert env_id(base.replace(observation="absolute")) == "reload/SimpleSimAbsolute-v0"
+    assert env_id(base.replace(observation="relative+counts")) == "reload/SimpleSim-v0"
