@@ -149,10 +149,36 @@ def test_the_front_shows_only_from_the_front_half_plane():
     assert atlas[0, tv, u0, v0].mean() > atlas[1, tv, u0, v0].mean() + 0.3
 
 
-def test_empty_slots_and_a_camera_inside_a_target_show_nothing():
-    st = scene([(50.0, 250.0), (200.0, 250.0)])  # the first under the robot
+def test_a_camera_inside_a_target_sees_it_fill_the_frame_and_nothing_behind():
+    st = scene([(55.0, 252.0), (200.0, 250.0)])  # the first under the robot
     fr = render(st)
-    assert fr.visible[0] == 0.0 and fr.visible[1] == pytest.approx(1.0)
+    assert fr.visible[0] == pytest.approx(1.0) and fr.coverage[0] == pytest.approx(1.0)
+    assert tuple(fr.boxes[0]) == (0.0, 0.0, S, S)
+    assert tuple(fr.anchor[0]) == pytest.approx((S / 2, S / 2))
+    assert fr.visible[1] == 0.0 and fr.coverage[1] == 0.0  # hidden behind the first
+    alone = render(scene([(200.0, 250.0)]))
+    assert np.abs(fr.rgb - alone.rgb).mean() > 0.05  # the frame shows the first, not the scene
+
+
+def test_a_close_target_overflows_the_frame_with_its_box_clipped_and_its_anchor_inside():
+    d, off = 70.0, 14.0  # its centre 11 degrees off the heading: in view, the box cut
+    fr = render(scene([(50.0 + d, 250.0 - off)]))
+    x0, y0, x1, y1 = fr.boxes[0]
+    assert (y0, y1) == (0.0, S) and x1 == S and 0.0 < x0 < S / 2
+    full_h = 2 * F * R / (math.hypot(d, off) * math.cos(math.atan2(off, d)) - R)
+    assert fr.visible[0] < S / full_h  # the share of its extent in the frame
+    assert fr.coverage[0] == pytest.approx((x1 - x0) / S, abs=0.02)  # whole columns
+    cx = fr.center[0][0]
+    assert x0 < cx < S  # the projected centre is in the frame, near its edge
+    assert tuple(fr.anchor[0]) == pytest.approx((0.5 * (x0 + x1), S / 2))
+    # a far target's anchor is its projected centre
+    far = render(scene([(350.0, 250.0 - off)]))
+    np.testing.assert_allclose(far.anchor[0], far.center[0])
+    b = far.boxes[0]  # its box, in whole columns, all of it shows
+    assert far.coverage[0] == pytest.approx((b[2] - b[0]) * (b[3] - b[1]) / S ** 2, rel=0.1)
+
+
+def test_empty_slots_show_nothing():
     st = core.make_state(P, robot_pos=(50.0, 250.0), robot_heading=0.0,
                          target_pos=[(200.0, 250.0)] + [(0.0, 0.0)] * 4)
     st = st._replace(num_targets=jnp.asarray(1, jnp.int32))  # slots 1-4 empty

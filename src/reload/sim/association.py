@@ -3,13 +3,19 @@
 A box detector reports, for one camera frame, K boxes ``x0, y0, x1, y1`` (pixels)
 with a score per class in [0, 1] and a flag saying whether the box counts (its
 top score reached the detector's threshold). The simulator knows where every
-target is, so it knows where each target's centre projects in the frame
-(``Frame.center``). :func:`associate` matches boxes to targets with these rules
-(docs/detector.md, "From boxes to probability vectors"):
+target is, so it knows where each target's centre projects in the frame and
+how far its extent reaches: ``Frame.anchor`` is the projected centre while the
+target's whole extent is in the frame, and the middle of the part in the frame
+(its box clipped to the frame) for a close target that overflows the frame or
+surrounds the camera (:mod:`reload.sim.frames`). :func:`associate` matches boxes
+to targets with these rules (docs/detector.md, "From boxes to probability vectors"):
 
 1. **A box covers a target** when the target is a candidate (in use and in the
-   field of view: ``geometry.in_fov & target_mask``) and its projected centre
-   lies inside the box (edges included).
+   field of view: ``geometry.in_fov & target_mask``) and its anchor lies inside
+   the box (edges included). (So a box of a target that fills the frame, or of
+   the part of it that shows at the frame's edge, covers it; with the projected
+   centre alone, a close target whose centre projects at the frame's edge would
+   need a box reaching exactly that edge.)
 2. **A box covering several targets** goes to the one nearest in depth (the
    smallest distance from the robot): the nearer target is in front, so it is
    the one the box most likely shows. Equal depths go to the lower slot.
@@ -83,8 +89,8 @@ def associate(boxes: Array, scores: Array, valid: Array, centers: Array, depth: 
     """Match one frame's boxes to its targets (module docstring, rules 1-6).
 
     ``boxes`` (K, 4) pixels ``x0, y0, x1, y1``; ``scores`` (K, N) class scores in
-    [0, 1]; ``valid`` (K,) bool; ``centers`` (T, 2) projected centres ``x, y``
-    in pixels; ``depth`` (T,) distances from the robot; ``candidates`` (T,) bool,
+    [0, 1]; ``valid`` (K,) bool; ``centers`` (T, 2) the targets' anchors ``x, y``
+    in pixels (``Frame.anchor``); ``depth`` (T,) distances from the robot; ``candidates`` (T,) bool,
     the slots in use and in view; ``missed``: one of :data:`MISSED_RULES`."""
     if missed not in MISSED_RULES:
         raise ValueError(f"missed detection rule {missed!r}: must be one of {MISSED_RULES}")

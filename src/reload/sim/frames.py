@@ -9,6 +9,8 @@ target slot's true box, visible fraction and projected centre (a detector's labe
     frame.boxes    # (T, 4) x0, y0, x1, y1 in pixels (x to the right, y down)
     frame.visible  # (T,) the fraction of each target's projected extent that shows
     frame.center   # (T, 2) where each target's centre projects
+    frame.anchor   # (T, 2) the point a detector's box must cover to be this target's
+    frame.coverage # (T,) the share of the frame's pixels that show the target
 
 The camera. A pinhole at the robot's centre, ``CAMERA_HEIGHT`` above the floor,
 looking level along the robot's heading. Its horizontal field of view is
@@ -54,12 +56,32 @@ left and right, its nearest point's top and bottom), clipped to the frame; zeros
 where ``visible`` is 0. ``visible`` is the fraction of that extent inside the frame
 times the fraction of its in-frame pixels that no wall or nearer target covers
 (both counted per column): 0 outside the field of view, behind a wall, fully
-hidden, for a camera inside the cylinder (the robot standing on the target) and
-for an empty slot. It is a fact about the pixels, not the simulator's ``in_fov``
+hidden, and for an empty slot. It is a fact about the pixels, not the simulator's ``in_fov``
 (which looks at the centre's bearing and the centre line of sight): a target whose
 centre is just outside the cone can still show its edge. ``center`` is the
 projection of the target's axis at mid-height (always the frame's middle row);
 ``(-1, -1)`` for a target whose centre is not in front of the camera.
+
+Close targets. A target nearer than about 120 units (at the default field of view
+of 30 degrees) is taller than the frame, and one nearer than about 60 overflows
+it on every side; its box is its extent clipped to the frame, so it can be the
+whole frame, and ``visible`` (the share of the extent in the frame) falls as it
+overflows, though the target fills the picture: ``coverage``, the share of the
+frame's pixels that show it, says that (1 for a target that fills the frame). A
+camera **inside** a target's cylinder (the robot standing on it, which the
+thesis's world allows unless ``solid_targets``) sees that target fill the frame:
+every column shows it (in front of everything else: its depth is ``NEAR``), the
+inside of the surface where the ray leaves the cylinder, in perspective (nearer
+than two radii, so taller than the frame); its box is the frame,
+``visible`` 1 (its extent is the frame), ``coverage`` 1.
+
+The anchor. ``anchor`` is the point of the frame that stands for the target when
+boxes are matched to targets (:mod:`reload.sim.association`): its projected
+``center`` while its whole extent lies in the frame, and the middle of its box
+(its extent clipped to the frame) where the extent overflows the frame or
+surrounds the camera. A target whose box is cut by the frame's edge is then
+matched by a box of the part that shows, which a detector can see, and not by
+one that must reach a centre at (or beyond) the frame's edge.
 """
 
 from __future__ import annotations
@@ -105,6 +127,8 @@ class Frame(NamedTuple):
     boxes: Array  # (T, 4) float32 x0, y0, x1, y1 in pixels, zeros where not visible
     visible: Array  # (T,) float32 in [0, 1]
     center: Array  # (T, 2) float32 (x, y) pixels
+    anchor: Array  # (T, 2) float32 (x, y) pixels: the point a box must cover (module doc)
+    coverage: Array  # (T,) float32 in [0, 1]: the share of the frame's pixels showing it
 
 
 # ---------------------------------------------------------------------------
@@ -206,18 +230,31 @@ def _camera(state: SimState, params: SimParams) -> _Camera:
     return _Camera(s, focal, state.robot_pos, fwd, right, dirs)
 
 
-def _target_depths(cam: _Camera, state: SimState, params: SimParams) -> Array:
-    """(S, T) the depth at which each column's ray enters each target's cylinder;
-    inf where it misses, for an empty slot and when the camera is inside."""
+def inside(state: SimState, params: SimParams) -> Array:
+    """(T,) bool: the camera (the robot's centre) is inside the slot's cylinder, a
+    target in use closer than ``target_radius`` (the robot standing on it)."""
+    rel = state.target_pos - state.robot_pos
+    return (jnp.sum(rel ** 2, axis=-1) <= params.target_radius ** 2) & target_mask(state, params)
+
+
+def _target_depths(cam: _Camera, state: SimState, params: SimParams) -> tuple[Array, Array]:
+    """(S, T) twice: the depth at which each column's ray enters each target's
+    cylinder (inf where it misses and for an empty slot), and the depth of the
+    surface point its texture comes from. A camera inside a cylinder sees it fill
+    every column: its depth is ``NEAR`` (nearer than anything else) and its
+    texture is the surface where the ray leaves it."""
     rel = state.target_pos - cam.origin  # (T, 2)
     r2 = params.target_radius ** 2
     b = cam.dirs @ rel.T  # (S, T)
     a = jnp.sum(cam.dirs ** 2, axis=-1, keepdims=True)  # (S, 1)
-    c = jnp.sum(rel ** 2, axis=-1) - r2  # (T,) < 0: the camera is inside
+    c = jnp.sum(rel ** 2, axis=-1) - r2  # (T,) <= 0: the camera is inside
     disc = b * b - a * c
-    z = (b - jnp.sqrt(jnp.maximum(disc, 0.0))) / a
+    root = jnp.sqrt(jnp.maximum(disc, 0.0))
+    z = (b - root) / a
     ok = (disc >= 0.0) & (z > NEAR) & (c > 0.0) & target_mask(state, params)
-    return jnp.where(ok, z, jnp.inf)
+    zt = jnp.where(ok, z, jnp.inf)
+    within = inside(state, params)[None, :]
+    return jnp.where(within, NEAR, zt), jnp.where(within, (b + root) / a, zt)
 
 
 def _slab(o: Array, d: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
@@ -289,7 +326,7 @@ class _Columns(NamedTuple):
     s_color: Array  # (S, 3)
 
 
-def _columns(cam: _Camera, state: SimState, params: SimParams, zt: Array,
+def _columns(cam: _Camera, state: SimState, params: SimParams, zt: Array, ztex: Array,
              look: dict[str, Array]) -> _Columns:
     """What each column's ray meets first: its target (if nearer than the structure)
     and its structure, with their rows, texture and light."""
@@ -298,16 +335,20 @@ def _columns(cam: _Camera, state: SimState, params: SimParams, zt: Array,
     idx = jnp.argmin(zt, axis=-1)
     z = jnp.min(zt, axis=-1)
     shows = z < zs
-    zsafe = jnp.where(shows, z, 1.0)
-    hit = cam.origin[None, :] + zsafe[:, None] * cam.dirs
+    # the surface it shows (for a camera inside a target, where the ray leaves it:
+    # nearer than 2 radii, so taller than the frame)
+    ztx = jnp.where(shows, jnp.take_along_axis(ztex, idx[:, None], axis=-1)[:, 0], 1.0)
+    hit = cam.origin[None, :] + ztx[:, None] * cam.dirs
     normal = (hit - state.target_pos[idx]) / r
+    # seen from inside, the surface faces the camera the other way (for its light)
+    light_n = jnp.where(inside(state, params)[idx][:, None], -normal, normal)
     phi = jnp.arctan2(normal[:, 1], normal[:, 0]) - jnp.deg2rad(state.target_heading[idx])
     ubin = jnp.floor(jnp.mod(phi + jnp.pi, 2.0 * jnp.pi) * (TEX_U / (2.0 * jnp.pi)))
     ubin = jnp.clip(ubin.astype(jnp.int32), 0, TEX_U - 1)
     view = target_views(state)[idx]
     klass = view * camera.NUM_ICONS + jnp.mod(state.target_class[idx], camera.NUM_ICONS)
-    t_top = jnp.where(shows, half - f * (TARGET_HEIGHT - CAMERA_HEIGHT) * r / zsafe, jnp.inf)
-    t_bot = jnp.where(shows, half + f * CAMERA_HEIGHT * r / zsafe, jnp.inf)
+    t_top = jnp.where(shows, half - f * (TARGET_HEIGHT - CAMERA_HEIGHT) * r / ztx, jnp.inf)
+    t_bot = jnp.where(shows, half + f * CAMERA_HEIGHT * r / ztx, jnp.inf)
 
     axis_n = -jnp.sign(jnp.where(x_face, cam.dirs[:, 0], cam.dirs[:, 1]))
     s_normal = jnp.stack([jnp.where(x_face, axis_n, 0.0), jnp.where(x_face, 0.0, axis_n)], -1)
@@ -318,7 +359,7 @@ def _columns(cam: _Camera, state: SimState, params: SimParams, zt: Array,
     period = (0.6 + 2.0 * look["panel"][0]) * r
     seam = jnp.mod(along, period) < 0.08 * period
     color = color * (_shade(s_normal, look) * jnp.where(seam, 0.7, 1.0))[:, None]
-    return _Columns(t_top, t_bot, (klass * TEX_U + ubin) * TEX_V, _shade(normal, look),
+    return _Columns(t_top, t_bot, (klass * TEX_U + ubin) * TEX_V, _shade(light_n, look),
                     half - f * (height - CAMERA_HEIGHT * r) / zs, half + f * CAMERA_HEIGHT * r / zs,
                     zs, height, color)
 
@@ -458,7 +499,8 @@ def _compose(cam: _Camera, cols: _Columns, params: SimParams, look: dict[str, Ar
 # labels
 # ---------------------------------------------------------------------------
 def _labels(cam: _Camera, state: SimState, params: SimParams, zt: Array, zs: Array):
-    """(boxes (T, 4), visible (T,), center (T, 2)) of every target slot (module doc)."""
+    """(boxes (T, 4), visible (T,), center (T, 2), anchor (T, 2), coverage (T,)) of
+    every target slot (module doc)."""
     s, f, r = cam.size, cam.focal, params.target_radius
     half = 0.5 * s
     rel = state.target_pos - cam.origin
@@ -473,9 +515,10 @@ def _labels(cam: _Camera, state: SimState, params: SimParams, zt: Array, zs: Arr
     y0 = half - f * (TARGET_HEIGHT - CAMERA_HEIGHT) * r / zn
     y1 = half + f * CAMERA_HEIGHT * r / zn
     full = jnp.stack([x0, y0, x1, y1], axis=-1)
-    box = jnp.clip(full, 0.0, float(s))
+    within = inside(state, params)  # it surrounds the camera: its extent is the frame
+    box = jnp.where(within[:, None], jnp.array([0.0, 0.0, s, s]), jnp.clip(full, 0.0, float(s)))
     area = lambda b: (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])  # noqa: E731
-    in_frame = area(box) / jnp.maximum(area(full), 1e-6)
+    in_frame = jnp.where(within, 1.0, area(box) / jnp.maximum(area(full), 1e-6))
     # per column: each target's own rows, and those of them that show
     top = jnp.clip(half - f * (TARGET_HEIGHT - CAMERA_HEIGHT) * r / zt, 0.0, float(s))
     bot = jnp.clip(half + f * CAMERA_HEIGHT * r / zt, 0.0, float(s))
@@ -486,11 +529,17 @@ def _labels(cam: _Camera, state: SimState, params: SimParams, zt: Array, zs: Arr
     visible = jnp.where(total > 0, in_frame * shown / jnp.maximum(total, 1e-6), 0.0)
     visible = jnp.where(target_mask(state, params), jnp.clip(visible, 0.0, 1.0), 0.0)
     boxes = jnp.where((visible > 0)[:, None], box, 0.0)
+    coverage = jnp.where(target_mask(state, params), shown / float(s * s), 0.0)
     front = z > NEAR
     zc = jnp.maximum(z, NEAR)
     cx = jnp.where(front, jnp.clip(half + f * xr / zc, -1e4, 1e4), -1.0)
     cy = jnp.where(front, half + f * (CAMERA_HEIGHT - 0.5 * TARGET_HEIGHT) * r / zc, -1.0)
-    return boxes, visible, jnp.stack([cx, cy], axis=-1)
+    center = jnp.stack([cx, cy], axis=-1)
+    # the anchor: the projected centre while the whole extent is in the frame; the
+    # middle of the part in the frame where it overflows the frame (module doc)
+    mid = 0.5 * (boxes[:, :2] + boxes[:, 2:])
+    anchor = jnp.where(((visible > 0) & ((in_frame < 1.0 - 1e-4) | within))[:, None], mid, center)
+    return boxes, visible, center, anchor, jnp.clip(coverage, 0.0, 1.0)
 
 
 def render_frame(key: Array, state: SimState, params: SimParams) -> Frame:
@@ -499,11 +548,10 @@ def render_frame(key: Array, state: SimState, params: SimParams) -> Frame:
     ``key`` and ``state``; ``params`` is static)."""
     cam = _camera(state, params)
     look, seed = _look(key)
-    zt = _target_depths(cam, state, params)
+    zt, ztex = _target_depths(cam, state, params)
     # per column, then per pixel: the barrier keeps XLA from recomputing the columns'
     # arithmetic inside the per-pixel loops
-    cols = jax.lax.optimization_barrier(_columns(cam, state, params, zt, look))
+    cols = jax.lax.optimization_barrier(_columns(cam, state, params, zt, ztex, look))
     rgb = _compose(cam, cols, params, look, seed)
-    boxes, visible, center = _labels(cam, state, params, zt, cols.s_depth)
-    return Frame(rgb.astype(jnp.float32), boxes.astype(jnp.float32),
-                 visible.astype(jnp.float32), center.astype(jnp.float32))
+    labels = _labels(cam, state, params, zt, cols.s_depth)
+    return Frame(rgb.astype(jnp.float32), *(x.astype(jnp.float32) for x in labels))

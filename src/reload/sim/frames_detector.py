@@ -5,11 +5,13 @@ At every step :class:`FramesDetector` renders the robot's first-person RGB frame
 walls, every target, occlusion, clutter and noise), runs the project's own
 CenterNet (:mod:`reload.sim.boxnet`) on it, decodes K boxes with class scores,
 and matches them to the targets (:mod:`reload.sim.association`): a box goes to
-the target whose projected centre it covers (the nearest in depth if it covers
-several), the matched target's probability vector is the box's normalised
-class scores, a box that covers no target is dropped, and a target in view
-with no box is uniform or not observed (``SimParams.missed_detection``). The
-core counts a slot where ``geometry.in_fov & observed`` (``Detector.detect_observed``).
+the target whose anchor it covers (``Frame.anchor``: the projected centre, or
+the middle of the part in the frame for a target that overflows the frame; the
+nearest in depth if it covers several), the matched target's probability
+vector is the box's normalised class scores, a box that covers no target is
+dropped, and a target in view with no box is uniform or not observed
+(``SimParams.missed_detection``). The core counts a slot where
+``geometry.in_fov & observed`` (``Detector.detect_observed``).
 
 The step's randomness for the frame (clutter, lighting, pixel noise) comes from
 its :data:`KEY_DRAWS` uniforms, turned back into the 64 random bits of a
@@ -106,7 +108,7 @@ class FramesDetector(Detector):
         fr = self.frame(u, state, params)
         dets = self.boxes(fr.rgb, params)
         candidates = geom.in_fov & core.target_mask(state, params)
-        assoc = association.associate(dets.boxes, dets.scores, dets.valid, fr.center,
+        assoc = association.associate(dets.boxes, dets.scores, dets.valid, fr.anchor,
                                       geom.distance, candidates, params.missed_detection)
         return fr, dets, assoc
 
