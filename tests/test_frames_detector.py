@@ -3,6 +3,7 @@ detector in the step under jit and vmap, training, and the CLI's refusals."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import jax
@@ -135,6 +136,43 @@ def test_unobserved_rule_sees_no_more_than_the_uniform_rule(fresh_weights):
     assert np.all(seen["unobserved"] <= seen["uniform"])
 
 
+class _TrueBoxes(FramesDetector):
+    """An oracle: its boxes are the renderer's true ones (one per slot, its class
+    scored 0.9), so that the association of the loop is tested apart from a network."""
+
+    def associate(self, u, state, geom, params):
+        from reload.sim import association, frames
+
+        fr = frames.render_frame(key_from_uniforms(u), state, params)
+        scores = 0.9 * jax.nn.one_hot(state.target_class, params.num_classes)
+        cand = geom.in_fov & core.target_mask(state, params)
+        return fr, None, association.associate(fr.boxes, scores, fr.visible > 0, fr.anchor,
+                                               geom.distance, cand, params.missed_detection)
+
+
+def test_a_target_the_robot_stands_on_or_that_overflows_the_frame_is_matched():
+    # the default field of view is 30 degrees: a target 70 ahead overflows the frame
+    # (here the whole of its width), and one 11 degrees off the heading projects its
+    # centre near the frame's edge
+    p = SimParams(max_targets=2, missed_detection="unobserved")
+    det = _TrueBoxes(name="frames-true-boxes-test")
+    u = jnp.full((KEY_DRAWS,), 0.5)
+    on, near, far = (105.0, 251.0), (170.0, 236.0), (400.0, 250.0)
+    for targets in ([on, far], [near, far]):
+        st = core.make_state(p, robot_pos=(100.0, 250.0), robot_heading=0.0,
+                             target_pos=targets, target_class=[3, 5])
+        g = core.geometry(st, p)
+        assert g.in_fov.tolist() == [True, True]
+        fr, _, a = jax.jit(lambda u, s, g: det.associate(u, s, g, p))(u, st, g)
+        assert a.matched.tolist()[0] and int(np.argmax(a.probs[0])) == 3, targets
+        # the far one, in view by its bearing, is hidden behind the first: a miss,
+        # not observed under this rule
+        assert float(fr.visible[1]) == 0.0
+        assert a.matched.tolist() == [True, False] and a.observed.tolist() == [True, False]
+    assert float(fr.boxes[0][2]) == 64.0  # the near one's box is cut by the frame's edge
+    assert abs(float(fr.center[0][0]) - float(fr.anchor[0][0])) > 5.0  # the anchor moved
+
+
 def test_training_writes_loadable_weights_and_provenance(tmp_path):
     from reload.train.frames_detector import train_frames_detector
 
@@ -150,6 +188,17 @@ def test_training_writes_loadable_weights_and_provenance(tmp_path):
     for a, b in zip(jax.tree_util.tree_leaves(boxnet.load_weights(again.weights).params),
                     jax.tree_util.tree_leaves(w.params), strict=True):
         np.testing.assert_array_equal(a, b)  # the same seed, the same weights
+    # --init starts from a file's weights (a step of lr 1e-9 hardly moves them)
+    ft = train_frames_detector(tmp_path / "ft.msgpack", steps=1, batch=2, eval_frames=8,
+                               seed=4, init=out, lr=1e-9, progress=False)
+    for a, b in zip(jax.tree_util.tree_leaves(boxnet.load_weights(ft.weights).params),
+                    jax.tree_util.tree_leaves(w.params), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    init = json.loads(ft.provenance.read_text())["init"]
+    assert init["sha256"] == hashlib.sha256(out.read_bytes()).hexdigest()
+    with pytest.raises(DetectorWeightsError, match="missing.msgpack"):
+        train_frames_detector(tmp_path / "x.msgpack", steps=1, init=tmp_path / "missing.msgpack",
+                              progress=False)
 
 
 def _cli(args):

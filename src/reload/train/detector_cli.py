@@ -38,6 +38,10 @@ def register(app: typer.Typer) -> None:
                                   help="renders or frames per step [default: learned 128, "
                                   "frames 32]"),
         seed: int = typer.Option(0, "--seed", help="seed of the weights and of every render"),
+        init: Path = typer.Option(None, "--init", help="--model frames: start from this "
+                                  "weights file (fine-tuning) instead of fresh weights"),
+        lr: float = typer.Option(None, "--lr", min=0.0, help="--model frames: Adam's first "
+                                 "learning rate, cosine-decayed [default: 3e-3]"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress lines"),
     ) -> None:
         """Train a detector on images it renders itself; writes weights + provenance."""
@@ -51,9 +55,14 @@ def register(app: typer.Typer) -> None:
         flag = "" if model == "learned" else f"--model {model} "
         command = (f"reload detector train {flag}--steps {steps} --batch {batch} "
                    f"--seed {seed} --out {out}")
+        if model != "frames" and (init is not None or lr is not None):
+            typer.echo("error: --init and --lr are for --model frames", err=True)
+            raise typer.Exit(2)
+        command += (f" --init {init}" if init is not None else "") + (
+            f" --lr {lr:g}" if lr is not None else "")
         try:
             if model == "frames":
-                _train_frames(out, steps, batch, seed, quiet, command)
+                _train_frames(out, steps, batch, seed, quiet, command, init, lr)
             else:
                 _train_learned(out, steps, batch, seed, quiet, command)
         except (ValueError, OSError) as e:  # bad input: one error line, as cliutil.fail
@@ -98,11 +107,16 @@ def _train_learned(out, steps, batch, seed, quiet, command) -> None:
                f", ECE {s['ece']:.3f}, {s['train_s']:.0f} s of training")
 
 
-def _train_frames(out, steps, batch, seed, quiet, command) -> None:
+def _train_frames(out, steps, batch, seed, quiet, command, init=None, lr=None) -> None:
+    from reload.sim.learned import DetectorWeightsError
     from reload.train.frames_detector import train_frames_detector
 
-    res = train_frames_detector(out, steps=steps, batch=batch, seed=seed,
-                                progress=not quiet, command=command)
+    extra = {} if lr is None else {"lr": lr}
+    try:
+        res = train_frames_detector(out, steps=steps, batch=batch, seed=seed, init=init,
+                                    progress=not quiet, command=command, **extra)
+    except DetectorWeightsError as e:
+        raise ValueError(str(e)) from None
     s = res.summary
     typer.echo(f"weights: {res.weights}  provenance: {res.provenance}  (use them: "
                f"-e detector=frames:{res.weights})")

@@ -8,7 +8,11 @@ targets in view (:func:`sample_state`): with probability :data:`AIM_FRACTION`
 the robot stands at a random distance and side of one target and looks
 towards it, give or take most of its field of view; otherwise it keeps the
 world's random start pose (mostly empty frames: negatives). A target is a box
-to find when it is in use and at least :data:`MIN_VISIBLE` of it shows.
+to find when it is in use and at least :data:`MIN_VISIBLE` of its extent shows,
+or it shows in at least :data:`MIN_COVERAGE` of the frame's pixels (a close
+target that overflows the frame; its box is its extent clipped to the frame).
+Aimed poses start at distance 0 (:data:`MIN_DISTANCE`): the robot on the target,
+whose cylinder then surrounds the camera and fills the frame.
 
 The network (:class:`reload.sim.boxnet.BoxNet`) trains with Adam on
 CenterNet's loss: the penalty-reduced focal loss on the class heatmaps
@@ -46,13 +50,17 @@ from reload.sim.params import SimParams
 
 #: share of training frames aimed at a target
 AIM_FRACTION = 0.85
-#: a target is a box to find when this much of it shows
+#: a target is a box to find when this much of its extent shows ...
 MIN_VISIBLE = 0.3
-#: the aimed robot stands this far from its target, at least
-MIN_DISTANCE = 60.0
+#: ... or when it shows in this share of the frame's pixels (a close target that
+#: overflows the frame: little of its extent is in the frame, but it fills it)
+MIN_COVERAGE = 0.2
+#: the aimed robot stands this far from its target, at least (0: also on it, inside
+#: its cylinder, where the target fills the frame; policies drive there)
+MIN_DISTANCE = 0.0
 #: held-out frames are decoded with this low score threshold (the PR curve's tail)
 EVAL_THRESHOLD = 0.05
-DISTANCE_BINS = (0.0, 100.0, 200.0, 300.0, 450.0, 710.0)
+DISTANCE_BINS = (0.0, 25.0, 60.0, 100.0, 200.0, 300.0, 450.0, 710.0)
 ANGLE_BINS = (0.0, 45.0, 90.0, 135.0, 180.0)
 
 
@@ -86,14 +94,14 @@ def sample_state(key: jax.Array, params: SimParams) -> core.SimState:
 def sample_frame(key: jax.Array, params: SimParams):
     """One labelled frame: ``(rgb, boxes (T, 4), classes (T,), positive (T,),
     ignore (T,), distance (T,), alpha (T,))``; ``ignore``: in use and partly
-    visible, but under :data:`MIN_VISIBLE`."""
+    visible, but under :data:`MIN_VISIBLE` and :data:`MIN_COVERAGE`."""
     k_state, k_frame = jax.random.split(key)
     s = sample_state(k_state, params)
     fr = frames.render_frame(k_frame, s, params)
     g = core.geometry(s, params)
     used = core.target_mask(s, params)
     size_ok = (fr.boxes[:, 2] - fr.boxes[:, 0] >= 1.0) & (fr.boxes[:, 3] - fr.boxes[:, 1] >= 1.0)
-    positive = used & (fr.visible >= MIN_VISIBLE) & size_ok
+    positive = used & ((fr.visible >= MIN_VISIBLE) | (fr.coverage >= MIN_COVERAGE)) & size_ok
     ignore = used & (fr.visible > 0) & ~positive
     return fr.rgb, fr.boxes, s.target_class, positive, ignore, g.distance, g.alpha
 
@@ -190,9 +198,12 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
                           seed: int = 0, lr: float = 3e-3,
                           features: tuple[int, ...] = boxnet.DEFAULT_FEATURES,
                           eval_frames: int = 1024, params: SimParams = SimParams(),
+                          init: str | Path | None = None,
                           progress: bool | Callable[[str], None] = True,
                           command: str | None = None) -> FramesTrainResult:
-    """Train, evaluate and save a box detector; returns where the files went."""
+    """Train, evaluate and save a box detector; returns where the files went.
+    ``init``: a weights file to start from (fine-tuning; its network shape is
+    used, and its sha256 goes in the provenance) instead of fresh parameters."""
     if steps < 1 or batch < 1 or eval_frames < 1:
         raise ValueError(f"train_frames_detector: steps ({steps}), batch ({batch}) and "
                          f"eval_frames ({eval_frames}) must be >= 1")
@@ -201,9 +212,23 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
         raise ValueError(f"detector weights file {str(out)!r}: the name must end in .msgpack")
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress is True else (
         progress or (lambda s: None))
-    model = boxnet.BoxNet(params.num_classes, tuple(features))
     k_init, k_train, k_test = jax.random.split(jax.random.PRNGKey(seed), 3)
-    net = boxnet.init_params(k_init, params.num_classes, params.frame_size, tuple(features))
+    init_info = None
+    if init is not None:
+        start = boxnet.load_weights(init)  # refuses a missing or corrupt file
+        if (start.num_classes, start.frame_size) != (params.num_classes, params.frame_size):
+            raise ValueError(f"--init {str(init)!r}: its weights are for {start.num_classes} "
+                             f"classes and {start.frame_size}-pixel frames, not "
+                             f"{params.num_classes} and {params.frame_size}")
+        features = start.features
+        net = jax.tree.map(jnp.asarray, start.params)
+        init_info = {"path": str(init),
+                     "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest(),
+                     "meta": start.meta}
+    else:
+        net = boxnet.init_params(k_init, params.num_classes, params.frame_size,
+                                 tuple(features))
+    model = boxnet.BoxNet(params.num_classes, tuple(features))
     opt = optax.adam(optax.cosine_decay_schedule(lr, steps, alpha=0.05))
     opt_state = opt.init(net)
 
@@ -217,7 +242,8 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
         return optax.apply_updates(net, upd), opt_state, loss
 
     say(f"[detector] frames: {steps} steps of {batch} frames ({params.frame_size}x"
-        f"{params.frame_size}), features {tuple(features)}, seed {seed}")
+        f"{params.frame_size}), features {tuple(features)}, seed {seed}"
+        + (f", from {init}" if init is not None else ""))
     t0 = time.perf_counter()
     every, acc = max(1, steps // 20), 0.0
     for i, key in enumerate(jax.random.split(k_train, steps), start=1):
@@ -245,8 +271,10 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
         "command": command or f"reload detector train --model frames --steps {steps} "
                               f"--batch {batch} --seed {seed} --out {out.name}",
         "seed": seed, "steps": steps, "batch": batch, "lr": lr, "features": list(features),
+        "init": init_info,
         "frame_size": params.frame_size, "aim_fraction": AIM_FRACTION,
-        "min_visible": MIN_VISIBLE, **summary,
+        "min_visible": MIN_VISIBLE, "min_coverage": MIN_COVERAGE,
+        "min_distance": MIN_DISTANCE, **summary,
         "weights_sha256": hashlib.sha256(data).hexdigest(), "weights_bytes": len(data),
         "versions": provenance.versions(provenance.TRAINING_PACKAGES),
         "machine": provenance.machine(),
