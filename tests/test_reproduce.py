@@ -186,3 +186,27 @@ def test_the_report_has_the_beyond_table_of_every_world(quick_run):
             assert c["pct_max_ci95"][0] <= c["pct_max"] <= c["pct_max_ci95"][1]
             assert f"| {w} | {name} |" in section
     assert "--stage beyond" in md.split("## Rerun")[1]
+
+
+def test_the_detector_loop_stage_has_its_three_worlds_and_the_calibration(quick_run):
+    from reload.reproduce.detector_loop import LOOP_QUICK, WORLD_NAMES
+
+    stage = quick_run / "stages" / "detector-loop"
+    res = json.loads((stage / "worlds.json").read_text())
+    assert sorted(res["worlds"]) == sorted(WORLD_NAMES)
+    assert res["policies"] == LOOP_QUICK["policies"]
+    fit = res["world_options"]["calibrated"]
+    assert fit["detector"] == "formula" and 0.0 <= fit["noise_std"]
+    assert (stage / "calibration" / "params.yaml").is_file()
+    assert res["world_options"]["frames"] == {"detector": "frames"}
+    for name in res["policies"]:
+        row = res["rows"][name]
+        assert row["episodes"] == LOOP_QUICK["episodes"]
+        for w in WORLD_NAMES:
+            assert row[w]["pct_max_ci95"][0] <= row[w]["pct_max"] <= row[w]["pct_max_ci95"][1]
+        d = row["frames-formula"]["pct_max_difference"]
+        assert d == pytest.approx(row["frames"]["pct_max"] - row["formula"]["pct_max"], abs=1e-6)
+    md = (stage / "worlds.md").read_text()
+    assert "    reload reproduce --quick --out OUT --stage detector-loop" in md
+    # a second run reads every cell back (the no-op test above reruns nothing at all)
+    assert (quick_run / "cache" / "detector-loop").is_dir()

@@ -10,6 +10,9 @@ depends on::
     beyond          (hand-crafted, planner, pretrained and any checkpoints given in the
                      worlds past the thesis: walls, solid and unknown targets;
                      :mod:`reload.reproduce.beyond`)
+    detector-loop   (the policies in the formula world, the formula calibrated to the
+                     frames detector and the frames loop; docs/detector-loop.md,
+                     :mod:`reload.reproduce.detector_loop`)
     report          (report.md and a self-contained report.html; both are copied
                      to OUT/, with the figures report.md links beside it)
 
@@ -46,7 +49,8 @@ __all__ = ["BASELINES", "FULL", "QUICK", "REPORT_SECTIONS", "THESIS", "TRAIN_RUN
 
 def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False, seeds: int = 3,
               stages: list[str] | None = None, log: Callable[[str], None] = print,
-              beyond_policies: list[str] | None = None) -> Path:
+              beyond_policies: list[str] | None = None,
+              loop_policies: list[str] | None = None) -> Path:
     """Run (or resume) the pipeline; returns the path of ``report.md`` (or, when
     ``stages`` leaves the report out, of the last stage's directory's report: the
     ``beyond`` stage alone gives ``OUT/stages/beyond/beyond.md``).
@@ -57,7 +61,8 @@ def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False,
     if seeds < 1:
         raise ValueError(f"seeds={seeds}: must be >= 1")
     out = Path(out)
-    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies)),
+    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies),
+                                      parse_checkpoints(loop_policies, "--loop-policy")),
                     log=log)
     t0 = time.perf_counter()
     pipe.run(stages)
@@ -70,6 +75,8 @@ def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False,
         report = out / "report.md"
     elif stages == ["beyond"]:
         report = pipe.stage_dir("beyond") / "beyond.md"
+    elif stages == ["detector-loop"]:
+        report = pipe.stage_dir("detector-loop") / "worlds.md"
     log(f"finished in {time.perf_counter() - t0:.1f} s; report: {report}")
     return report
 
@@ -92,13 +99,18 @@ def register(app) -> None:
                                                 "(PATH or LABEL=PATH) the beyond stage "
                                                 "evaluates with the built-in policies; "
                                                 "repeatable"),
+        loop_policy: list[str] = typer.Option(None, "--loop-policy", metavar="CKPT",
+                                              help="a checkpoint (PATH or LABEL=PATH) the "
+                                              "detector-loop stage evaluates with the "
+                                              "built-in policies; repeatable"),
     ) -> None:
         """Train, evaluate, plot and report the thesis's Chapter 5 (cached, resumable)."""
         from reload.cliutil import fail
 
         try:
             report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None,
-                               beyond_policies=beyond_policy or None)
+                               beyond_policies=beyond_policy or None,
+                               loop_policies=loop_policy or None)
         except ValueError as e:
             fail(str(e))
         if report.name == "report.md":

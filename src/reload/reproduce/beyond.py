@@ -62,7 +62,7 @@ BEYOND_QUICK = {"episodes": 16, "planner_episodes": 0, "seed": 0,
                 "policies": ["handcrafted", "pretrained"]}
 
 
-def _world_slug(world: str) -> str:
+def world_slug(world: str) -> str:
     return world.replace(" ", "-")
 
 
@@ -70,7 +70,8 @@ def _file_slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
-def parse_checkpoints(specs: list[str] | None) -> list[tuple[str, str]]:
+def parse_checkpoints(specs: list[str] | None, option: str = "--beyond-policy"
+                      ) -> list[tuple[str, str]]:
     """``["LABEL=PATH", "PATH"]`` -> ``[(label, path)]``; a bare path is labelled by its
     run directory and file name (``RUN/seed0/best.ckpt`` -> ``RUN/seed0/best``)."""
     out = []
@@ -80,19 +81,19 @@ def parse_checkpoints(specs: list[str] | None) -> list[tuple[str, str]]:
             p = Path(spec)
             label, path = "/".join([*p.parent.parts[-2:], p.stem]), spec
         if not Path(path).is_file():
-            raise ValueError(f"--beyond-policy {spec!r}: no checkpoint file {path!r}")
+            raise ValueError(f"{option} {spec!r}: no checkpoint file {path!r}")
         if label in POLICIES or label in [lbl for lbl, _ in out]:
-            raise ValueError(f"--beyond-policy {spec!r}: the label {label!r} is taken; "
+            raise ValueError(f"{option} {spec!r}: the label {label!r} is taken; "
                              "give another as LABEL=PATH")
         out.append((label, str(Path(path).resolve())))
     return out
 
 
-def _params(world: str):
+def _params(options: dict[str, Any]):
     from reload.evaluate import parse_env_options
     from reload.sim.params import SimParams
 
-    return SimParams().replace(**parse_env_options(WORLDS[world]))
+    return SimParams().replace(**parse_env_options(options))
 
 
 def _save_cell(r, f: Path) -> None:
@@ -109,15 +110,16 @@ def _save_cell(r, f: Path) -> None:
     atomic_write(f, write)
 
 
-def _load_cell(f: Path, policy: str, seed: int, world: str):
+def load_cell(f: Path, policy: str, seed: int, options: dict[str, Any]):
+    """A cell's per-episode results (``EpisodeResults``), read back from its file."""
     from reload.evaluate import EpisodeResults
 
     with np.load(f) as z:
-        return EpisodeResults(policy=policy, seed=seed, params=_params(world),
+        return EpisodeResults(policy=policy, seed=seed, params=_params(options),
                               **{k: z[k] for k in z.files})
 
 
-def _first(r, n: int):
+def first_episodes(r, n: int):
     """The first ``n`` episodes of ``r`` (the same episodes as an ``n``-episode run)."""
     cut = {f.name: getattr(r, f.name)[:n] for f in dataclasses.fields(r)
            if isinstance(getattr(r, f.name), np.ndarray)}
@@ -132,7 +134,8 @@ def _cell_summary(s: dict) -> dict[str, Any]:
                                for m, v in s["by_num_targets"].items()}}
 
 
-def _cell_file(cache: Path, world: str, name: str, spec: str, n: int, seed: int) -> Path:
+def _cell_file(cache: Path, world: str, options: dict[str, Any], name: str, spec: str, n: int,
+               seed: int) -> Path:
     from reload import __version__
     from reload.policies.trained import pretrained_path
 
@@ -141,15 +144,18 @@ def _cell_file(cache: Path, world: str, name: str, spec: str, n: int, seed: int)
                   else [name])
     else:
         policy = ["checkpoint", file_digest(Path(spec))]
-    key = stage_hash({"world": WORLDS[world], "policy": policy, "episodes": n, "seed": seed,
+    key = stage_hash({"world": options, "policy": policy, "episodes": n, "seed": seed,
                  "version": __version__})
-    return cache / _world_slug(world) / f"{_file_slug(name)}-{key}.npz"
+    return cache / world_slug(world) / f"{_file_slug(name)}-{key}.npz"
 
 
 def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
                checkpoints: list[tuple[str, str]]) -> dict[str, Any]:
     """Evaluate every policy in every world (cells already in ``cache`` are read back,
-    not rerun), write ``beyond.json``, ``beyond.md`` and ``cells/`` into ``tmp``."""
+    not rerun), write ``beyond.json``, ``beyond.md`` and ``cells/`` into ``tmp``.
+    ``cfg`` may give its own worlds (``world_options``: name -> options, in place of
+    :data:`WORLDS`), episodes per policy (``policy_episodes``: name -> count) and the
+    results' file name (``name``, default ``beyond``)."""
     from reload.evaluate import evaluate, paired_comparison, summarize
     from reload.policies import get_policy
 
@@ -157,7 +163,8 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
     builtin = [p for p in cfg.get("policies", POLICIES)
                if p != "planner" or cfg["planner_episodes"] > 0]
     specs = {p: p for p in builtin} | dict(checkpoints)
-    names, worlds = list(specs), {w: WORLDS[w] for w in cfg.get("worlds", WORLDS)}
+    names = list(specs)
+    worlds = dict(cfg.get("world_options") or {w: WORLDS[w] for w in cfg.get("worlds", WORLDS)})
     if BASELINE not in names:
         raise ValueError(f"beyond: the {BASELINE} policy is the baseline of the paired "
                          f"differences; policies {names} leave it out")
@@ -167,16 +174,17 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
     files: dict[tuple[str, str], Path] = {}
     n_cells, k = len(worlds) * len(names), 0
     for world in worlds:
-        params = _params(world)
+        params = _params(worlds[world])
         results = {}
         for name in names:
             k += 1
-            n = cfg["planner_episodes"] if name == "planner" else cfg["episodes"]
-            f = _cell_file(cache, world, name, specs[name], n, seed)
+            n = cfg.get("policy_episodes", {}).get(name) or (
+                cfg["planner_episodes"] if name == "planner" else cfg["episodes"])
+            f = _cell_file(cache, world, worlds[world], name, specs[name], n, seed)
             head = f"  [beyond] {world}, {name} ({k}/{n_cells})"
             if f.is_file():
                 say(f"{head}: done in an earlier run, read back")
-                results[name] = _load_cell(f, name, seed, world)
+                results[name] = load_cell(f, name, seed, worlds[world])
                 files[world, name] = f
                 continue
             pol = get_policy(specs[name])
@@ -198,7 +206,7 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
             wall[world][name] = float(t.read_text()) if t.is_file() else float("nan")
             if name == BASELINE:
                 continue
-            base = _first(results[BASELINE], r.num_episodes)
+            base = first_episodes(results[BASELINE], r.num_episodes)
             c = paired_comparison(r, base)
             mx = float(np.mean(r.max_available))
             paired[world][name] = {
@@ -211,14 +219,16 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
     out = {"worlds": list(worlds), "world_options": worlds, "policies": names,
            "baseline": BASELINE, "seed": seed,
            "episodes": cfg["episodes"], "planner_episodes": cfg["planner_episodes"],
+           "policy_episodes": {name: results[name].num_episodes for name in names},
            "checkpoints": dict(checkpoints), "cells": cells, "paired": paired,
            "wall_time_s": wall, "command": cfg.get("command")}
     from reload.fileio import atomic_write_json, atomic_write_text
 
-    atomic_write_json(tmp / "beyond.json", out)
-    atomic_write_text(tmp / "beyond.md", "\n".join(beyond_tables(out)) + "\n")
+    stem = cfg.get("name", "beyond")
+    atomic_write_json(tmp / f"{stem}.json", out)
+    atomic_write_text(tmp / f"{stem}.md", "\n".join(beyond_tables(out)) + "\n")
     for (world, name), f in files.items():
-        dest = tmp / "cells" / _world_slug(world) / f"{_file_slug(name)}.npz"
+        dest = tmp / "cells" / world_slug(world) / f"{_file_slug(name)}.npz"
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(f, dest)
     return {"worlds": list(worlds), "policies": names, "episodes": cfg["episodes"],

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from reload.reproduce.beyond import beyond_stage
+from reload.reproduce.detector_loop import detector_loop_stage
 from reload.reproduce.pipeline import Heartbeat, Stage, file_digest, say
 from reload.reproduce.report import REPORT_SECTIONS, write_report
 from reload.reproduce.thesis import FULL, QUICK, TRAIN_RUNS, available_baselines
@@ -129,10 +130,12 @@ def _figures_stage(deps: list[str]) -> Stage:
 
 
 def build_stages(quick: bool, seeds: int,
-                 beyond_policies: list[tuple[str, str]] | None = None) -> list[Stage]:
+                 beyond_policies: list[tuple[str, str]] | None = None,
+                 loop_policies: list[tuple[str, str]] | None = None) -> list[Stage]:
     """Every stage of a run, in dependency order: ``QUICK`` or ``FULL`` training
     budgets, ``seeds`` training seeds per run; ``beyond_policies`` (``[(label,
-    checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table."""
+    checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table,
+    ``loop_policies`` those the ``detector-loop`` stage adds to its."""
     cfg = QUICK if quick else FULL
     stages = [_train_stage(s, cfg["timesteps"][s], seeds) for s in TRAIN_RUNS]
     stages.append(_eval_baselines_stage(cfg))
@@ -143,6 +146,9 @@ def build_stages(quick: bool, seeds: int,
     # issue 14's worlds (its cells are not episodes.csv files: the figures stage reads
     # every one below OUT/stages/, and these are not the thesis's world)
     stages.append(beyond_stage(quick, beyond_policies))
+    # issue 29's three worlds: formula, calibrated formula, frames loop (not in the
+    # report: its table is docs/detector-loop.md's)
+    stages.append(detector_loop_stage(quick, loop_policies))
     # format 2: says which policies are untrained or shipped, figures beside report.md
     stages.append(Stage("report", {"quick": quick, "seeds": seeds, "format": 2,
                                    "sections": REPORT_SECTIONS},
