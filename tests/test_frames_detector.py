@@ -13,7 +13,7 @@ import pytest
 from flax import serialization
 from typer.testing import CliRunner
 
-from reload.sim import boxnet, core
+from reload.sim import association, boxnet, core
 from reload.sim.detectors import register_detector
 from reload.sim.frames_detector import KEY_DRAWS, FramesDetector, key_from_uniforms
 from reload.sim.learned import DetectorWeightsError
@@ -173,6 +173,27 @@ def test_a_target_the_robot_stands_on_or_that_overflows_the_frame_is_matched():
     assert abs(float(fr.center[0][0]) - float(fr.anchor[0][0])) > 5.0  # the anchor moved
 
 
+def test_a_box_s_class_probabilities_are_the_softmax_of_its_logits_over_the_temperature(
+        tmp_path):
+    net = boxnet.init_params(jax.random.PRNGKey(0), 10, 64)
+    path = tmp_path / "t.msgpack"
+    path.write_bytes(boxnet.weights_bytes(net, num_classes=10, frame_size=64,
+                                          features=boxnet.DEFAULT_FEATURES,
+                                          meta={"temperature": 0.5}))
+    scores = jnp.asarray([[0.6] + [0.05] * 9, [0.3] * 10])
+    dets = boxnet.Detections(jnp.zeros((2, 4)), scores, scores.max(-1), jnp.ones(2, bool))
+    p = np.asarray(FramesDetector(path).class_probs(dets, SimParams()))
+    z = np.log(np.asarray(scores) / (1 - np.asarray(scores))) / 0.5
+    np.testing.assert_allclose(p, np.exp(z) / np.exp(z).sum(-1, keepdims=True), rtol=1e-5)
+    # sharper than the default rule (a box of top score 0.6 is mostly uniform there)
+    assert p[0, 0] > 0.9 > 0.6 > float(association.box_probabilities(scores)[0, 0])
+    np.testing.assert_allclose(p[1], 0.1, rtol=1e-5)  # equal logits: uniform
+    path.write_bytes(boxnet.weights_bytes(net, num_classes=10, frame_size=64,
+                                          features=boxnet.DEFAULT_FEATURES))
+    boxnet.cached_weights.cache_clear()
+    assert FramesDetector(path).class_probs(dets, SimParams()) is None  # no temperature
+
+
 def test_training_writes_loadable_weights_and_provenance(tmp_path):
     from reload.train.frames_detector import train_frames_detector
 
@@ -183,6 +204,9 @@ def test_training_writes_loadable_weights_and_provenance(tmp_path):
     prov = json.loads(r.provenance.read_text())
     assert prov["weights_sha256"] and prov["seed"] == 3 and prov["command"]
     assert {"by_distance", "by_angle"} <= set(prov["eval"])
+    from reload.train.frames_detector import TEMPERATURES
+    assert w.meta["temperature"] in TEMPERATURES
+    assert prov["class_calibration"]["temperature"] == w.meta["temperature"]
     again = train_frames_detector(tmp_path / "again.msgpack", steps=2, batch=2, eval_frames=8,
                                   seed=3, progress=False)
     for a, b in zip(jax.tree_util.tree_leaves(boxnet.load_weights(again.weights).params),

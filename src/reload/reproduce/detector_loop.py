@@ -139,13 +139,24 @@ def loop_command(quick: bool) -> str:
 
 
 def run_loop(tmp: Path, cache: Path, cfg: dict[str, Any],
-             checkpoints: list[tuple[str, str]] | None = None) -> dict[str, Any]:
+             checkpoints: list[tuple[str, str]] | None = None,
+             calibration: Path | None = None) -> dict[str, Any]:
     """Calibrate, evaluate every cell (cached), write the tables into ``tmp``;
-    ``checkpoints`` (``[(label, path)]``) are learned policies added to the table."""
+    ``checkpoints`` (``[(label, path)]``) are learned policies added to the table;
+    ``calibration``: a directory holding an earlier calibration of the same
+    detector (its ``params.yaml`` is copied and used instead of calibrating again)."""
+    import shutil
+
+    import yaml
+
     from reload.fileio import atomic_write_json, atomic_write_text
 
-    fit = calibrate_frames(tmp / "calibration", cfg["calibration_scenes"],
-                           cfg["calibration_seed"])
+    if calibration is None:
+        fit = calibrate_frames(tmp / "calibration", cfg["calibration_scenes"],
+                               cfg["calibration_seed"])
+    else:
+        shutil.copytree(calibration, tmp / "calibration", dirs_exist_ok=True)
+        fit = yaml.safe_load((tmp / "calibration" / "params.yaml").read_text())["params"]
     # evaluated in this order: the slow frames loop before the calibrated world
     worlds = {"formula": {}, "frames": dict(FRAMES_WORLD), "calibrated": fit}
     command = loop_command(cfg.get("quick", False))

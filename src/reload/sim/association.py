@@ -21,11 +21,13 @@ to targets with these rules (docs/detector.md, "From boxes to probability vector
    the one the box most likely shows. Equal depths go to the lower slot.
 3. **A target matched by several boxes** takes the box with the highest top
    score.
-4. **A matched target's probability vector** is its box's class scores ``s``,
-   normalised with the rule of the YOLO adapter (:mod:`reload.sim.yolo`):
-   ``m s / sum(s) + (1 - m) / N`` with ``m = max s``. A sure box (m near 1) is
-   nearly its normalised scores; a weak one is mostly uniform. So a score keeps
-   its meaning as a confidence, as with the off-the-shelf detector.
+4. **A matched target's probability vector** is its box's class probabilities:
+   by default its class scores ``s`` normalised with the rule of the YOLO adapter
+   (:mod:`reload.sim.yolo`), ``m s / sum(s) + (1 - m) / N`` with ``m = max s`` (a
+   sure box, m near 1, is nearly its normalised scores; a weak one is mostly
+   uniform); or the detector's own calibrated vector (``class_probs``: the frames
+   detector's weights carry a temperature, and its vector is the softmax of the
+   box's class logits over it, :mod:`reload.sim.frames_detector`).
 5. **A box matched to no target** (it covers no candidate's centre) is a false
    detection, and is dropped: it says nothing about any target the robot is
    scoring. It costs nothing in the reward.
@@ -85,13 +87,17 @@ def covers(boxes: Array, valid: Array, centers: Array, candidates: Array) -> Arr
 
 
 def associate(boxes: Array, scores: Array, valid: Array, centers: Array, depth: Array,
-              candidates: Array, missed: str = "uniform") -> Association:
+              candidates: Array, missed: str = "uniform",
+              class_probs: Array | None = None) -> Association:
     """Match one frame's boxes to its targets (module docstring, rules 1-6).
 
     ``boxes`` (K, 4) pixels ``x0, y0, x1, y1``; ``scores`` (K, N) class scores in
     [0, 1]; ``valid`` (K,) bool; ``centers`` (T, 2) the targets' anchors ``x, y``
     in pixels (``Frame.anchor``); ``depth`` (T,) distances from the robot; ``candidates`` (T,) bool,
-    the slots in use and in view; ``missed``: one of :data:`MISSED_RULES`."""
+    the slots in use and in view; ``missed``: one of :data:`MISSED_RULES`;
+    ``class_probs`` (K, N): each box's probability vector, if the detector has its
+    own (the frames detector's calibrated softmax); default rule 4's
+    :func:`box_probabilities` of ``scores``."""
     if missed not in MISSED_RULES:
         raise ValueError(f"missed detection rule {missed!r}: must be one of {MISSED_RULES}")
     k, n = scores.shape
@@ -107,7 +113,8 @@ def associate(boxes: Array, scores: Array, valid: Array, centers: Array, depth: 
     conf = jnp.max(scores, axis=-1)
     best = jnp.argmax(jnp.where(assign, conf[:, None], -jnp.inf), axis=0)  # (T,)
     matched = jnp.any(assign, axis=0)
-    probs = jnp.where(matched[:, None], box_probabilities(scores)[best],
+    per_box = box_probabilities(scores) if class_probs is None else class_probs
+    probs = jnp.where(matched[:, None], per_box[best],
                       jnp.full((t, n), 1.0 / n, scores.dtype))
     if missed == "uniform":
         observed = jnp.ones((t,), bool)

@@ -132,6 +132,12 @@ def decode(heat: Array, reg: Array, k: int, threshold: float) -> Detections:
     return Detections(boxes, scores, score, score >= threshold)
 
 
+def logits_of(scores: Array) -> Array:
+    """The logits whose sigmoids are ``scores`` (clipped away from 0 and 1)."""
+    s = jnp.clip(scores, 1e-6, 1.0 - 1e-6)
+    return jnp.log(s) - jnp.log1p(-s)
+
+
 @dataclass(frozen=True)
 class BoxNetWeights:
     """A loaded weights file."""

@@ -8,8 +8,9 @@ and matches them to the targets (:mod:`reload.sim.association`): a box goes to
 the target whose anchor it covers (``Frame.anchor``: the projected centre, or
 the middle of the part in the frame for a target that overflows the frame; the
 nearest in depth if it covers several), the matched target's probability
-vector is the box's normalised class scores, a box that covers no target is
-dropped, and a target in view with no box is uniform or not observed
+vector is the box's calibrated class probabilities
+(:meth:`FramesDetector.class_probs`), a box that covers no target is dropped,
+and a target in view with no box is uniform or not observed
 (``SimParams.missed_detection``). The core counts a slot where
 ``geometry.in_fov & observed`` (``Detector.detect_observed``).
 
@@ -101,6 +102,18 @@ class FramesDetector(Detector):
         heat, reg = self.weights(params).apply(rgb)
         return boxnet.decode(heat, reg, self.max_boxes, self.threshold)
 
+    def class_probs(self, dets: boxnet.Detections, params) -> Array | None:
+        """(K, N) each box's class probabilities: the softmax of its class logits at
+        its cell over the weights' fitted temperature (``meta["temperature"]``,
+        fitted by training on held-out frames: a CenterNet's heatmap peaks are
+        trained towards Gaussian targets, so their sigmoids, about 0.4-0.5 at a
+        true box here, are not class probabilities); None for weights without a
+        temperature (association's default rule)."""
+        t = self.weights(params).meta.get("temperature")
+        if t is None:
+            return None
+        return jax.nn.softmax(boxnet.logits_of(dets.scores) / float(t), axis=-1)
+
     def associate(self, u: Array, state: core.SimState, geom: core.Geometry, params
                   ) -> tuple[frames.Frame, boxnet.Detections, association.Association]:
         """The frame, its boxes and their association to the target slots (what
@@ -109,7 +122,8 @@ class FramesDetector(Detector):
         dets = self.boxes(fr.rgb, params)
         candidates = geom.in_fov & core.target_mask(state, params)
         assoc = association.associate(dets.boxes, dets.scores, dets.valid, fr.anchor,
-                                      geom.distance, candidates, params.missed_detection)
+                                      geom.distance, candidates, params.missed_detection,
+                                      self.class_probs(dets, params))
         return fr, dets, assoc
 
     def detect_observed(self, u, state, geom, params):

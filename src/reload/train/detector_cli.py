@@ -32,8 +32,10 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(None, "--out",
                                  help="weights file (.msgpack); its provenance goes beside "
                                  "it as .json [default: runs/detector/MODEL-detector.msgpack]"),
-        steps: int = typer.Option(None, "--steps", min=1,
-                                  help="training steps [default: learned 3500, frames 1500]"),
+        steps: int = typer.Option(None, "--steps", min=0,
+                                  help="training steps [default: learned 3500, frames 1500; "
+                                  "frames with --init: 0 evaluates and fits the class "
+                                  "temperature only]"),
         batch: int = typer.Option(None, "--batch", min=1,
                                   help="renders or frames per step [default: learned 128, "
                                   "frames 32]"),

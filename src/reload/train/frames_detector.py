@@ -194,6 +194,47 @@ def evaluate(net: Any, model: boxnet.BoxNet, params: SimParams, key: jax.Array,
             "by_distance": by(dist, DISTANCE_BINS), "by_angle": by(alpha, ANGLE_BINS)}
 
 
+#: the temperatures tried by :func:`fit_temperature` (a log grid)
+TEMPERATURES = tuple(float(t) for t in np.exp(np.linspace(np.log(0.05), np.log(5.0), 61)))
+
+
+def fit_temperature(net: Any, model: boxnet.BoxNet, params: SimParams, key: jax.Array,
+                    n_frames: int, chunk: int = 256) -> dict[str, Any]:
+    """The temperature T of the class probabilities ``softmax(logits / T)`` at a
+    box's cell (:meth:`reload.sim.frames_detector.FramesDetector.class_probs`):
+    the grid value (:data:`TEMPERATURES`) of lowest negative log-likelihood of the
+    true class at the centre cells of the positive boxes of ``n_frames`` frames
+    from ``key``. Returns T, that NLL, the NLL at T = 1 and the accuracy there."""
+    chunk = max(1, min(chunk, n_frames))
+    grid = params.frame_size // boxnet.STRIDE
+    temps = jnp.asarray(TEMPERATURES)
+
+    @jax.jit
+    def run(k):
+        rgb, boxes, cls, pos, _, _, _ = jax.vmap(lambda kk: sample_frame(kk, params))(
+            jax.random.split(k, chunk))
+        heat, _ = model.apply({"params": net}, rgb)
+        _, cells, _ = jax.vmap(lambda b, c, p: heatmap_targets(b, c, p, grid,
+                                                              params.num_classes))(boxes, cls, pos)
+        logit = jax.vmap(lambda h, c: h[c[:, 0], c[:, 1]])(heat, cells)  # (B, T, N)
+        logp = jax.nn.log_softmax(logit[None] / temps[:, None, None, None], axis=-1)
+        nll = -jnp.take_along_axis(logp, jnp.broadcast_to(cls[None, ..., None],
+                                                         logp.shape[:-1] + (1,)), -1)[..., 0]
+        w = pos.astype(jnp.float32)
+        right = (jnp.argmax(logit, -1) == cls).astype(jnp.float32)
+        return jnp.sum(nll * w, axis=(1, 2)), jnp.sum(w), jnp.sum(right * w)
+
+    nll, n, right = np.zeros(len(TEMPERATURES)), 0.0, 0.0
+    for k in jax.random.split(key, max(1, -(-n_frames // chunk))):
+        a, b, c = jax.device_get(run(k))
+        nll, n, right = nll + a, n + float(b), right + float(c)
+    nll = nll / max(n, 1.0)
+    best = int(np.argmin(nll))
+    one = int(np.argmin(np.abs(np.asarray(TEMPERATURES) - 1.0)))
+    return {"temperature": TEMPERATURES[best], "nll": float(nll[best]),
+            "nll_at_1": float(nll[one]), "boxes": int(n), "accuracy": right / max(n, 1.0)}
+
+
 def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32,
                           seed: int = 0, lr: float = 3e-3,
                           features: tuple[int, ...] = boxnet.DEFAULT_FEATURES,
@@ -204,8 +245,9 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
     """Train, evaluate and save a box detector; returns where the files went.
     ``init``: a weights file to start from (fine-tuning; its network shape is
     used, and its sha256 goes in the provenance) instead of fresh parameters."""
-    if steps < 1 or batch < 1 or eval_frames < 1:
-        raise ValueError(f"train_frames_detector: steps ({steps}), batch ({batch}) and "
+    if steps < (0 if init is not None else 1) or batch < 1 or eval_frames < 1:
+        raise ValueError(f"train_frames_detector: steps ({steps}; 0 only with --init: "
+                         f"evaluate and fit the temperature), batch ({batch}) and "
                          f"eval_frames ({eval_frames}) must be >= 1")
     out = Path(out)
     if out.suffix != ".msgpack":
@@ -229,7 +271,7 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
         net = boxnet.init_params(k_init, params.num_classes, params.frame_size,
                                  tuple(features))
     model = boxnet.BoxNet(params.num_classes, tuple(features))
-    opt = optax.adam(optax.cosine_decay_schedule(lr, steps, alpha=0.05))
+    opt = optax.adam(optax.cosine_decay_schedule(lr, max(steps, 1), alpha=0.05))
     opt_state = opt.init(net)
 
     @jax.jit
@@ -259,8 +301,14 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
     ev = evaluate(net, model, params, k_test, eval_frames)
     say(f"[detector] held-out mAP@0.5 {ev['map50']:.3f} on {ev['frames']} frames "
         f"({ev['boxes']} boxes)")
-    summary = {"map50": ev["map50"], "eval": ev, "train_s": round(train_s, 1)}
-    meta = {"seed": seed, "steps": steps, "batch": batch, "map50": ev["map50"]}
+    cal = fit_temperature(net, model, params, jax.random.fold_in(k_test, 1), eval_frames)
+    say(f"[detector] class temperature {cal['temperature']:.3f} (NLL {cal['nll']:.3f}, "
+        f"{cal['nll_at_1']:.3f} at 1; accuracy at the box's cell {cal['accuracy']:.3f} on "
+        f"{cal['boxes']} boxes)")
+    summary = {"map50": ev["map50"], "eval": ev, "class_calibration": cal,
+               "train_s": round(train_s, 1)}
+    meta = {"seed": seed, "steps": steps, "batch": batch, "map50": ev["map50"],
+            "temperature": cal["temperature"]}
     data = boxnet.weights_bytes(net, num_classes=params.num_classes,
                                 frame_size=params.frame_size, features=tuple(features),
                                 meta=meta)
