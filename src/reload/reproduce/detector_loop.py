@@ -105,6 +105,10 @@ def cross_worlds(cells: Path, worlds: dict[str, dict], names: list[str], seed: i
             "spearman_with_frames": rank, "mean_abs_error_vs_frames": err}
 
 
+def _rho(x: float) -> str:
+    return "n/a (under 3 policies)" if x != x else f"{x:+.2f}"
+
+
 def worlds_tables(res: dict[str, Any], command: str | None) -> list[str]:
     """The markdown of :func:`cross_worlds`."""
     lines = ["Each policy on the same episodes in the three worlds (% of max available, "
@@ -128,7 +132,7 @@ def worlds_tables(res: dict[str, Any], command: str | None) -> list[str]:
                      f"{100 * r['gap_closed']:.0f}% |")
     lines += ["", "Ranking agreement with the frames loop (Spearman's rho over the policies' % "
               "of max) and mean absolute error of % of max against the frames loop's: "
-              + "; ".join(f"{w}: rho {res['spearman_with_frames'][w]:+.2f}, error "
+              + "; ".join(f"{w}: rho {_rho(res['spearman_with_frames'][w])}, error "
                           f"{res['mean_abs_error_vs_frames'][w]:.2f} points"
                           for w in res["spearman_with_frames"]) + "."]
     return lines
