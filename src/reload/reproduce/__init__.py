@@ -37,6 +37,7 @@ import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from reload.reproduce.pipeline import Pipeline, Stage
 from reload.reproduce.report import REPORT_SECTIONS, write_report
@@ -50,20 +51,23 @@ __all__ = ["BASELINES", "FULL", "QUICK", "REPORT_SECTIONS", "THESIS", "TRAIN_RUN
 def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False, seeds: int = 3,
               stages: list[str] | None = None, log: Callable[[str], None] = print,
               beyond_policies: list[str] | None = None,
+              budget: dict[str, Any] | None = None, progress: bool = False,
               loop_policies: list[str] | None = None) -> Path:
     """Run (or resume) the pipeline; returns the path of ``report.md`` (or, when
     ``stages`` leaves the report out, of the last stage's directory's report: the
     ``beyond`` stage alone gives ``OUT/stages/beyond/beyond.md``).
     ``beyond_policies`` are checkpoints (``PATH`` or ``LABEL=PATH``) the ``beyond``
-    stage evaluates beside the built-in policies."""
+    stage evaluates beside the built-in policies; ``budget`` replaces the ``QUICK`` or
+    ``FULL`` budgets (see :func:`build_stages`); ``progress``: a bar over the stages
+    on stderr (:class:`reload.progress.ProgressBar`)."""
     from reload.reproduce.beyond import parse_checkpoints
 
     if seeds < 1:
         raise ValueError(f"seeds={seeds}: must be >= 1")
     out = Path(out)
-    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies),
+    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies), budget,
                                       parse_checkpoints(loop_policies, "--loop-policy")),
-                    log=log)
+                    log=log, progress=progress)
     t0 = time.perf_counter()
     pipe.run(stages)
     report = pipe.stage_dir("report") / "report.md"
@@ -99,6 +103,8 @@ def register(app) -> None:
                                                 "(PATH or LABEL=PATH) the beyond stage "
                                                 "evaluates with the built-in policies; "
                                                 "repeatable"),
+        quiet: bool = typer.Option(False, "--quiet", help="no progress bar (the stages' "
+                                   "lines stay)"),
         loop_policy: list[str] = typer.Option(None, "--loop-policy", metavar="CKPT",
                                               help="a checkpoint (PATH or LABEL=PATH) the "
                                               "detector-loop stage evaluates with the "
@@ -109,7 +115,7 @@ def register(app) -> None:
 
         try:
             report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None,
-                               beyond_policies=beyond_policy or None,
+                               beyond_policies=beyond_policy or None, progress=not quiet,
                                loop_policies=loop_policy or None)
         except ValueError as e:
             fail(str(e))

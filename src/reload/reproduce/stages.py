@@ -12,13 +12,14 @@ from pathlib import Path
 from typing import Any
 
 from reload.reproduce.beyond import beyond_stage
-from reload.reproduce.detector_loop import detector_loop_stage
+from reload.reproduce.detector_loop import LOOP_QUICK, detector_loop_stage
 from reload.reproduce.pipeline import Heartbeat, Stage, file_digest, say
 from reload.reproduce.report import REPORT_SECTIONS, write_report
 from reload.reproduce.thesis import FULL, QUICK, TRAIN_RUNS, available_baselines
 
 
-def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
+def _train_stage(suffix: str, timesteps: int, seeds: int,
+                 config: dict[str, Any] | None = None) -> Stage:
     algo, observation = TRAIN_RUNS[suffix]
 
     def run(tmp: Path, deps: dict[str, Path], work: Path) -> dict[str, Any]:
@@ -26,8 +27,9 @@ def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
 
         resume = (work / "state.ckpt").exists() or any(work.glob("**/state*.ckpt"))
         res = train(algo, timesteps, seeds=seeds, out_dir=work, observation=observation,
-                    resume=resume, progress=lambda s: print(f"  [train-{suffix}] {s}",
-                                                            file=sys.stderr, flush=True))
+                    config=config, resume=resume,
+                    progress=lambda s: print(f"  [train-{suffix}] {s}", file=sys.stderr,
+                                             flush=True))
         for item in work.iterdir():
             shutil.move(str(item), tmp / item.name)
         meta = res.to_json()
@@ -39,8 +41,10 @@ def _train_stage(suffix: str, timesteps: int, seeds: int) -> Stage:
         meta.pop("best_checkpoints", None)
         return meta
 
-    return Stage(f"train-{suffix}", {"algo": algo, "observation": observation,
-                                     "timesteps": timesteps, "seeds": seeds}, [], run)
+    key = {"algo": algo, "observation": observation, "timesteps": timesteps, "seeds": seeds}
+    if config is not None:  # (the packaged config's runs keep the keys they always had)
+        key["config"] = config
+    return Stage(f"train-{suffix}", key, [], run)
 
 
 
@@ -131,13 +135,20 @@ def _figures_stage(deps: list[str]) -> Stage:
 
 def build_stages(quick: bool, seeds: int,
                  beyond_policies: list[tuple[str, str]] | None = None,
+                 budget: dict[str, Any] | None = None,
                  loop_policies: list[tuple[str, str]] | None = None) -> list[Stage]:
     """Every stage of a run, in dependency order: ``QUICK`` or ``FULL`` training
     budgets, ``seeds`` training seeds per run; ``beyond_policies`` (``[(label,
     checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table,
-    ``loop_policies`` those the ``detector-loop`` stage adds to its."""
-    cfg = QUICK if quick else FULL
-    stages = [_train_stage(s, cfg["timesteps"][s], seeds) for s in TRAIN_RUNS]
+    ``loop_policies`` those the ``detector-loop`` stage adds to its.
+    ``budget`` replaces ``QUICK``/``FULL`` (the same keys, and optionally
+    ``train_config``, each run's config overrides by stage suffix, ``beyond``, the
+    beyond stage's episodes, and ``detector_loop``, the detector-loop stage's; a
+    budget without it gets the quick detector-loop): a smaller pipeline through the
+    same code, e.g. for tests."""
+    cfg = budget or (QUICK if quick else FULL)
+    configs = cfg.get("train_config", {})
+    stages = [_train_stage(s, cfg["timesteps"][s], seeds, configs.get(s)) for s in TRAIN_RUNS]
     stages.append(_eval_baselines_stage(cfg))
     stages += [_eval_trained_stage(s, cfg) for s in TRAIN_RUNS]
     evals = ["eval-baselines"] + [f"eval-{s}" for s in TRAIN_RUNS]
@@ -145,10 +156,11 @@ def build_stages(quick: bool, seeds: int,
     stages.append(_figures_stage(trains + evals))
     # issue 14's worlds (its cells are not episodes.csv files: the figures stage reads
     # every one below OUT/stages/, and these are not the thesis's world)
-    stages.append(beyond_stage(quick, beyond_policies))
+    stages.append(beyond_stage(quick, beyond_policies, cfg.get("beyond")))
     # issue 29's three worlds: formula, calibrated formula, frames loop (not in the
     # report: its table is docs/detector-loop.md's)
-    stages.append(detector_loop_stage(quick, loop_policies))
+    loop_cfg = cfg.get("detector_loop") or (LOOP_QUICK if budget is not None else None)
+    stages.append(detector_loop_stage(quick, loop_policies, loop_cfg))
     # format 2: says which policies are untrained or shipped, figures beside report.md
     stages.append(Stage("report", {"quick": quick, "seeds": seeds, "format": 2,
                                    "sections": REPORT_SECTIONS},
