@@ -10,6 +10,9 @@ depends on::
     beyond          (hand-crafted, planner, pretrained and any checkpoints given in the
                      worlds past the thesis: walls, solid and unknown targets;
                      :mod:`reload.reproduce.beyond`)
+    detector-loop   (the policies in the formula world, the formula calibrated to the
+                     frames detector and the frames loop; docs/detector-loop.md,
+                     :mod:`reload.reproduce.detector_loop`)
     report          (report.md and a self-contained report.html; both are copied
                      to OUT/, with the figures report.md links beside it)
 
@@ -48,7 +51,8 @@ __all__ = ["BASELINES", "FULL", "QUICK", "REPORT_SECTIONS", "THESIS", "TRAIN_RUN
 def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False, seeds: int = 3,
               stages: list[str] | None = None, log: Callable[[str], None] = print,
               beyond_policies: list[str] | None = None,
-              budget: dict[str, Any] | None = None, progress: bool = False) -> Path:
+              budget: dict[str, Any] | None = None, progress: bool = False,
+              loop_policies: list[str] | None = None) -> Path:
     """Run (or resume) the pipeline; returns the path of ``report.md`` (or, when
     ``stages`` leaves the report out, of the last stage's directory's report: the
     ``beyond`` stage alone gives ``OUT/stages/beyond/beyond.md``).
@@ -61,7 +65,8 @@ def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False,
     if seeds < 1:
         raise ValueError(f"seeds={seeds}: must be >= 1")
     out = Path(out)
-    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies), budget),
+    pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies), budget,
+                                      parse_checkpoints(loop_policies, "--loop-policy")),
                     log=log, progress=progress)
     t0 = time.perf_counter()
     pipe.run(stages)
@@ -74,6 +79,8 @@ def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False,
         report = out / "report.md"
     elif stages == ["beyond"]:
         report = pipe.stage_dir("beyond") / "beyond.md"
+    elif stages == ["detector-loop"]:
+        report = pipe.stage_dir("detector-loop") / "worlds.md"
     log(f"finished in {time.perf_counter() - t0:.1f} s; report: {report}")
     return report
 
@@ -98,13 +105,18 @@ def register(app) -> None:
                                                 "repeatable"),
         quiet: bool = typer.Option(False, "--quiet", help="no progress bar (the stages' "
                                    "lines stay)"),
+        loop_policy: list[str] = typer.Option(None, "--loop-policy", metavar="CKPT",
+                                              help="a checkpoint (PATH or LABEL=PATH) the "
+                                              "detector-loop stage evaluates with the "
+                                              "built-in policies; repeatable"),
     ) -> None:
         """Train, evaluate, plot and report the thesis's Chapter 5 (cached, resumable)."""
         from reload.cliutil import fail
 
         try:
             report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None,
-                               beyond_policies=beyond_policy or None, progress=not quiet)
+                               beyond_policies=beyond_policy or None, progress=not quiet,
+                               loop_policies=loop_policy or None)
         except ValueError as e:
             fail(str(e))
         if report.name == "report.md":
