@@ -20,6 +20,7 @@ nav:
       - "Beyond the thesis: walls": world.md
       - Camera and learned detector: detector.md
       - First-person camera frames: frames.md
+      - The detector loop: detector-loop.md
       - Solid and unknown targets, scenarios: scenarios.md
       - Map-image observations: map-observation.md
       - "Beyond the thesis: one table": beyond.md
