@@ -56,3 +56,27 @@ def test_the_readme_headline_shows_the_published_figures(published):
         e = published[key]
         assert f"{e['mean']:.1f} ± {e['std']:.1f}" in line, line
         assert re.search(rf"\b{e['pct_max']:.2f}%", line), line
+
+
+def test_reevaluate_measures_a_shipped_policy_again_and_keeps_what_it_replaces(
+        tmp_path, monkeypatch, published):
+    import shutil
+
+    from reload.policies import trained
+    from reload.train import ship
+
+    shutil.copytree(trained.pretrained_dir(), tmp_path / "pretrained")
+    monkeypatch.setattr(trained, "pretrained_dir",
+                        lambda variant=None: tmp_path / "pretrained" / (variant or ""))
+    path = ship.reevaluate(episodes=16)
+    new = json.loads(path.read_text())
+    assert path.parent == tmp_path / "pretrained"
+    assert new["evaluation"]["episodes"] == new["handcrafted_evaluation"]["episodes"] == 16
+    assert new["vs_handcrafted"]["episodes"] == 16
+    assert new["evaluation_sim_numerics"] == NUMERICS_VERSION
+    for key in ("command", "steps", "config", "training_wall_time_s", "machine"):
+        assert new[key] == published[key], key  # what describes the training is kept
+    replaced = new["earlier_evaluations"][-1]
+    assert replaced["mean"] == published["evaluation"]["mean"]
+    assert replaced["sim_numerics"] == published["evaluation_sim_numerics"]
+    assert new["earlier_evaluations"][:-1] == published.get("earlier_evaluations", [])
