@@ -17,10 +17,10 @@ from typer.testing import CliRunner
 from reload.reproduce.beyond import (
     BEYOND_QUICK,
     WORLDS,
-    _first,
-    _load_cell,
     beyond_stage,
     beyond_tables,
+    first_episodes,
+    load_cell,
     parse_checkpoints,
     run_beyond,
 )
@@ -144,9 +144,9 @@ def test_a_killed_stage_resumes_from_its_finished_cells(small_run, tmp_path, mon
 
 def test_the_first_n_episodes_are_an_n_episode_run(small_run):
     out, _ = small_run
-    r = _load_cell(out / "stages" / "beyond" / "cells" / "plain" / "handcrafted.npz",
-                   "handcrafted", 0, "plain")
-    cut = _first(r, 3)
+    r = load_cell(out / "stages" / "beyond" / "cells" / "plain" / "handcrafted.npz",
+                   "handcrafted", 0, WORLDS["plain"])
+    cut = first_episodes(r, 3)
     assert cut.num_episodes == 3 and list(cut.episode) == [0, 1, 2]
     assert np.array_equal(cut.episode_return, r.episode_return[:3])
     assert cut.obs_count.shape == (3, r.obs_count.shape[1])

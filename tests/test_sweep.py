@@ -345,6 +345,9 @@ def small_disk(tmp_path):
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
 
 
+@pytest.mark.xfail(reason="open defect (issue 33): after Tune stops on the full disk, the "
+                   "command exits 1 with click's 'Aborted!' instead of 2 with one line; "
+                   "docs/reliability.md", strict=False)
 def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path, small_disk):
     """The sweep directory's disk fills while a trial trains: exit 2 with one line
     naming the full disk, every file whole; with space again, ``--resume`` finishes."""

@@ -149,6 +149,20 @@ def _cell_file(cache: Path, world: str, options: dict[str, Any], name: str, spec
     return cache / world_slug(world) / f"{_file_slug(name)}-{key}.npz"
 
 
+def paired_cell(r, baseline) -> dict[str, Any]:
+    """Policy results ``r`` against the baseline's on the same (first) episodes: the
+    paired difference, its CI, wins, Wilcoxon's p, and the difference in points of max."""
+    from reload.evaluate import paired_comparison
+
+    c = paired_comparison(r, first_episodes(baseline, r.num_episodes))
+    mx = float(np.mean(r.max_available))
+    return {"episodes": c["episodes"], "mean_difference": c["mean_difference"],
+            "ci95": c["ci95"], "a_wins": c["a_wins"], "wilcoxon_p": c["wilcoxon_p"],
+            "pct_max_difference": c["pct_max_difference"],
+            # the same episodes, so the same max available: the CI scales
+            "pct_max_difference_ci95": [100 * c["ci95"][0] / mx, 100 * c["ci95"][1] / mx]}
+
+
 def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
                checkpoints: list[tuple[str, str]]) -> dict[str, Any]:
     """Evaluate every policy in every world (cells already in ``cache`` are read back,
@@ -156,7 +170,7 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
     ``cfg`` may give its own worlds (``world_options``: name -> options, in place of
     :data:`WORLDS`), episodes per policy (``policy_episodes``: name -> count) and the
     results' file name (``name``, default ``beyond``)."""
-    from reload.evaluate import evaluate, paired_comparison, summarize
+    from reload.evaluate import evaluate, summarize
     from reload.policies import get_policy
 
     seed = cfg["seed"]
@@ -206,15 +220,7 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
             wall[world][name] = float(t.read_text()) if t.is_file() else float("nan")
             if name == BASELINE:
                 continue
-            base = first_episodes(results[BASELINE], r.num_episodes)
-            c = paired_comparison(r, base)
-            mx = float(np.mean(r.max_available))
-            paired[world][name] = {
-                "episodes": c["episodes"], "mean_difference": c["mean_difference"],
-                "ci95": c["ci95"], "a_wins": c["a_wins"], "wilcoxon_p": c["wilcoxon_p"],
-                "pct_max_difference": c["pct_max_difference"],
-                # the same episodes, so the same max available: the CI scales
-                "pct_max_difference_ci95": [100 * c["ci95"][0] / mx, 100 * c["ci95"][1] / mx]}
+            paired[world][name] = paired_cell(r, results[BASELINE])
     # (JSON files are written with sorted keys: the orders are lists)
     out = {"worlds": list(worlds), "world_options": worlds, "policies": names,
            "baseline": BASELINE, "seed": seed,

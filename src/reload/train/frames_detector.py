@@ -236,6 +236,39 @@ def fit_temperature(net: Any, model: boxnet.BoxNet, params: SimParams, key: jax.
             "nll_at_1": float(nll[one]), "boxes": int(n), "accuracy": right / max(n, 1.0)}
 
 
+def starting_point(init: str | Path | None, key: jax.Array, params: SimParams,
+                   features: tuple[int, ...]):
+    """``(net, features, init_info)``: the weights file ``init``'s parameters, its
+    network shape and its provenance (path, sha256, meta), or fresh parameters of
+    ``features`` drawn from ``key`` and None. A file for other classes or another frame
+    size is refused naming both."""
+    if init is None:
+        net = boxnet.init_params(key, params.num_classes, params.frame_size, tuple(features))
+        return net, features, None
+    start = boxnet.load_weights(init)  # refuses a missing or corrupt file
+    if (start.num_classes, start.frame_size) != (params.num_classes, params.frame_size):
+        raise ValueError(f"--init {str(init)!r}: its weights are for {start.num_classes} "
+                         f"classes and {start.frame_size}-pixel frames, not "
+                         f"{params.num_classes} and {params.frame_size}")
+    info = {"path": str(init), "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest(),
+            "meta": start.meta}
+    return jax.tree.map(jnp.asarray, start.params), start.features, info
+
+
+def held_out(net, model, params: SimParams, key: jax.Array, frames: int, say):
+    """``(evaluation, class calibration)`` of trained weights on ``frames`` held-out
+    frames drawn from ``key`` (the mAP, then the class temperature fitted on others),
+    each said in one line."""
+    ev = evaluate(net, model, params, key, frames)
+    say(f"[detector] held-out mAP@0.5 {ev['map50']:.3f} on {ev['frames']} frames "
+        f"({ev['boxes']} boxes)")
+    cal = fit_temperature(net, model, params, jax.random.fold_in(key, 1), frames)
+    say(f"[detector] class temperature {cal['temperature']:.3f} (NLL {cal['nll']:.3f}, "
+        f"{cal['nll_at_1']:.3f} at 1; accuracy at the box's cell {cal['accuracy']:.3f} on "
+        f"{cal['boxes']} boxes)")
+    return ev, cal
+
+
 def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32,
                           seed: int = 0, lr: float = 3e-3,
                           features: tuple[int, ...] = boxnet.DEFAULT_FEATURES,
@@ -256,21 +289,7 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress is True else (
         progress or (lambda s: None))
     k_init, k_train, k_test = jax.random.split(jax.random.PRNGKey(seed), 3)
-    init_info = None
-    if init is not None:
-        start = boxnet.load_weights(init)  # refuses a missing or corrupt file
-        if (start.num_classes, start.frame_size) != (params.num_classes, params.frame_size):
-            raise ValueError(f"--init {str(init)!r}: its weights are for {start.num_classes} "
-                             f"classes and {start.frame_size}-pixel frames, not "
-                             f"{params.num_classes} and {params.frame_size}")
-        features = start.features
-        net = jax.tree.map(jnp.asarray, start.params)
-        init_info = {"path": str(init),
-                     "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest(),
-                     "meta": start.meta}
-    else:
-        net = boxnet.init_params(k_init, params.num_classes, params.frame_size,
-                                 tuple(features))
+    net, features, init_info = starting_point(init, k_init, params, features)
     model = boxnet.BoxNet(params.num_classes, tuple(features))
     opt = optax.adam(optax.cosine_decay_schedule(lr, max(steps, 1), alpha=0.05))
     opt_state = opt.init(net)
@@ -303,13 +322,7 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
             acc = 0.0
     stop()
     train_s = time.perf_counter() - t0
-    ev = evaluate(net, model, params, k_test, eval_frames)
-    say(f"[detector] held-out mAP@0.5 {ev['map50']:.3f} on {ev['frames']} frames "
-        f"({ev['boxes']} boxes)")
-    cal = fit_temperature(net, model, params, jax.random.fold_in(k_test, 1), eval_frames)
-    say(f"[detector] class temperature {cal['temperature']:.3f} (NLL {cal['nll']:.3f}, "
-        f"{cal['nll_at_1']:.3f} at 1; accuracy at the box's cell {cal['accuracy']:.3f} on "
-        f"{cal['boxes']} boxes)")
+    ev, cal = held_out(net, model, params, k_test, eval_frames, say)
     summary = {"map50": ev["map50"], "eval": ev, "class_calibration": cal,
                "train_s": round(train_s, 1)}
     meta = {"seed": seed, "steps": steps, "batch": batch, "map50": ev["map50"],

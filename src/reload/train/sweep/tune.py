@@ -493,6 +493,17 @@ def _printer(progress: bool | Callable[[str], None]) -> Callable[[str], None]:
     return lambda s: None
 
 
+class _NotPickled:
+    """Holds an object of this process only (a progress bar: a lock, a live terminal);
+    a pickled copy holds None."""
+
+    def __init__(self, obj):
+        self.obj = obj
+
+    def __reduce__(self):
+        return (_NotPickled, (None,))
+
+
 class _Lines:
     """A Tune callback printing one line per finished or failed trial, and moving
     ``bar`` (if any) by each trial's steps as it reports (a finished or stopped trial
@@ -502,11 +513,12 @@ class _Lines:
         from ray.tune import Callback
 
         done: dict[str, int] = {}
+        live = _NotPickled(bar)  # Tune pickles its callbacks with the experiment
 
         def move(trial, n):
-            if bar is not None:
+            if live.obj is not None:
                 done[trial.trial_id] = n
-                bar.update(sum(done.values()), f"{len(done)} trial(s) reported")
+                live.obj.update(sum(done.values()), f"{len(done)} trial(s) reported")
 
         class Lines(Callback):
             def on_trial_result(self, iteration, trials, trial, result, **info):
