@@ -109,6 +109,46 @@ def test_a_signal_during_train_stops_cleanly_and_resumes(tiny, tmp_path, sig):
     assert _curves(resumed.curves_csv) == straight
 
 
+def _dropping_the_first_interruption(sig):
+    """A command in which Python drops the first interruption, as C code that
+    clears errors does (the cause of an evaluation that ran on to exit 0 in CI)."""
+    try:
+        os.kill(os.getpid(), sig)
+        time.sleep(5)
+    except KeyboardInterrupt:
+        pass  # dropped
+    for _ in range(500):  # the command runs on, one step at a time
+        time.sleep(0.01)
+    return "finished"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_an_interruption_python_dropped_is_sent_again(sig):
+    import typer
+
+    from reload.cliutil import guard
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    with pytest.raises(typer.Exit) as stopped:
+        guard(_dropping_the_first_interruption)(sig)
+    assert stopped.value.exit_code == 128 + sig
+    assert {s: signal.getsignal(s) for s in before} == before
+
+
+def test_an_interruption_is_not_sent_again_after_the_command():
+    from reload.cliutil import guard
+
+    def caught_outside():
+        os.kill(os.getpid(), signal.SIGUSR2)  # nothing of ours: passes through
+        return "done"
+
+    old = signal.signal(signal.SIGUSR2, lambda *_: None)
+    try:
+        assert guard(caught_outside)() == "done"
+    finally:
+        signal.signal(signal.SIGUSR2, old)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_during_evaluate_keeps_the_finished_policies(tmp_path, sig):
     out = tmp_path / "ev"

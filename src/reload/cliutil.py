@@ -42,14 +42,38 @@ def _message(e: BaseException) -> str:
     return str(e) or type(e).__name__
 
 
+class _Signals:
+    """Where the command stands with SIGTERM and SIGINT: ``active`` inside
+    :func:`interruptible`, ``unwinding`` while an :class:`Interrupted` is on its way
+    to :func:`guard`."""
+
+    active = 0
+    unwinding = False
+
+
 class Interrupted(KeyboardInterrupt):
     """SIGTERM or SIGINT (Ctrl-C) arrived: raised in the main thread so that the
     command unwinds as from Ctrl-C (its ``finally`` blocks and locks release, a
-    write cut short leaves only its temporary file, which is removed)."""
+    write cut short leaves only its temporary file, which is removed).
+
+    Python drops an exception in a few places without a trace: C code that clears
+    errors (``PyObject_HasAttr``, ``PyDict_GetItem`` running a Python ``__eq__``), a
+    gc callback or ``__del__`` (JAX's ``_xla_gc_callback``, seen in a test). A
+    command whose interruption was dropped would run on to its end and exit 0 (seen
+    in CI). So an Interrupted that is freed before :func:`guard` reported it sends
+    its signal again, from a timer thread (a finaliser may run in any thread, and a
+    signal raises in the main thread at its next step)."""
 
     def __init__(self, signum: int):
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
+        self.reported = False
+
+    def __del__(self):
+        if self.reported or not _Signals.active:
+            return
+        _Signals.unwinding = False
+        threading.Timer(0.01, os.kill, (os.getpid(), self.signum)).start()
 
 
 INTERRUPTED = ("{name}: stopped; every checkpoint and result file written is whole (rerun "
@@ -60,24 +84,19 @@ INTERRUPTED = ("{name}: stopped; every checkpoint and result file written is who
 def _raise_interrupted(signum, frame):
     # one interruption: a second signal while the command unwinds is ignored, so
     # that the cleanup itself is not cut short (SIGKILL still ends it)
-    for s in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(s, signal.SIG_IGN)
+    if _Signals.unwinding:
+        return
+    _Signals.unwinding = True
     raise Interrupted(signum)
 
 
-def _redeliver(previous_hook: Callable) -> Callable:
-    """A ``sys.unraisablehook`` that delivers an :class:`Interrupted` again when Python
-    swallowed it: a signal that arrives while a gc callback or ``__del__`` runs (JAX's
-    ``_xla_gc_callback``, seen in a test) raises there, where exceptions are only
-    printed, and the command would run on to its end. The signal is sent again, from
-    a timer thread, and raises in the main thread at its next step."""
+def _quiet_for_interrupted(previous_hook: Callable) -> Callable:
+    """A ``sys.unraisablehook`` that prints nothing for an :class:`Interrupted` (it
+    is sent again when freed, see there) and passes anything else on."""
 
     def hook(unraisable):
-        exc = unraisable.exc_value
-        if not isinstance(exc, Interrupted):
-            return previous_hook(unraisable)
-        signal.signal(exc.signum, _raise_interrupted)
-        threading.Timer(0.01, os.kill, (os.getpid(), exc.signum)).start()
+        if not isinstance(unraisable.exc_value, Interrupted):
+            previous_hook(unraisable)
 
     return hook
 
@@ -85,17 +104,20 @@ def _redeliver(previous_hook: Callable) -> Callable:
 @contextlib.contextmanager
 def interruptible():
     """Within: SIGTERM and SIGINT raise :class:`Interrupted` (main thread only;
-    elsewhere nothing changes), even when they arrive where Python ignores exceptions
-    (:func:`_redeliver`); the old handlers are restored after."""
+    elsewhere nothing changes), also when Python dropped the first one (see
+    :class:`Interrupted`); the old handlers are restored after."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     old = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGTERM, signal.SIGINT)}
     old_hook = sys.unraisablehook
-    sys.unraisablehook = _redeliver(old_hook)
+    sys.unraisablehook = _quiet_for_interrupted(old_hook)
+    _Signals.active += 1
+    _Signals.unwinding = False
     try:
         yield
     finally:
+        _Signals.active -= 1
         sys.unraisablehook = old_hook
         for s, h in old.items():
             signal.signal(s, h)
@@ -115,6 +137,8 @@ def guard(fn: Callable) -> Callable:
             with interruptible():
                 return fn(*args, **kwargs)
         except KeyboardInterrupt as e:
+            if isinstance(e, Interrupted):
+                e.reported = True
             signum = getattr(e, "signum", signal.SIGINT)
             fail(INTERRUPTED.format(name=signal.Signals(signum).name), 128 + signum)
         except Exception as e:
