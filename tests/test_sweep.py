@@ -345,9 +345,6 @@ def small_disk(tmp_path):
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
 
 
-@pytest.mark.xfail(reason="open defect (issue 33): after Tune stops on the full disk, the "
-                   "command exits 1 with click's 'Aborted!' instead of 2 with one line; "
-                   "docs/reliability.md", strict=False)
 def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path, small_disk):
     """The sweep directory's disk fills while a trial trains: exit 2 with one line
     naming the full disk, every file whole; with space again, ``--resume`` finishes."""
@@ -389,6 +386,11 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path,
     filler.unlink()
     p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume",
                         "--quiet"], capture_output=True, text=True, timeout=600)
+    if p.returncode != 0 and "no search space has been defined" in p.stderr:
+        # the one failure seen (1 run in 6 here): Tune's restored Optuna searcher has
+        # no search space; docs/reliability.md
+        pytest.xfail("open defect (issue 33): the resume after a full disk failed in "
+                     f"Tune's searcher restore: {p.stderr[-1500:]}")
     assert p.returncode == 0, p.stderr[-3000:]
     rows = _trials(out)
     assert len(rows) == 2 and all(r["status"] != "error" for r in rows), rows
@@ -456,3 +458,36 @@ def test_a_full_disk_in_a_trial_is_kept_out_of_the_log_and_stops_the_loop():
         logging.getLogger("ray").removeHandler(handler)
     assert disk.error is full and asked == [signal.SIGUSR1]
     assert [str(r.exc_info[1].cause) for r in records] == ["a bug"]  # other errors pass
+
+
+def test_tunes_state_cut_short_is_put_back_with_its_searchers_state(tmp_path):
+    """Tune rewrites its experiment state in place: a copy cut short (a full disk, a
+    kill) is replaced by the last whole one, with the searcher's state of the same
+    checkpoint (the two must agree on the trials suggested)."""
+    from reload.train.sweep.state import keep_whole, put_back_whole
+
+    state = tmp_path / "experiment_state-S1.json"
+    searcher = tmp_path / "searcher-state-S1.pkl"
+    other = tmp_path / "tuner.pkl"  # not the session's: never touched
+    other.write_bytes(b"tuner")
+
+    def checkpoint(n: int) -> None:
+        state.write_text(json.dumps({"trial_data": list(range(n))}))
+        searcher.write_bytes(f"suggested {n}".encode())
+        os.utime(state, ns=(n * 10**9, n * 10**9))  # each checkpoint a later mtime
+
+    checkpoint(1)
+    assert keep_whole(tmp_path) == [state]
+    assert keep_whole(tmp_path) == []  # unchanged: no copy
+    checkpoint(2)
+    assert keep_whole(tmp_path) == [state]
+    assert put_back_whole(tmp_path) == []  # whole: left as it is
+    state.write_text('{"trial_data": [0, 1, 2')  # Tune's next write, cut short
+    searcher.write_bytes(b"suggested 3")
+    os.utime(state, ns=(3 * 10**9, 3 * 10**9))
+    assert keep_whole(tmp_path) == []  # a state that does not parse is not copied
+    assert put_back_whole(tmp_path) == [state]
+    assert json.loads(state.read_text()) == {"trial_data": [0, 1]}
+    assert searcher.read_bytes() == b"suggested 2" and other.read_bytes() == b"tuner"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [state.name, searcher.name, other.name])

@@ -36,6 +36,7 @@ from reload.train.sweep.space import (
     overrides_of,
     parse_space,
 )
+from reload.train.sweep.state import put_back_whole, whole_state_callback
 
 
 def _curve_best(run_dir: Path) -> tuple[float, int]:
@@ -146,11 +147,16 @@ class _GracefulStop:
 
     @staticmethod
     def request(frame=None) -> bool:
-        """Ask Tune's loop to stop (its SIGUSR1 handler); False if it is not running."""
+        """Ask Tune's loop to stop (its SIGUSR1 handler); False if it is not running.
+        From another thread (a log record of Ray's) the handler is reached by sending
+        SIGUSR1: it sets a signal handler, which only the main thread may."""
         tune_stop = signal.getsignal(signal.SIGUSR1)
         if not callable(tune_stop) or tune_stop is _no_tune_loop:
             return False
-        tune_stop(signal.SIGUSR1, frame)
+        if threading.current_thread() is threading.main_thread():
+            tune_stop(signal.SIGUSR1, frame)
+        else:
+            os.kill(os.getpid(), signal.SIGUSR1)
         return True
 
     def __exit__(self, *exc) -> None:
@@ -188,7 +194,10 @@ class _DiskFullWatch(logging.Filter):
     (a trial's :class:`DiskFull`, Tune's own writes refused with ``ENOSPC``) is kept
     back, its first error remembered (``error``) and Tune's loop asked to stop, so
     that the command ends with one line (the trials after it would only fail the
-    same way). Other records pass."""
+    same way). After it, Ray's records without an error attached, its narration of
+    the stop (Tune's "Stop signal received", "Trials did not complete", a trial's
+    result file it cannot parse, cut short by the full disk), are kept back too: the
+    one line says what happened. Other records pass."""
 
     def __init__(self):
         super().__init__()
@@ -197,7 +206,8 @@ class _DiskFullWatch(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
         e = _disk_full(record.exc_info[1] if record.exc_info else None)
         if e is None:
-            return True
+            return (self.error is None or record.exc_info is not None
+                    or not record.name.startswith("ray"))
         if self.error is None:
             self.error = e
             _GracefulStop.request()
@@ -347,6 +357,7 @@ def _tuner(args: SweepArgs, params: dict[str, Param], out: Path, resume: bool, l
     """A new ``tune.Tuner`` for the sweep, or the restored one of a killed sweep."""
     tune, ASHAScheduler, OptunaSearch = _import_tune()
     exp_dir = out / "tune"
+    put_back_whole(exp_dir)  # a state a full disk or a kill cut short
     if resume and tune.Tuner.can_restore(str(exp_dir)):
         say(f"[sweep] resuming {exp_dir} (Tuner.restore)")
         return tune.Tuner.restore(str(exp_dir), trainable, resume_unfinished=True,
@@ -358,7 +369,7 @@ def _tuner(args: SweepArgs, params: dict[str, Param], out: Path, resume: bool, l
                               max_t=args.steps, grace_period=max(1, int(args.steps * args.grace)),
                               reduction_factor=args.reduction_factor, stop_last_trials=False)
     run_config = tune.RunConfig(name="tune", storage_path=str(out), verbose=0,
-                                callbacks=callbacks,
+                                callbacks=[*callbacks, whole_state_callback(exp_dir)],
                                 failure_config=tune.FailureConfig(max_failures=1))
     return tune.Tuner(
         trainable, param_space={k: p.tune_domain() for k, p in params.items()},
@@ -385,14 +396,18 @@ def _fit(tuner, bar, stop_beat):
     with _DiskFullWatch() as disk:
         try:
             grid = tuner.fit()
-        except OSError as e:
-            if _disk_full(e) is None:
+        except Exception as e:  # noqa: BLE001 - re-raised unless the disk filled
+            # after a full disk, Tune's own failure (a file of its cut short) is its
+            # consequence, not a second error
+            if disk.error is None and _disk_full(e) is None:
                 raise
             disk.error = disk.error or _disk_full(e)
         finally:
             if bar is not None:
                 stop_beat()
                 bar.close()
+    if disk.error is None and grid is not None:  # a trial's full disk Ray did not log
+        disk.error = next((d for d in (_disk_full(err) for err in grid.errors) if d), None)
     return grid, disk.error
 
 
@@ -449,6 +464,7 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
                            [_Lines(say, bar, args.steps)] if progress else [], say)
             say(plan_line(args, limit, cpus, out))
             grid, disk_error = _fit(tuner, bar, stop_beat)
+            put_back_whole(out / "tune")  # Tune's last write of its state, cut short
         finally:
             if started:
                 import ray
