@@ -424,11 +424,15 @@ def test_the_first_signal_asks_tunes_loop_to_stop_and_a_second_raises():
     assert signal.getsignal(signal.SIGTERM) is before
 
 
-def test_a_full_disk_in_a_trial_is_kept_out_of_the_log_and_stops_the_loop():
+@pytest.mark.parametrize("where", ["main thread", "other thread"])
+def test_a_full_disk_in_a_trial_is_kept_out_of_the_log_and_stops_the_loop(where):
     """Ray wraps a trial's error (``cause``): a full disk anywhere in the chain is
-    held back from Ray's log handlers, remembered, and asks Tune's loop to stop."""
+    held back from Ray's log handlers, remembered, and asks Tune's loop to stop (from
+    a thread of Ray's too, where no signal handler may be set); Ray's narration of
+    the stop after it is held back, an error of another kind is not."""
     import errno
     import logging
+    import threading
 
     from reload.fileio import DiskFull
     from reload.train.sweep.tune import _DiskFullWatch, _GracefulStop
@@ -452,8 +456,21 @@ def test_a_full_disk_in_a_trial_is_kept_out_of_the_log_and_stops_the_loop():
         with _GracefulStop():
             signal.signal(signal.SIGUSR1, lambda s, f: asked.append(s))
             with _DiskFullWatch() as disk:
-                log.error("Trial task failed", exc_info=Wrapped(full))
-                log.error("Trial task failed", exc_info=Wrapped(RuntimeError("a bug")))
+                def records_of_ray():
+                    log.error("Trial task failed", exc_info=Wrapped(full))
+                    log.warning("Stop signal received (e.g. via SIGINT/Ctrl+C)")
+                    log.error("Trial task failed", exc_info=Wrapped(RuntimeError("a bug")))
+
+                if where == "main thread":
+                    records_of_ray()
+                else:
+                    t = threading.Thread(target=records_of_ray)
+                    t.start()
+                    t.join()
+                    for _ in range(200):  # the signal is handled in the main thread
+                        if asked:
+                            break
+                        time.sleep(0.01)
     finally:
         logging.getLogger("ray").removeHandler(handler)
     assert disk.error is full and asked == [signal.SIGUSR1]
