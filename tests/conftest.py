@@ -1,5 +1,7 @@
 import os
 
+import pytest
+
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -60,3 +62,65 @@ def pytest_collection_modifyitems(config, items):
         module = item.nodeid.split("::")[0].rsplit("/", 1)[-1]
         if module in ONE_UNIT:
             item.add_marker(pytest.mark.xdist_group(module))
+
+
+# ---------------------------------------------------------------- full disks
+class SmallDisks:
+    """tmpfs file systems mounted for a test and filled to ``ENOSPC`` (root only; the
+    test is skipped where mounting is not allowed); unmounted after it."""
+
+    def __init__(self, tmp_path):
+        self.tmp_path, self.mounted = tmp_path, []
+
+    def mount(self, mib: int):
+        import subprocess
+
+        mnt = self.tmp_path / f"disk{len(self.mounted)}"
+        mnt.mkdir()
+        try:
+            r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={mib}m", "tmpfs",
+                                str(mnt)], capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired) as e:
+            pytest.skip(f"cannot mount a tmpfs to fill: {e}")
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs to fill (needs root): {r.stderr.strip()}")
+        self.mounted.append(mnt)
+        return mnt
+
+    @staticmethod
+    def fill(disk, leave_pages: int = 0):
+        """Fill ``disk`` to ENOSPC with a filler file, then free ``leave_pages`` pages;
+        returns the filler."""
+        import errno
+
+        filler = disk / "filler"
+        with open(filler, "wb", buffering=0) as f:
+            try:
+                while True:
+                    f.write(b"\0" * 65536)
+            except OSError as e:
+                assert e.errno == errno.ENOSPC
+        try:  # the last pages a 64 KiB write could not take
+            with open(filler, "ab", buffering=0) as f:
+                while True:
+                    f.write(b"\0" * 4096)
+        except OSError as e:
+            assert e.errno == errno.ENOSPC
+        os.truncate(filler, max(filler.stat().st_size - leave_pages * 4096, 0))
+        return filler
+
+    def unmount_all(self):
+        import subprocess
+
+        for mnt in self.mounted:
+            subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
+
+
+@pytest.fixture
+def small_disks(tmp_path):
+    """A :class:`SmallDisks` for the test; what it mounted is unmounted after it."""
+    disks = SmallDisks(tmp_path)
+    try:
+        yield disks
+    finally:
+        disks.unmount_all()

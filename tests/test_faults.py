@@ -6,7 +6,6 @@ and a training run resumes to exactly the evaluations of an uninterrupted one.""
 from __future__ import annotations
 
 import csv
-import errno
 import json
 import os
 import signal
@@ -18,6 +17,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from conftest import SmallDisks
 from reload import ckpt
 from reload.cli import _register_all, app
 from reload.train import train
@@ -206,36 +206,12 @@ def test_sigterm_during_reproduce_leaves_no_half_written_stage(tmp_path):
 
 # --------------------------------------------------------------- a full disk
 @pytest.fixture
-def small_disk(tmp_path):
-    """A 4 MiB tmpfs, mounted for the test (root only; skipped where mounting is
-    not allowed)."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    try:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)],
-                           capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired) as e:
-        pytest.skip(f"cannot mount a tmpfs to fill: {e}")
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs to fill (needs root): {r.stderr.strip()}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
+def small_disk(small_disks):
+    """A 4 MiB tmpfs (tests/conftest.py)."""
+    return small_disks.mount(4)
 
 
-def _fill(disk, leave_pages=0):
-    """Fill ``disk`` to ENOSPC with a filler file, then free ``leave_pages`` pages."""
-    filler = disk / "filler"
-    with open(filler, "wb", buffering=0) as f:
-        try:
-            while True:
-                f.write(b"\0" * 4096)
-        except OSError as e:
-            assert e.errno == errno.ENOSPC
-    size = filler.stat().st_size
-    os.truncate(filler, max(size - leave_pages * 4096, 0))
-    return filler
+_fill = SmallDisks.fill
 
 
 def test_a_full_disk_during_train_exits_2_and_resumes(tiny, small_disk):

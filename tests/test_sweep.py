@@ -327,25 +327,13 @@ def test_a_signal_stops_the_sweep_cleanly_and_resume_loses_nothing(tmp_path, sig
 
 
 @pytest.fixture
-def small_disk(tmp_path):
-    """A 16 MiB tmpfs, mounted for the test (root only; skipped where mounting is not
-    allowed); tests/test_faults.py fills a smaller one the same way."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    try:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", str(mnt)],
-                           capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.TimeoutExpired) as e:
-        pytest.skip(f"cannot mount a tmpfs to fill: {e}")
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs to fill (needs root): {r.stderr.strip()}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], capture_output=True, timeout=30)
+def small_disk(small_disks):
+    """A 16 MiB tmpfs (tests/conftest.py)."""
+    return small_disks.mount(16)
 
 
-def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path, small_disk):
+def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path, small_disk,
+                                                                       small_disks):
     """The sweep directory's disk fills while a trial trains: exit 2 with one line
     naming the full disk, every file whole; with space again, ``--resume`` finishes."""
     _need_ray()
@@ -365,12 +353,7 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path,
                 state = _first_state(out, 1024)
                 time.sleep(0.2)
             assert state is not None, log_path.read_text()[-3000:]
-            with open(filler, "wb", buffering=0) as f:  # fill the disk to ENOSPC
-                try:
-                    while True:
-                        f.write(b"\0" * 65536)
-                except OSError as e:
-                    assert e.errno == errno.ENOSPC
+            small_disks.fill(small_disk)  # to ENOSPC
             proc.wait(timeout=300)
         finally:
             if proc.poll() is None:
@@ -430,7 +413,6 @@ def test_a_full_disk_in_a_trial_is_kept_out_of_the_log_and_stops_the_loop(where)
     held back from Ray's log handlers, remembered, and asks Tune's loop to stop (from
     a thread of Ray's too, where no signal handler may be set); Ray's narration of
     the stop after it is held back, an error of another kind is not."""
-    import errno
     import logging
     import threading
 
