@@ -151,8 +151,15 @@ class RejaxRunner:
         self.nets = jax.jit(jax.vmap(extract_net))
 
     def init_state(self, seeds: list[int]):
+        """The seeds' initial training states, typed as the chunk returns them: rejax's
+        initial state has weakly typed leaves (the reward statistics as Python ints,
+        SAC's ``log_alpha``), so the chunk, the evaluation and the network extraction
+        would each compile twice, for the first state and again for every later one.
+        The values are the same (an int 0 is a float 0.0)."""
         keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
-        return self.init(keys)
+        ts = self.init(keys)
+        out = jax.eval_shape(self.chunk, ts)
+        return jax.tree.map(lambda x, o: jnp.asarray(x, o.dtype), ts, out)
 
     def extra_meta(self, ts) -> list[dict[str, Any]]:
         """Nothing beyond :func:`~reload.train.run.policy_meta`, for each seed."""
