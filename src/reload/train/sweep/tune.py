@@ -373,8 +373,11 @@ def _tuner(args: SweepArgs, params: dict[str, Param], out: Path, resume: bool, l
                                 failure_config=tune.FailureConfig(max_failures=1))
     return tune.Tuner(
         trainable, param_space={k: p.tune_domain() for k, p in params.items()},
+        # reuse_actors: a trial runs in the process of one that ended, where JAX and
+        # reload are imported and the programs of the same shapes are compiled
         tune_config=tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
-                                    num_samples=args.trials, max_concurrent_trials=limit),
+                                    num_samples=args.trials, max_concurrent_trials=limit,
+                                    reuse_actors=True),
         run_config=run_config)
 
 
