@@ -84,11 +84,6 @@ def test_the_readme_cites_the_package_version_and_its_commands_are_short():
         assert "--episodes" in line, line
 
 
-# strict: the day the report is remade this xfail passes, which fails the suite until the
-# marker goes; until then it records, in the test run, that the report is stale
-@pytest.mark.xfail(strict=True, reason="docs/report/ is still the 0.2.0 run: a full `reload "
-                   "reproduce` after numerics 2's re-measured figures (issue #32 item 4) "
-                   "remakes it")
 def test_the_committed_report_is_of_this_version():
     # docs/report/ is the full `reload reproduce` run the README links; it must be
     # regenerated for each release (issue #32 item 4)
