@@ -181,6 +181,13 @@ def test_the_full_table_says_how_many_planner_episodes():
     assert "The planner runs the first 200 of the 1000 episodes" in md
     assert "| planner (200 episodes) |" in md and "| handcrafted (1000 episodes) |" in md
     assert "`num_walls=4`" in md and "`known_targets=false`" in md
+    # a policy given fewer episodes (the detector loop's planner-search) is labelled so
+    res = dict(res, policies=["handcrafted", "planner", "planner-search"],
+               policy_episodes={"handcrafted": 1000, "planner": 200, "planner-search": 50})
+    res["cells"] = {w: {**c, "planner-search": cell} for w, c in res["cells"].items()}
+    res["paired"] = {w: {**p, "planner-search": pair} for w, p in res["paired"].items()}
+    md = "\n".join(beyond_tables(res))
+    assert "| planner-search (50 episodes) |" in md and "| planner (200 episodes) |" in md
 
 
 def test_the_quick_stage_is_small():

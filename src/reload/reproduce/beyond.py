@@ -254,8 +254,8 @@ def beyond_tables(res: dict[str, Any]) -> list[str]:
     worlds, names = res["worlds"], res["policies"]
     n, n_plan = res["episodes"], res["planner_episodes"]
 
-    def label(name: str) -> str:
-        ep = n_plan if name == "planner" else n
+    def label(name: str) -> str:  # the episodes it ran (policy_episodes: since 0.3.0)
+        ep = res.get("policy_episodes", {}).get(name) or (n_plan if name == "planner" else n)
         extra = {"pretrained": "shipped ppo-set, trained on the plain world",
                  "pretrained-worlds": "shipped: pretrained fine-tuned in the plain world, "
                                       "with solid targets and with unknown targets"}.get(name)
