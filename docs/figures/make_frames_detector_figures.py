@@ -37,7 +37,7 @@ KEY = 4242
 
 
 def map_figure(ev: dict, path: Path) -> None:
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True)
     for ax, rows, what in ((axes[0], ev["by_distance"], "distance (world units)"),
                            (axes[1], ev["by_angle"], "viewing angle off the front (degrees)")):
         labels = [f"{r['lo']:.0f}-{r['hi']:.0f}" for r in rows]
@@ -48,6 +48,7 @@ def map_figure(ev: dict, path: Path) -> None:
                     ha="center", fontsize=8)
         ax.axhline(ev["map50"], color="k", ls="--", lw=1, label=f"all: {ev['map50']:.3f}")
         ax.set_xlabel(what)
+        ax.tick_params(axis="x", labelsize=8, labelrotation=30)  # 7 distance bins: no overlap
         ax.legend(loc="upper right", fontsize=8)
     axes[0].set_ylabel("mAP@0.5")
     axes[0].set_ylim(0, 1)
