@@ -136,17 +136,20 @@ def test_an_interruption_python_dropped_is_sent_again(sig):
 
 
 def test_an_interruption_is_not_sent_again_after_the_command():
-    from reload.cliutil import guard
+    import gc
 
-    def caught_outside():
-        os.kill(os.getpid(), signal.SIGUSR2)  # nothing of ours: passes through
-        return "done"
+    from reload.cliutil import Interrupted
 
-    old = signal.signal(signal.SIGUSR2, lambda *_: None)
+    got = []
+    old = signal.signal(signal.SIGTERM, lambda s, f: got.append(s))
     try:
-        assert guard(caught_outside)() == "done"
+        e = Interrupted(signal.SIGTERM)  # one that outlived its command (none running)
+        del e
+        gc.collect()
+        time.sleep(0.2)  # past the timer a running command's would have used
     finally:
-        signal.signal(signal.SIGUSR2, old)
+        signal.signal(signal.SIGTERM, old)
+    assert got == []
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
