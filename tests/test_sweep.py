@@ -370,7 +370,7 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path,
     p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume",
                         "--quiet"], capture_output=True, text=True, timeout=600)
     if p.returncode != 0 and "no search space has been defined" in p.stderr:
-        # the one failure seen (1 run in 6 here): Tune's restored Optuna searcher has
+        # the one failure seen (1 run in 10 here): Tune's restored Optuna searcher has
         # no search space; docs/reliability.md
         pytest.xfail("open defect (issue 33): the resume after a full disk failed in "
                      f"Tune's searcher restore: {p.stderr[-1500:]}")
