@@ -5,6 +5,7 @@ and a training run resumes to exactly the evaluations of an uninterrupted one.""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -67,6 +68,20 @@ def _wait_for_step(proc, state, step, timeout=300):
                          f"{proc.poll()} {proc.stderr.read() if proc.poll() is not None else ''}")
 
 
+@contextlib.contextmanager
+def _training_past(cfg, out, step):
+    """A ``reload train`` process into ``out``, once its state is at ``step`` or later;
+    killed on the way out if still running (a guard, whatever the test did to it)."""
+    proc = subprocess.Popen(_train_cmd(cfg, out), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        _wait_for_step(proc, out / "state.ckpt", step)
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 def _one_error_line(stderr):
     lines = [ln for ln in stderr.strip().splitlines() if ln.strip()]
     assert lines and lines[-1].startswith("error: "), stderr[-2000:]
@@ -89,15 +104,9 @@ def _whole(run_dir):
 def test_a_signal_during_train_stops_cleanly_and_resumes(tiny, tmp_path, sig):
     cfg, straight = tiny
     out = tmp_path / "run"
-    proc = subprocess.Popen(_train_cmd(cfg, out), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, env=ENV)
-    try:
-        _wait_for_step(proc, out / "state.ckpt", 2048)
+    with _training_past(cfg, out, 2048) as proc:
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)  # a guard against a hang, not a speed test
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     assert proc.returncode == 128 + sig, err[-2000:]
     line = _one_error_line(err)
     assert line.startswith(f"error: {signal.Signals(sig).name}: stopped;"), line
@@ -220,15 +229,9 @@ _fill = SmallDisks.fill
 def test_a_full_disk_during_train_exits_2_and_resumes(tiny, small_disk):
     cfg, straight = tiny
     out = small_disk / "run"
-    proc = subprocess.Popen(_train_cmd(cfg, out), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, env=ENV)
-    try:
-        _wait_for_step(proc, out / "state.ckpt", 1024)
+    with _training_past(cfg, out, 1024) as proc:
         filler = _fill(small_disk)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     assert proc.returncode == 2, err[-2000:]
     line = _one_error_line(err)
     assert "no space left on device" in line, line
@@ -279,15 +282,9 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(tiny, tmp_path):
     evaluations as one that was never interrupted (the module's uninterrupted run)."""
     cfg, straight = tiny
     killed = tmp_path / "killed"
-    proc = subprocess.Popen(_train_cmd(cfg, killed), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, env=ENV)
-    try:
-        _wait_for_step(proc, killed / "state.ckpt", 2048)
+    with _training_past(cfg, killed, 2048) as proc:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     assert proc.returncode == -signal.SIGKILL
     # whatever the kill interrupted, the files on disk are whole
     saved = ckpt.read_file(killed / "state.ckpt")[0]["step"]
