@@ -369,11 +369,6 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path,
     filler.unlink()
     p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume",
                         "--quiet"], capture_output=True, text=True, timeout=600)
-    if p.returncode != 0 and "no search space has been defined" in p.stderr:
-        # the one failure seen (1 run in 10 here): Tune's restored Optuna searcher has
-        # no search space; docs/reliability.md
-        pytest.xfail("open defect (issue 33): the resume after a full disk failed in "
-                     f"Tune's searcher restore: {p.stderr[-1500:]}")
     assert p.returncode == 0, p.stderr[-3000:]
     rows = _trials(out)
     assert len(rows) == 2 and all(r["status"] != "error" for r in rows), rows
@@ -461,32 +456,62 @@ def test_a_full_disk_in_a_trial_is_kept_out_of_the_log_and_stops_the_loop(where)
 
 def test_tunes_state_cut_short_is_put_back_with_its_searchers_state(tmp_path):
     """Tune rewrites its experiment state in place: a copy cut short (a full disk, a
-    kill) is replaced by the last whole one, with the searcher's state of the same
-    checkpoint (the two must agree on the trials suggested)."""
-    from reload.train.sweep.state import keep_whole, put_back_whole
+    kill) is replaced by the last whole one, with the searcher's and the search
+    generator's states of the same checkpoint (they must agree on the trials
+    suggested); so is a set with one of them missing or cut short."""
+    import pickle
+
+    from reload.train.sweep.state import has_state, keep_whole, put_back_whole
 
     state = tmp_path / "experiment_state-S1.json"
+    gen = tmp_path / "search_gen_state-S1.json"  # a pickle, whatever its name says
     searcher = tmp_path / "searcher-state-S1.pkl"
     other = tmp_path / "tuner.pkl"  # not the session's: never touched
     other.write_bytes(b"tuner")
+    assert not has_state(tmp_path)
 
-    def checkpoint(n: int) -> None:
-        state.write_text(json.dumps({"trial_data": list(range(n))}))
-        searcher.write_bytes(f"suggested {n}".encode())
+    def checkpoint(n: int, state_text: str | None = None) -> None:
+        state.write_text(state_text or json.dumps({"trial_data": list(range(n))}))
+        gen.write_bytes(pickle.dumps({"counter": n}))
+        searcher.write_bytes(pickle.dumps(f"suggested {n}"))
         os.utime(state, ns=(n * 10**9, n * 10**9))  # each checkpoint a later mtime
 
+    def files() -> dict[str, object]:
+        return {"state": json.loads(state.read_text()), "gen": pickle.loads(gen.read_bytes()),
+                "searcher": pickle.loads(searcher.read_bytes())}
+
+    two = {"state": {"trial_data": [0, 1]}, "gen": {"counter": 2}, "searcher": "suggested 2"}
     checkpoint(1)
-    assert keep_whole(tmp_path) == [state]
+    assert has_state(tmp_path) and keep_whole(tmp_path) == [state]
     assert keep_whole(tmp_path) == []  # unchanged: no copy
     checkpoint(2)
     assert keep_whole(tmp_path) == [state]
     assert put_back_whole(tmp_path) == []  # whole: left as it is
-    state.write_text('{"trial_data": [0, 1, 2')  # Tune's next write, cut short
-    searcher.write_bytes(b"suggested 3")
-    os.utime(state, ns=(3 * 10**9, 3 * 10**9))
+    checkpoint(3, '{"trial_data": [0, 1, 2')  # Tune's next write, cut short
     assert keep_whole(tmp_path) == []  # a state that does not parse is not copied
-    assert put_back_whole(tmp_path) == [state]
-    assert json.loads(state.read_text()) == {"trial_data": [0, 1]}
-    assert searcher.read_bytes() == b"suggested 2" and other.read_bytes() == b"tuner"
+    assert put_back_whole(tmp_path) == [state] and files() == two
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [state.name, searcher.name, other.name])
+        [state.name, gen.name, searcher.name, other.name])
+    assert keep_whole(tmp_path) == [state]  # the set put back is snapshotted again
+    checkpoint(4)
+    gen.unlink()  # the search generator's state never made it to the disk
+    assert keep_whole(tmp_path) == [] and put_back_whole(tmp_path) == [state]
+    assert files() == two and keep_whole(tmp_path) == [state]
+    checkpoint(5)
+    searcher.write_bytes(searcher.read_bytes()[:-3])  # the searcher's pickle cut short
+    assert keep_whole(tmp_path) == [] and put_back_whole(tmp_path) == [state]
+    assert files() == two
+
+
+def test_a_tune_state_never_written_whole_is_set_aside(tmp_path):
+    """No whole checkpoint to put back (the disk filled before Tune's first): the
+    session's files are moved aside, kept, and the sweep has no state to restore."""
+    from reload.train.sweep.state import has_state, put_back_whole, set_aside_partial
+
+    state = tmp_path / "experiment_state-S1.json"
+    state.write_text('{"trial_data": []}')  # its companions never written
+    (tmp_path / "tuner.pkl").write_bytes(b"tuner")
+    assert put_back_whole(tmp_path) == []  # no snapshot
+    assert set_aside_partial(tmp_path) == [state] and not has_state(tmp_path)
+    assert (tmp_path / ".partial-S1" / state.name).read_text() == '{"trial_data": []}'
+    assert (tmp_path / "tuner.pkl").is_file() and set_aside_partial(tmp_path) == []

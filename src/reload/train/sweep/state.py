@@ -1,16 +1,21 @@
 """Ray Tune's experiment state, kept whole through a full disk or a kill.
 
-Tune writes ``experiment_state-<session>.json`` in place (``open(..., "w")``, not
-through a temporary file, unlike its searcher's state), so a full disk or a kill
-during the write leaves it cut short, and ``Tuner.restore`` cannot read the sweep
-back. Each time Tune rewrites it and it parses, the session's state files (the
-experiment state and the searcher's beside it, which must agree on the trials
-suggested) are copied into a hidden snapshot directory, ``.whole-<session>``, made
-beside and renamed into place; an experiment state that does not parse is replaced
-by the snapshot's files (renames: no space needed, on a full disk too) before a
-resume and after Tune stops. The snapshot is of Tune's last whole checkpoint the disk
-had room to copy; what a trial did since is in its own run directory, which it
-resumes from.
+A Tune checkpoint of a sweep is three files of one session: the experiment state
+(``experiment_state-<session>.json``), the search generator's
+(``search_gen_state-<session>.json``) and the searcher's (``searcher-state-<session>.pkl``).
+Tune writes them in its driver's staging directory and copies them into the sweep
+directory in place (not through temporary files), so a full disk or a kill during
+the copy leaves one cut short, or missing. A restore from such a set fails, or worse:
+without the search generator's state, ``Tuner.restore`` runs a searcher that has no
+search space (Optuna's "no search space has been defined"). Each time Tune rewrites
+the set and it is whole (each file there, and parsing as JSON or ending in pickle's
+STOP opcode), it is copied into a hidden snapshot directory, ``.whole-<session>``,
+made beside and renamed into place; a set that is not whole is replaced by the
+snapshot's files (renames: no space needed, on a full disk too) before a resume and
+after Tune stops. Where no whole set was ever written, :func:`set_aside_partial` moves
+the session's files into ``.partial-<session>`` so that the sweep starts again. The
+snapshot is of Tune's last whole checkpoint the disk had room to copy; what a trial
+did since is in its own run directory, which it resumes from.
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ import shutil
 from pathlib import Path
 
 STATE_PREFIX, STATE_SUFFIX = "experiment_state-", ".json"
+#: the other files of a session's checkpoint (ray.tune's SearchGenerator and Searcher)
+COMPANIONS = ("search_gen_state-{}.json", "searcher-state-{}.pkl")
 
 
 def _session(state: Path) -> str:
@@ -29,6 +36,12 @@ def _session(state: Path) -> str:
 
 def _states(exp_dir: Path) -> list[Path]:
     return sorted(exp_dir.glob(f"{STATE_PREFIX}*{STATE_SUFFIX}"))
+
+
+def has_state(exp_dir: str | os.PathLike) -> bool:
+    """Whether ``exp_dir`` holds an experiment state to restore (Tune's own
+    ``Tuner.can_restore`` asks only for its ``tuner.pkl``, written before any)."""
+    return bool(_states(Path(exp_dir)))
 
 
 def snapshot_dir(state: Path) -> Path:
@@ -44,12 +57,25 @@ def session_files(state: Path) -> list[Path]:
                   and not p.name.startswith(".") and p.name.endswith((f"-{s}.json", f"-{s}.pkl")))
 
 
-def _parses(state: Path) -> bool:
+def _parses(path: Path) -> bool:
+    """A JSON file that parses, or a pickle (Tune pickles its search generator's state
+    into a ``.json`` file too) that ends in its STOP opcode, which one cut short does
+    not: a cheap check that needs none of the searcher's classes."""
     try:
-        json.loads(state.read_text(errors="replace"))
-    except ValueError:
+        data = path.read_bytes()
+        if data[:1] == b"\x80":  # pickle's PROTO opcode, protocol 2 and later
+            return data[-1:] == b"."
+        json.loads(data.decode(errors="replace"))
+    except (OSError, ValueError):
         return False
     return True
+
+
+def is_whole(state: Path) -> bool:
+    """Whether the checkpoint of ``state``'s session is whole: the experiment state
+    and both companions there and parsing."""
+    s = _session(state)
+    return all(_parses(p) for p in [state, *(state.with_name(c.format(s)) for c in COMPANIONS)])
 
 
 def _snapshot(state: Path, snap: Path) -> None:
@@ -81,7 +107,7 @@ def keep_whole(exp_dir: str | os.PathLike) -> list[Path]:
                 continue
         except OSError:
             pass  # no snapshot yet (or the state went meanwhile)
-        if state.is_file() and _parses(state):
+        if is_whole(state):
             _snapshot(state, snap)
             if (snap / state.name).is_file():
                 done.append(state)
@@ -89,21 +115,38 @@ def keep_whole(exp_dir: str | os.PathLike) -> list[Path]:
 
 
 def put_back_whole(exp_dir: str | os.PathLike) -> list[Path]:
-    """Replace the state files of each session of ``exp_dir`` whose experiment state
-    does not parse by its snapshot's, where there is one. Returns the experiment
-    states replaced."""
+    """Replace the state files of each session of ``exp_dir`` whose checkpoint is not
+    whole by its snapshot's, where there is one. Returns the experiment states
+    replaced."""
     replaced = []
     for state in _states(Path(exp_dir)):
         snap = snapshot_dir(state)
         if not snap.is_dir():
             snap = snap.with_name(snap.name + ".old")  # a swap cut short
-        if not (snap / state.name).is_file() or _parses(state):
+        if not (snap / state.name).is_file() or is_whole(state):
             continue
         for f in sorted(snap.iterdir()):
             os.replace(f, state.parent / f.name)
         snap.rmdir()
         replaced.append(state)
     return replaced
+
+
+def set_aside_partial(exp_dir: str | os.PathLike) -> list[Path]:
+    """Move the state files of each session of ``exp_dir`` whose checkpoint is not
+    whole, and that has no snapshot to put back, into ``.partial-<session>`` (kept,
+    not deleted; Tune then sees no state to restore). Returns the experiment states
+    moved; call it after :func:`put_back_whole`."""
+    moved = []
+    for state in _states(Path(exp_dir)):
+        if is_whole(state):
+            continue
+        aside = state.with_name(f".partial-{_session(state)}")
+        aside.mkdir(exist_ok=True)
+        for f in session_files(state):
+            os.replace(f, aside / f.name)
+        moved.append(state)
+    return moved
 
 
 def whole_state_callback(exp_dir: str | os.PathLike):

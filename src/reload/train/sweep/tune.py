@@ -36,7 +36,12 @@ from reload.train.sweep.space import (
     overrides_of,
     parse_space,
 )
-from reload.train.sweep.state import put_back_whole, whole_state_callback
+from reload.train.sweep.state import (
+    has_state,
+    put_back_whole,
+    set_aside_partial,
+    whole_state_callback,
+)
 
 
 def _curve_best(run_dir: Path) -> tuple[float, int]:
@@ -352,16 +357,28 @@ def _import_tune():
     return tune, ASHAScheduler, OptunaSearch
 
 
+def _param_space(params: dict[str, Param]) -> dict[str, Any]:
+    return {k: p.tune_domain() for k, p in params.items()}
+
+
 def _tuner(args: SweepArgs, params: dict[str, Param], out: Path, resume: bool, limit: int,
            trainable, callbacks, say: Callable[[str], None]):
     """A new ``tune.Tuner`` for the sweep, or the restored one of a killed sweep."""
     tune, ASHAScheduler, OptunaSearch = _import_tune()
     exp_dir = out / "tune"
     put_back_whole(exp_dir)  # a state a full disk or a kill cut short
-    if resume and tune.Tuner.can_restore(str(exp_dir)):
+    if resume and set_aside_partial(exp_dir):
+        say(f"[sweep] Tune's state in {exp_dir} was never written whole (the disk filled, or "
+            "the sweep stopped, before its first whole checkpoint): starting the sweep again; "
+            "its files are kept in .partial-*")
+    if resume and has_state(exp_dir) and tune.Tuner.can_restore(str(exp_dir)):
         say(f"[sweep] resuming {exp_dir} (Tuner.restore)")
+        # param_space again: a restored Tuner gives its searcher the space only when
+        # it is passed here (without it, a sweep stopped before Tune's first whole
+        # checkpoint, with its tuner.pkl and no searcher state, fails in Optuna's
+        # suggest: "no search space has been defined")
         return tune.Tuner.restore(str(exp_dir), trainable, resume_unfinished=True,
-                                  resume_errored=True)
+                                  resume_errored=True, param_space=_param_space(params))
     points = baseline_point(params, args.base) if args.baseline else None
     searcher = OptunaSearch(metric=METRIC, mode="max", seed=args.search_seed,
                             points_to_evaluate=[points] if points else None)
@@ -372,7 +389,7 @@ def _tuner(args: SweepArgs, params: dict[str, Param], out: Path, resume: bool, l
                                 callbacks=[*callbacks, whole_state_callback(exp_dir)],
                                 failure_config=tune.FailureConfig(max_failures=1))
     return tune.Tuner(
-        trainable, param_space={k: p.tune_domain() for k, p in params.items()},
+        trainable, param_space=_param_space(params),
         # reuse_actors: a trial runs in the process of one that ended, where JAX and
         # reload are imported and the programs of the same shapes are compiled
         tune_config=tune.TuneConfig(search_alg=searcher, scheduler=scheduler,
