@@ -235,10 +235,15 @@ def _cli(args):
 def test_cli_refuses_bad_detectors_and_weights_in_one_line(tmp_path):
     junk = tmp_path / "junk.msgpack"
     junk.write_bytes(b"garbage" * 9)
+    junk_pt = tmp_path / "junk.pt"
+    junk_pt.write_bytes(b"garbage" * 9)
     cases = [["-e", "detector=no_such_detector"],
              ["-e", f"detector=frames:{tmp_path / 'missing.msgpack'}"],
              ["-e", f"detector=frames:{junk}"],
-             ["-e", "missed_detection=sometimes"]]
+             ["-e", "missed_detection=sometimes"],
+             # without ultralytics (CI): "needs ultralytics"; with it, what is wrong
+             *(["-e", f"detector={kind}:{f}"] for kind in ("yolo", "yolo-frames")
+               for f in (tmp_path / "missing.pt", junk_pt))]
     for extra in cases:
         r = _cli(["evaluate", "-p", "random", "--episodes", "1", *extra])
         assert r.exit_code == 2, (extra, r.output)
@@ -247,6 +252,12 @@ def test_cli_refuses_bad_detectors_and_weights_in_one_line(tmp_path):
         assert "Traceback" not in r.output
     r = _cli(["detector", "train", "--model", "nope"])
     assert r.exit_code == 2 and "--model" in r.output
+    for args, words in ((["--model", "yolo", "--steps", "3"], "--epochs"),
+                        (["--model", "frames", "--epochs", "2"], "--model yolo"),
+                        (["--model", "yolo", "--out", str(tmp_path / "y.msgpack")], ".pt")):
+        r = _cli(["detector", "train", *args, "--quiet"])
+        lines = [ln for ln in r.output.strip().splitlines() if ln.strip()]
+        assert r.exit_code == 2 and len(lines) == 1 and words in lines[0], (args, r.output)
 
 
 @pytest.mark.skipif(not boxnet.DEFAULT_WEIGHTS.is_file(), reason="no shipped weights")
@@ -279,21 +290,22 @@ def test_yolo_dataset_of_frames_has_an_image_and_labels_per_frame(tmp_path):
             assert 0 <= int(c) < 10 and all(0.0 <= float(v) <= 1.0 for v in box)
 
 
-def test_yolo_on_frames_through_the_adapter(tmp_path):
+def test_yolo_on_frames_through_the_adapter(tmp_path, monkeypatch):
     """Plumbing only (one epoch from the yaml config, not accuracy): skipped
     without the yolo extra, as in CI."""
     pytest.importorskip("ultralytics")
-    from ultralytics import YOLO
+    import json
 
-    from reload.sim.yolo import YoloFramesDetector, offline
-    from reload.train.frames_yolo import write_yolo_dataset
+    from reload.sim.yolo import YoloFramesDetector
+    from reload.train.frames_yolo import train_yolo
 
-    offline()
-    data = write_yolo_dataset(tmp_path / "yolo", 16, seed=0, chunk=16)
-    YOLO("yolov8n.yaml").train(data=str(data), imgsz=64, epochs=1, batch=8, device="cpu",
-                               workers=0, project=str(tmp_path / "runs"), name="t",
-                               verbose=False, plots=False, amp=False)
-    best = next((tmp_path / "runs").rglob("best.pt"))
+    monkeypatch.setenv("YOLO_CONFIG_DIR", str(tmp_path / "cfg"))  # no ~/.config writes
+    res = train_yolo(tmp_path / "yolo.pt", frames=16, epochs=1, batch=8, eval_frames=8,
+                     progress=False)
+    best = res.weights
+    prov = json.loads(res.provenance.read_text())
+    assert prov["weights_sha256"] and prov["eval"]["frames"] == 8 and prov["frames"] == 16
+    assert 0.0 <= prov["map50"] <= 1.0 and "ultralytics" in prov["versions"]
     register_detector(YoloFramesDetector(best, name="yolo-frames-test"))
     p = SimParams(detector="yolo-frames-test", max_targets=2)
     states = _states(p, 2)

@@ -77,11 +77,13 @@ def test_yolo_trained_on_renders_runs_as_the_detector(tmp_path, monkeypatch):
         YoloDetector(tmp_path / "none.pt").probabilities(np.zeros((1, 32, 32)), 10)
 
 
-def test_yolo_prefix_names_a_weights_file_without_loading_it():
-    from reload.sim import registry
-    from reload.sim.params import SimParams
-    from reload.sim.yolo import YoloDetector
+@pytest.mark.parametrize("prefix", ["yolo", "yolo-frames"])
+def test_a_yolo_prefix_loads_its_weights_file_at_once(prefix):
+    """A missing file (or, without ultralytics, the missing extra) is refused when
+    the name is resolved, in one message, not later inside the jitted step."""
+    from reload.sim.params import ParamError, SimParams
 
-    p = SimParams(detector="yolo:/no/such/best.pt")  # resolved, not loaded: no ultralytics
-    det = registry.detector_of(p)
-    assert isinstance(det, YoloDetector) and det.weights_path == "/no/such/best.pt"
+    with pytest.raises((ParamError, FileNotFoundError)) as e:
+        SimParams(detector=f"{prefix}:/no/such/best.pt")
+    msg = str(e.value)
+    assert "/no/such/best.pt" in msg and "downloads nothing" in msg or "ultralytics" in msg, msg

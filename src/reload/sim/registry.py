@@ -43,11 +43,13 @@ _PARTS: dict[str, dict[str, Any]] = {
 #: with that weights file (:mod:`reload.sim.yolo`); ``"learned:PATH"`` the learned
 #: detector with the weights ``reload detector train`` wrote (:mod:`reload.sim.learned`);
 #: ``"frames:PATH"`` the box detector on camera frames with that weights file
-#: (:mod:`reload.sim.frames_detector`).
+#: (:mod:`reload.sim.frames_detector`); ``"yolo-frames:PATH"`` a YOLO model on those
+#: frames (:mod:`reload.sim.yolo`).
 _RESOLVERS: dict[str, dict[str, str]] = {
     "generator": {"scenario:": "reload.sim.scenarios:resolve"},
     "detector": {"yolo:": "reload.sim.yolo:resolve", "learned:": "reload.sim.learned:resolve",
-                 "frames:": "reload.sim.frames_detector:resolve"},
+                 "frames:": "reload.sim.frames_detector:resolve",
+                 "yolo-frames:": "reload.sim.yolo:resolve_frames"},
 }
 
 

@@ -87,16 +87,23 @@ def boxes_to_probabilities(classes: np.ndarray, confidences: np.ndarray,
 
 @functools.lru_cache(maxsize=4)
 def load_model(path: str):
-    """The ultralytics model in the weights file ``path`` (a ``.pt`` it wrote)."""
+    """The ultralytics model in the weights file ``path`` (a ``.pt`` it wrote).
+    Without ultralytics, or for a missing or unreadable file, a ``ValueError`` or
+    ``FileNotFoundError`` whose message says which."""
     offline()
     try:
         from ultralytics import YOLO
-    except ImportError as e:
-        raise ImportError("the yolo detector needs ultralytics: pip install reload[yolo]") from e
+    except ImportError:
+        raise ValueError("the yolo detectors need ultralytics: pip install "
+                         "'reload[yolo]'") from None
     if not Path(path).is_file():
         raise FileNotFoundError(f"YOLO weights {path!r}: no such file (the yolo detector "
                                 "downloads nothing; give a weights file you trained)")
-    return YOLO(path, task="detect")
+    try:
+        return YOLO(path, task="detect")
+    except Exception as e:  # torch's unpickling errors differ by what is wrong
+        raise ValueError(f"YOLO weights {path!r}: not an ultralytics weights file "
+                         f"({type(e).__name__}: {str(e)[:120]})") from None
 
 
 class YoloDetector(Detector):
@@ -223,6 +230,11 @@ class YoloFramesDetector(FramesDetector):
     def weights(self, params=None):  # the YOLO file is checked when first run
         return None
 
+    def class_probs(self, dets, params):
+        """None: YOLO's box confidences are not a softmax's logits (the association's
+        default rule turns them into probability vectors)."""
+        return None
+
     def _host_boxes(self, rgb: np.ndarray, num_classes: int):
         rgb = np.asarray(rgb)
         lead = rgb.shape[:-3]
@@ -249,5 +261,16 @@ class YoloFramesDetector(FramesDetector):
 
 def resolve(name: str) -> YoloDetector:
     """The detector registered as ``name`` = ``"yolo:PATH"`` (the registry calls this
-    the first time such a name is looked up)."""
-    return YoloDetector(name.split(":", 1)[1], name=name)
+    the first time such a name is looked up); loads the weights now, so a bad file
+    is refused at once rather than inside the jitted step."""
+    det = YoloDetector(name.split(":", 1)[1], name=name)
+    load_model(det.weights_path)
+    return det
+
+
+def resolve_frames(name: str) -> YoloFramesDetector:
+    """The detector registered as ``name`` = ``"yolo-frames:PATH"``: a YOLO model on
+    the whole camera frame (:class:`YoloFramesDetector`); loads the weights now."""
+    det = YoloFramesDetector(name.split(":", 1)[1], name=name)
+    load_model(det.weights_path)
+    return det

@@ -1,7 +1,9 @@
 """``reload detector train``: train a detector (see
 :func:`reload.train.detector.train_detector` for ``--model learned``, the icon
 classifier, and :func:`reload.train.frames_detector.train_frames_detector` for
-``--model frames``, the box detector on camera frames); ``reload detector
+``--model frames``, the box detector on camera frames, and
+:func:`reload.train.frames_yolo.train_yolo` for ``--model yolo``, an ultralytics
+YOLO model on those frames); ``reload detector
 calibrate``: fit the formula's parameters to a detector
 (:mod:`reload.evaluate.calibrate`)."""
 
@@ -13,7 +15,9 @@ import typer
 
 #: per model: (default weights file, default steps, default batch)
 MODELS = {"learned": (Path("runs/detector/learned-detector.msgpack"), 3500, 128),
-          "frames": (Path("runs/detector/frames-detector.msgpack"), 1500, 32)}
+          "frames": (Path("runs/detector/frames-detector.msgpack"), 1500, 32),
+          "yolo": (Path("runs/detector/yolo-frames.pt"), 0, 64)}
+YOLO_FRAMES, YOLO_EPOCHS = 10_000, 15  # reload.train.frames_yolo.train_yolo's defaults
 CALIBRATE_SCENES = 10_000  # reload.evaluate.calibrate.DEFAULT_SCENES (not imported: JAX)
 
 
@@ -28,17 +32,24 @@ def register(app: typer.Typer) -> None:
         model: str = typer.Option("learned", "--model",
                                   help="learned: the classifier of icons (detector=learned); "
                                   "frames: the box detector on camera frames "
-                                  "(detector=frames)"),
+                                  "(detector=frames); yolo: ultralytics YOLOv8n from its "
+                                  "config on those frames (detector=yolo-frames:PATH; the "
+                                  "yolo extra)"),
         out: Path = typer.Option(None, "--out",
-                                 help="weights file (.msgpack); its provenance goes beside "
-                                 "it as .json [default: runs/detector/MODEL-detector.msgpack]"),
+                                 help="weights file (.msgpack; yolo: .pt); its provenance goes "
+                                 "beside it as .json [default: "
+                                 "runs/detector/MODEL-detector.msgpack, yolo-frames.pt]"),
         steps: int = typer.Option(None, "--steps", min=0,
                                   help="training steps [default: learned 3500, frames 1500; "
                                   "frames with --init: 0 evaluates and fits the class "
                                   "temperature only]"),
         batch: int = typer.Option(None, "--batch", min=1,
                                   help="renders or frames per step [default: learned 128, "
-                                  "frames 32]"),
+                                  "frames 32, yolo 64]"),
+        frames: int = typer.Option(None, "--frames", min=2, help="--model yolo: frames "
+                                   f"written to train on [default: {YOLO_FRAMES:,}]"),
+        epochs: int = typer.Option(None, "--epochs", min=1, help="--model yolo: passes over "
+                                   f"them [default: {YOLO_EPOCHS}]"),
         seed: int = typer.Option(0, "--seed", help="seed of the weights and of every render"),
         init: Path = typer.Option(None, "--init", help="--model frames: start from this "
                                   "weights file (fine-tuning) instead of fresh weights"),
@@ -52,7 +63,7 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(2)
         d_out, d_steps, d_batch = MODELS[model]
         out = d_out if out is None else out
-        steps = d_steps if steps is None else steps
+        steps_given, steps = steps is not None, d_steps if steps is None else steps
         batch = d_batch if batch is None else batch
         flag = "" if model == "learned" else f"--model {model} "
         command = (f"reload detector train {flag}--steps {steps} --batch {batch} "
@@ -60,11 +71,25 @@ def register(app: typer.Typer) -> None:
         if model != "frames" and (init is not None or lr is not None):
             typer.echo("error: --init and --lr are for --model frames", err=True)
             raise typer.Exit(2)
+        if model != "yolo" and (frames is not None or epochs is not None):
+            typer.echo("error: --frames and --epochs are for --model yolo", err=True)
+            raise typer.Exit(2)
+        if model == "yolo" and steps_given:
+            typer.echo("error: --model yolo trains --epochs over --frames, not --steps",
+                       err=True)
+            raise typer.Exit(2)
+        if model == "yolo":
+            frames = YOLO_FRAMES if frames is None else frames
+            epochs = YOLO_EPOCHS if epochs is None else epochs
+            command = (f"reload detector train --model yolo --frames {frames} --epochs "
+                       f"{epochs} --batch {batch} --seed {seed} --out {out}")
         command += (f" --init {init}" if init is not None else "") + (
             f" --lr {lr:g}" if lr is not None else "")
         try:
             if model == "frames":
                 _train_frames(out, steps, batch, seed, quiet, command, init, lr)
+            elif model == "yolo":
+                _train_yolo(out, frames, epochs, batch, seed, quiet, command)
             else:
                 _train_learned(out, steps, batch, seed, quiet, command)
         except (ValueError, OSError) as e:  # bad input: one error line, as cliutil.fail
@@ -122,6 +147,18 @@ def _train_frames(out, steps, batch, seed, quiet, command, init=None, lr=None) -
     s = res.summary
     typer.echo(f"weights: {res.weights}  provenance: {res.provenance}  (use them: "
                f"-e detector=frames:{res.weights})")
+    typer.echo(f"held-out mAP@0.5 {s['map50']:.3f} on {s['eval']['frames']} frames, "
+               f"{s['train_s']:.0f} s of training")
+
+
+def _train_yolo(out, frames, epochs, batch, seed, quiet, command) -> None:
+    from reload.train.frames_yolo import train_yolo
+
+    res = train_yolo(out, frames=frames, epochs=epochs, batch=batch, seed=seed,
+                     progress=not quiet, command=command)
+    s = res.summary
+    typer.echo(f"weights: {res.weights}  provenance: {res.provenance}  (use them: "
+               f"-e detector=yolo-frames:{res.weights})")
     typer.echo(f"held-out mAP@0.5 {s['map50']:.3f} on {s['eval']['frames']} frames, "
                f"{s['train_s']:.0f} s of training")
 

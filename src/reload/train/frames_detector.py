@@ -159,16 +159,27 @@ def evaluate(net: Any, model: boxnet.BoxNet, params: SimParams, key: jax.Array,
     """mAP@0.5 of ``net`` on ``n_frames`` frames drawn from ``key``: overall, by
     distance (:data:`DISTANCE_BINS`) and by viewing angle (:data:`ANGLE_BINS`),
     each with its count of boxes to find."""
+    def detect(rgb):
+        heat, reg = model.apply({"params": net}, rgb)
+        return jax.vmap(lambda h, r: boxnet.decode(h, r, DEFAULT_MAX_BOXES, EVAL_THRESHOLD))(
+            heat, reg)
+
+    return evaluate_detect(detect, params, key, n_frames, chunk)
+
+
+def evaluate_detect(detect: Callable[[jax.Array], boxnet.Detections], params: SimParams,
+                    key: jax.Array, n_frames: int, chunk: int = 256) -> dict[str, Any]:
+    """:func:`evaluate` of any detector: ``detect`` maps a batch of frames to their
+    :class:`~reload.sim.boxnet.Detections` under ``jit`` (a host detector through
+    ``jax.pure_callback``, as :class:`reload.sim.yolo.YoloFramesDetector`). The same
+    ``key`` and ``chunk`` give every detector the same frames."""
     chunk = max(1, min(chunk, n_frames))
 
     @jax.jit
     def run(k):
         rgb, boxes, cls, pos, ign, dist, alpha = jax.vmap(
             lambda kk: sample_frame(kk, params))(jax.random.split(k, chunk))
-        heat, reg = model.apply({"params": net}, rgb)
-        dets = jax.vmap(lambda h, r: boxnet.decode(h, r, DEFAULT_MAX_BOXES, EVAL_THRESHOLD))(
-            heat, reg)
-        return dets, boxes, cls, pos, ign, dist, alpha
+        return detect(rgb), boxes, cls, pos, ign, dist, alpha
 
     per_frame, dist_all, alpha_all = [], [], []
     for k in jax.random.split(key, max(1, -(-n_frames // chunk))):
