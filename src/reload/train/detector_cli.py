@@ -68,15 +68,9 @@ def register(app: typer.Typer) -> None:
         flag = "" if model == "learned" else f"--model {model} "
         command = (f"reload detector train {flag}--steps {steps} --batch {batch} "
                    f"--seed {seed} --out {out}")
-        if model != "frames" and (init is not None or lr is not None):
-            typer.echo("error: --init and --lr are for --model frames", err=True)
-            raise typer.Exit(2)
-        if model != "yolo" and (frames is not None or epochs is not None):
-            typer.echo("error: --frames and --epochs are for --model yolo", err=True)
-            raise typer.Exit(2)
-        if model == "yolo" and steps_given:
-            typer.echo("error: --model yolo trains --epochs over --frames, not --steps",
-                       err=True)
+        wrong = _misplaced_option(model, steps_given, init, lr, frames, epochs)
+        if wrong:
+            typer.echo(f"error: {wrong}", err=True)
             raise typer.Exit(2)
         if model == "yolo":
             frames = YOLO_FRAMES if frames is None else frames
@@ -120,6 +114,17 @@ def register(app: typer.Typer) -> None:
             raise typer.Exit(2) from None
 
     app.add_typer(det, name="detector")
+
+
+def _misplaced_option(model: str, steps_given: bool, init, lr, frames, epochs) -> str | None:
+    """What is wrong with the options given for ``model``, or None."""
+    if model != "frames" and (init is not None or lr is not None):
+        return "--init and --lr are for --model frames"
+    if model != "yolo" and (frames is not None or epochs is not None):
+        return "--frames and --epochs are for --model yolo"
+    if model == "yolo" and steps_given:
+        return "--model yolo trains --epochs over --frames, not --steps"
+    return None
 
 
 def _train_learned(out, steps, batch, seed, quiet, command) -> None:
