@@ -243,7 +243,10 @@ class YoloFramesDetector(FramesDetector):
         if len(model.names) != num_classes:
             raise ValueError(f"YOLO weights {self.weights_path!r} detect {len(model.names)} "
                              f"classes, but SimParams.num_classes={num_classes}")
-        imgs = [np.clip(np.rint(f * 255.0), 0, 255).astype(np.uint8) for f in flat]
+        # ultralytics takes a NumPy image as OpenCV's BGR (it trained on PNG files it
+        # read with OpenCV): the channels reversed, or the colours of the classes swap
+        imgs = [np.ascontiguousarray(np.clip(np.rint(f[..., ::-1] * 255.0), 0, 255)
+                                     .astype(np.uint8)) for f in flat]
         res = model.predict(imgs, imgsz=flat.shape[-2], conf=self.threshold, device="cpu",
                             verbose=False) if len(imgs) else []
         out = frame_boxes(res, num_classes, self.max_boxes)
