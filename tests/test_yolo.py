@@ -87,3 +87,50 @@ def test_a_yolo_prefix_loads_its_weights_file_at_once(prefix):
         SimParams(detector=f"{prefix}:/no/such/best.pt")
     msg = str(e.value)
     assert "/no/such/best.pt" in msg and "downloads nothing" in msg or "ultralytics" in msg, msg
+
+
+def test_frames_reach_yolo_as_bgr_and_its_boxes_come_back(monkeypatch):
+    """ultralytics reads a NumPy image as OpenCV's BGR (it trained on files it read
+    with OpenCV): the adapter reverses the channels; its boxes come back sorted by
+    confidence, padded, with the confidence on the box's class. A stand-in model:
+    this runs without ultralytics."""
+    from reload.sim import yolo
+
+    class Arr:
+        def __init__(self, a):
+            self.a = np.asarray(a)
+
+        def cpu(self):
+            return self
+
+        def numpy(self):
+            return self.a
+
+    class Boxes:
+        xyxy = Arr([[1, 2, 3, 4], [5, 6, 7, 8]])
+        cls = Arr([2.0, 1.0])
+        conf = Arr([0.3, 0.9])
+
+    class Result:
+        boxes = Boxes()
+
+    seen = []
+
+    class Model:
+        names = {i: str(i) for i in range(3)}
+
+        def predict(self, imgs, **kw):
+            seen.extend(imgs)
+            return [Result() for _ in imgs]
+
+    monkeypatch.setattr(yolo, "load_model", lambda path: Model())
+    det = yolo.YoloFramesDetector("stand-in.pt", max_boxes=3)
+    rgb = np.zeros((2, 4, 4, 3), np.float32)
+    rgb[..., 0] = 1.0  # pure red
+    boxes, scores, valid = det._host_boxes(rgb, 3)
+    assert len(seen) == 2 and seen[0].dtype == np.uint8
+    assert np.all(seen[0][..., 2] == 255) and np.all(seen[0][..., :2] == 0)  # BGR: red last
+    assert boxes.shape == (2, 3, 4) and valid.tolist() == [[True, True, False]] * 2
+    np.testing.assert_allclose(boxes[0, 0], [5, 6, 7, 8])  # the surest box first
+    np.testing.assert_allclose(scores[0, 0], [0, 0.9, 0], rtol=1e-6)
+    np.testing.assert_allclose(scores[0, 1], [0, 0, 0.3], rtol=1e-6)
