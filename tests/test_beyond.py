@@ -19,6 +19,7 @@ from reload.reproduce.beyond import (
     WORLDS,
     beyond_stage,
     beyond_tables,
+    cell_file,
     first_episodes,
     load_cell,
     parse_checkpoints,
@@ -203,3 +204,17 @@ def test_cli_refuses_a_missing_checkpoint(tmp_path):
                                    str(tmp_path / "nope.ckpt")])
     assert res.exit_code != 0
     assert "no checkpoint file" in res.output
+
+
+def test_a_cell_is_named_by_its_detectors_weights_bytes(tmp_path):
+    """A world whose detector names a weights file (``yolo-frames:PATH``) caches
+    its cells by the file's bytes: new weights at the same path are a new cell."""
+    w = tmp_path / "yolo.pt"
+    world = {"detector": f"yolo-frames:{w}"}
+    w.write_bytes(b"first weights")
+    first = cell_file(tmp_path, "yolo", world, "handcrafted", "handcrafted", 8, 0)
+    assert cell_file(tmp_path, "yolo", world, "handcrafted", "handcrafted", 8, 0) == first
+    w.write_bytes(b"other weights")
+    assert cell_file(tmp_path, "yolo", world, "handcrafted", "handcrafted", 8, 0) != first
+    plain = cell_file(tmp_path, "plain", {}, "handcrafted", "handcrafted", 8, 0)
+    assert plain.parent.name == "plain" and plain != first

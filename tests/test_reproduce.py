@@ -246,3 +246,23 @@ def test_the_detector_loop_stage_has_its_three_worlds_and_the_calibration(quick_
     assert "    reload reproduce --quick --out OUT --stage detector-loop" in md
     # a second run reads every cell back (the no-op test above reruns nothing at all)
     assert (quick_run / "cache" / "detector-loop").is_dir()
+
+
+def test_the_worlds_table_has_a_column_per_world_a_yolo_one_too():
+    from reload.reproduce.detector_loop import worlds_tables
+
+    c = {"pct_max": 50.0, "pct_max_ci95": [45.0, 55.0], "mean": 1.0}
+    d = {"pct_max_difference": 1.5, "ci95": [0.5, 2.5], "wilcoxon_p": 0.1}
+    worlds = ["formula", "frames", "yolo", "calibrated"]  # the order they are evaluated
+    row = {"episodes": 2, "gap_closed": 0.5, **{w: c for w in worlds},
+           **{f"{w}-formula": d for w in worlds[1:]}}
+    res = {"worlds": worlds, "policies": ["handcrafted"], "rows": {"handcrafted": row},
+           "spearman_with_frames": {w: 0.5 for w in worlds if w != "frames"},
+           "mean_abs_error_vs_frames": {w: 1.0 for w in worlds if w != "frames"}}
+    lines = worlds_tables(res, None)
+    header = next(ln for ln in lines if ln.startswith("| policy"))
+    assert header == ("| policy | episodes | formula | calibrated | frames | yolo | calibrated"
+                      " - formula | frames - formula | yolo - formula | gap closed |")
+    body = next(ln for ln in lines if ln.startswith("| handcrafted"))
+    assert body.count("|") == header.count("|") and body.endswith("| 50% |")
+    assert "+1.50 [+0.50, +2.50]" in body and "in the 4 worlds" in lines[0]

@@ -52,21 +52,26 @@ def reproduce(out: str | os.PathLike = "results/reproduce", quick: bool = False,
               stages: list[str] | None = None, log: Callable[[str], None] = print,
               beyond_policies: list[str] | None = None,
               budget: dict[str, Any] | None = None, progress: bool = False,
-              loop_policies: list[str] | None = None) -> Path:
+              loop_policies: list[str] | None = None, loop_yolo: str | None = None
+              ) -> Path:
     """Run (or resume) the pipeline; returns the path of ``report.md`` (or, when
     ``stages`` leaves the report out, of the last stage's directory's report: the
     ``beyond`` stage alone gives ``OUT/stages/beyond/beyond.md``).
     ``beyond_policies`` are checkpoints (``PATH`` or ``LABEL=PATH``) the ``beyond``
     stage evaluates beside the built-in policies; ``budget`` replaces the ``QUICK`` or
     ``FULL`` budgets (see :func:`build_stages`); ``progress``: a bar over the stages
-    on stderr (:class:`reload.progress.ProgressBar`)."""
+    on stderr (:class:`reload.progress.ProgressBar`); ``loop_yolo``: a YOLO weights
+    file whose frames loop the ``detector-loop`` stage adds as a world."""
     from reload.reproduce.beyond import parse_checkpoints
 
     if seeds < 1:
         raise ValueError(f"seeds={seeds}: must be >= 1")
+    if loop_yolo is not None and not Path(loop_yolo).is_file():
+        raise ValueError(f"--loop-yolo {loop_yolo!r}: no such weights file")
     out = Path(out)
     pipe = Pipeline(out, build_stages(quick, seeds, parse_checkpoints(beyond_policies), budget,
-                                      parse_checkpoints(loop_policies, "--loop-policy")),
+                                      parse_checkpoints(loop_policies, "--loop-policy"),
+                                      loop_yolo),
                     log=log, progress=progress)
     t0 = time.perf_counter()
     pipe.run(stages)
@@ -109,6 +114,10 @@ def register(app) -> None:
                                               help="a checkpoint (PATH or LABEL=PATH) the "
                                               "detector-loop stage evaluates with the "
                                               "built-in policies; repeatable"),
+        loop_yolo: Path = typer.Option(None, "--loop-yolo", metavar="WEIGHTS",
+                                       help="a YOLO weights file (reload detector train "
+                                       "--model yolo): the detector-loop stage adds its "
+                                       "frames loop as a world (the yolo extra)"),
     ) -> None:
         """Train, evaluate, plot and report the thesis's Chapter 5 (cached, resumable)."""
         from reload.cliutil import fail
@@ -116,7 +125,8 @@ def register(app) -> None:
         try:
             report = reproduce(out, quick=quick, seeds=seeds, stages=stage or None,
                                beyond_policies=beyond_policy or None, progress=not quiet,
-                               loop_policies=loop_policy or None)
+                               loop_policies=loop_policy or None,
+                               loop_yolo=str(loop_yolo) if loop_yolo else None)
         except ValueError as e:
             fail(str(e))
         if report.name == "report.md":

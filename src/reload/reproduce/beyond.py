@@ -134,8 +134,11 @@ def _cell_summary(s: dict) -> dict[str, Any]:
                                for m, v in s["by_num_targets"].items()}}
 
 
-def _cell_file(cache: Path, world: str, options: dict[str, Any], name: str, spec: str, n: int,
-               seed: int) -> Path:
+def cell_file(cache: Path, world: str, options: dict[str, Any], name: str, spec: str, n: int,
+              seed: int) -> Path:
+    """The cache file of one cell, named by all that decides its results: the world's
+    options (and the bytes of a detector's weights file they name), the policy (a
+    shipped or checkpointed one by its bytes), the episodes, the seed and the version."""
     from reload import __version__
     from reload.policies.trained import pretrained_path
 
@@ -144,8 +147,12 @@ def _cell_file(cache: Path, world: str, options: dict[str, Any], name: str, spec
                   else [name])
     else:
         policy = ["checkpoint", file_digest(Path(spec))]
-    key = stage_hash({"world": options, "policy": policy, "episodes": n, "seed": seed,
-                 "version": __version__})
+    what = {"world": options, "policy": policy, "episodes": n, "seed": seed,
+            "version": __version__}
+    _, named, path = str(options.get("detector", "")).partition(":")
+    if named and Path(path).is_file():  # a detector's weights file ("yolo-frames:PATH"):
+        what["detector_weights"] = file_digest(Path(path))  # known by its bytes
+    key = stage_hash(what)
     return cache / world_slug(world) / f"{_file_slug(name)}-{key}.npz"
 
 
@@ -194,7 +201,7 @@ def run_beyond(tmp: Path, cache: Path, cfg: dict[str, Any],
             k += 1
             n = cfg.get("policy_episodes", {}).get(name) or (
                 cfg["planner_episodes"] if name == "planner" else cfg["episodes"])
-            f = _cell_file(cache, world, worlds[world], name, specs[name], n, seed)
+            f = cell_file(cache, world, worlds[world], name, specs[name], n, seed)
             head = f"  [beyond] {world}, {name} ({k}/{n_cells})"
             if f.is_file():
                 say(f"{head}: done in an earlier run, read back")

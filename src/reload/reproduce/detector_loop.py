@@ -8,6 +8,9 @@ Every policy is evaluated on the same seeded episodes in three worlds:
                  calibrate`` (run by the stage: its params file is in ``calibration/``)
     frames       the frames loop: first-person frames, the project's box detector
                  (``detector=frames``, the shipped weights), the association rules
+    yolo         (with ``--loop-yolo WEIGHTS``) the frames loop with an ultralytics
+                 YOLO model in place of the box detector (``detector=yolo-frames:PATH``;
+                 the yolo extra)
 
 Each cell is cached as the ``beyond`` stage's are (:func:`reload.reproduce.beyond.run_beyond`,
 in ``OUT/cache/detector-loop/``), so a killed stage resumes from its finished cells.
@@ -34,6 +37,7 @@ from reload.reproduce.beyond import first_episodes, load_cell, run_beyond, world
 from reload.reproduce.pipeline import Stage, file_digest, say
 
 WORLD_NAMES = ("formula", "calibrated", "frames")
+DISPLAY = ("calibrated", "frames", "yolo")  # the tables' order of the worlds beside formula
 FRAMES_WORLD = {"detector": "frames"}
 POLICIES = ["handcrafted", "pretrained", "planner", "pretrained-worlds", "planner-search"]
 LOOP_FULL = {"episodes": 200, "planner_episodes": 200,
@@ -89,7 +93,7 @@ def cross_worlds(cells: Path, worlds: dict[str, dict], names: list[str], seed: i
                       "mean": s["mean"]}
             pct[w].append(s["pct_max"])
         mx = float(np.mean(res["formula"].max_available))
-        for w in ("calibrated", "frames"):
+        for w in (w for w in worlds if w != "formula"):
             c = paired_comparison(res[w], res["formula"])
             row[f"{w}-formula"] = {"pct_max_difference": c["pct_max_difference"],
                                    "ci95": [100 * c["ci95"][0] / mx, 100 * c["ci95"][1] / mx],
@@ -111,13 +115,17 @@ def _rho(x: float) -> str:
 
 def worlds_tables(res: dict[str, Any], command: str | None) -> list[str]:
     """The markdown of :func:`cross_worlds`."""
-    lines = ["Each policy on the same episodes in the three worlds (% of max available, "
-             "95% CI); paired differences with the formula world in percentage points "
-             "(95% CI); gap closed: (calibrated - formula) / (frames - formula).", ""]
+    others = sorted((w for w in res["worlds"] if w != "formula"),
+                    key=lambda w: (DISPLAY.index(w) if w in DISPLAY else len(DISPLAY), w))
+    lines = [f"Each policy on the same episodes in the {len(res['worlds'])} worlds (% of max "
+             "available, 95% CI); paired differences with the formula world in percentage "
+             "points (95% CI); gap closed: (calibrated - formula) / (frames - formula).", ""]
     if command:
         lines += ["Regenerate it with", "", f"    {command}", ""]
-    lines += ["| policy | episodes | formula | calibrated | frames | calibrated - formula "
-              "| frames - formula | gap closed |", "| --- |" + " --- |" * 7]
+    lines += ["| policy | episodes | formula | " + " | ".join(others) + " | "
+              + " | ".join(f"{w} - formula" for w in others) + " | gap closed |",
+              "| --- |" + " --- |" * (3 + 2 * len(others))]
+
     def cell(c: dict) -> str:
         return f"{c['pct_max']:.2f} [{c['pct_max_ci95'][0]:.2f}, {c['pct_max_ci95'][1]:.2f}]"
 
@@ -127,9 +135,9 @@ def worlds_tables(res: dict[str, Any], command: str | None) -> list[str]:
     for name in res["policies"]:
         r = res["rows"][name]
         lines.append(f"| {name} | {r['episodes']} | {cell(r['formula'])} | "
-                     f"{cell(r['calibrated'])} | {cell(r['frames'])} | "
-                     f"{diff(r['calibrated-formula'])} | {diff(r['frames-formula'])} | "
-                     f"{100 * r['gap_closed']:.0f}% |")
+                     + " | ".join(cell(r[w]) for w in others) + " | "
+                     + " | ".join(diff(r[f"{w}-formula"]) for w in others)
+                     + f" | {100 * r['gap_closed']:.0f}% |")
     lines += ["", "Ranking agreement with the frames loop (Spearman's rho over the policies' % "
               "of max) and mean absolute error of % of max against the frames loop's: "
               + "; ".join(f"{w}: rho {_rho(res['spearman_with_frames'][w])}, error "
@@ -144,11 +152,12 @@ def loop_command(quick: bool) -> str:
 
 def run_loop(tmp: Path, cache: Path, cfg: dict[str, Any],
              checkpoints: list[tuple[str, str]] | None = None,
-             calibration: Path | None = None) -> dict[str, Any]:
+             calibration: Path | None = None, yolo: str | None = None) -> dict[str, Any]:
     """Calibrate, evaluate every cell (cached), write the tables into ``tmp``;
     ``checkpoints`` (``[(label, path)]``) are learned policies added to the table;
     ``calibration``: a directory holding an earlier calibration of the same
-    detector (its ``params.yaml`` is copied and used instead of calibrating again)."""
+    detector (its ``params.yaml`` is copied and used instead of calibrating again);
+    ``yolo``: a YOLO weights file, whose frames loop is a fourth world."""
     import shutil
 
     import yaml
@@ -162,7 +171,9 @@ def run_loop(tmp: Path, cache: Path, cfg: dict[str, Any],
         shutil.copytree(calibration, tmp / "calibration", dirs_exist_ok=True)
         fit = yaml.safe_load((tmp / "calibration" / "params.yaml").read_text())["params"]
     # evaluated in this order: the slow frames loop before the calibrated world
-    worlds = {"formula": {}, "frames": dict(FRAMES_WORLD), "calibrated": fit}
+    worlds = {"formula": {}, "frames": dict(FRAMES_WORLD),
+              **({"yolo": {"detector": f"yolo-frames:{yolo}"}} if yolo else {}),
+              "calibrated": fit}
     command = loop_command(cfg.get("quick", False))
     inner = {**cfg, "world_options": worlds, "name": "loop", "command": command}
     meta = run_beyond(tmp, cache, inner, list(checkpoints or []))
@@ -177,9 +188,10 @@ def run_loop(tmp: Path, cache: Path, cfg: dict[str, Any],
 
 
 def detector_loop_stage(quick: bool, checkpoints: list[tuple[str, str]] | None = None,
-                        cfg: dict[str, Any] | None = None) -> Stage:
+                        cfg: dict[str, Any] | None = None, yolo: str | None = None) -> Stage:
     """The ``detector-loop`` stage (``LOOP_QUICK`` or ``LOOP_FULL``, or ``cfg``) with
-    the learned ``checkpoints`` (``[(label, path)]``) beside the built-in policies."""
+    the learned ``checkpoints`` (``[(label, path)]``) beside the built-in policies,
+    and the frames loop with the YOLO weights file ``yolo`` as a fourth world."""
     from reload.policies.trained import pretrained_path
     from reload.sim.boxnet import DEFAULT_WEIGHTS
 
@@ -190,13 +202,13 @@ def detector_loop_stage(quick: bool, checkpoints: list[tuple[str, str]] | None =
               "pretrained": file_digest(pretrained_path()),
               "pretrained-worlds": file_digest(pretrained_path("worlds")),
               "checkpoints": [[label, file_digest(Path(p))] for label, p in checkpoints],
-              "format": 1}
+              "format": 1, **({"yolo": file_digest(Path(yolo))} if yolo else {})}
 
     def run(tmp, deps, work):
         # the cells outlive any one key; the detector's weights decide the frames
         # world's results, so they name the cache
         cache = work.parent.parent / "cache" / "detector-loop" / weights[:16]
-        return run_loop(tmp, cache, cfg, checkpoints)
+        return run_loop(tmp, cache, cfg, checkpoints, yolo=yolo)
 
     return Stage("detector-loop", config, [], run)
 

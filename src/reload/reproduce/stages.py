@@ -136,11 +136,13 @@ def _figures_stage(deps: list[str]) -> Stage:
 def build_stages(quick: bool, seeds: int,
                  beyond_policies: list[tuple[str, str]] | None = None,
                  budget: dict[str, Any] | None = None,
-                 loop_policies: list[tuple[str, str]] | None = None) -> list[Stage]:
+                 loop_policies: list[tuple[str, str]] | None = None,
+                 loop_yolo: str | None = None) -> list[Stage]:
     """Every stage of a run, in dependency order: ``QUICK`` or ``FULL`` training
     budgets, ``seeds`` training seeds per run; ``beyond_policies`` (``[(label,
     checkpoint)]``) are the learned policies the ``beyond`` stage adds to its table,
-    ``loop_policies`` those the ``detector-loop`` stage adds to its.
+    ``loop_policies`` those the ``detector-loop`` stage adds to its, and ``loop_yolo``
+    a YOLO weights file whose frames loop it adds as a world.
     ``budget`` replaces ``QUICK``/``FULL`` (the same keys, and optionally
     ``train_config``, each run's config overrides by stage suffix, ``beyond``, the
     beyond stage's episodes, and ``detector_loop``, the detector-loop stage's; a
@@ -160,7 +162,7 @@ def build_stages(quick: bool, seeds: int,
     # issue 29's three worlds: formula, calibrated formula, frames loop (not in the
     # report: its table is docs/detector-loop.md's)
     loop_cfg = cfg.get("detector_loop") or (LOOP_QUICK if budget is not None else None)
-    stages.append(detector_loop_stage(quick, loop_policies, loop_cfg))
+    stages.append(detector_loop_stage(quick, loop_policies, loop_cfg, loop_yolo))
     # format 2: says which policies are untrained or shipped, figures beside report.md
     stages.append(Stage("report", {"quick": quick, "seeds": seeds, "format": 2,
                                    "sections": REPORT_SECTIONS},
