@@ -45,7 +45,7 @@ P = SimParams()
 KEY = 4242
 
 
-def map_figure(ev: dict, path: Path, what: str = "Box detector") -> None:
+def map_figure(ev: dict, path: Path, title: str = "Box detector") -> None:
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True)
     for ax, rows, what in ((axes[0], ev["by_distance"], "distance (world units)"),
                            (axes[1], ev["by_angle"], "viewing angle off the front (degrees)")):
@@ -61,7 +61,7 @@ def map_figure(ev: dict, path: Path, what: str = "Box detector") -> None:
         ax.legend(loc="upper right", fontsize=8)
     axes[0].set_ylabel("mAP@0.5")
     axes[0].set_ylim(0, 1)
-    fig.suptitle(f"{what}, {ev['frames']} held-out frames ({ev['boxes']} boxes)",
+    fig.suptitle(f"{title}, {ev['frames']} held-out frames ({ev['boxes']} boxes)",
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
