@@ -257,8 +257,12 @@ def test_the_worlds_table_has_a_column_per_world_a_yolo_one_too():
     row = {"episodes": 2, "gap_closed": 0.5, **{w: c for w in worlds},
            **{f"{w}-formula": d for w in worlds[1:]}}
     res = {"worlds": worlds, "policies": ["handcrafted"], "rows": {"handcrafted": row},
-           "spearman_with_frames": {w: 0.5 for w in worlds if w != "frames"},
-           "mean_abs_error_vs_frames": {w: 1.0 for w in worlds if w != "frames"}}
+           "spearman_with_frames": {"formula": 0.5, "calibrated": 0.5},
+           "mean_abs_error_vs_frames": {"formula": 1.0, "calibrated": 1.0},
+           "spearman_with": {lp: {"formula": 0.25, "calibrated": 0.75}
+                             for lp in ("frames", "yolo")},
+           "mean_abs_error_vs": {lp: {"formula": 3.0, "calibrated": 1.0}
+                                 for lp in ("frames", "yolo")}}
     lines = worlds_tables(res, None)
     header = next(ln for ln in lines if ln.startswith("| policy"))
     assert header == ("| policy | episodes | formula | calibrated | frames | yolo | calibrated"
@@ -266,3 +270,6 @@ def test_the_worlds_table_has_a_column_per_world_a_yolo_one_too():
     body = next(ln for ln in lines if ln.startswith("| handcrafted"))
     assert body.count("|") == header.count("|") and body.endswith("| 50% |")
     assert "+1.50 [+0.50, +2.50]" in body and "in the 4 worlds" in lines[0]
+    for lp in ("frames", "yolo"):  # how well each world predicts each loop's ranking
+        line = next(ln for ln in lines if ln.startswith(f"Ranking agreement with the {lp} "))
+        assert "formula: rho +0.25, error 3.00 points; calibrated: rho +0.75" in line

@@ -102,11 +102,14 @@ def cross_worlds(cells: Path, worlds: dict[str, dict], names: list[str], seed: i
         closed = row["calibrated-formula"]["pct_max_difference"]
         row["gap_closed"] = closed / gap if abs(gap) > 1e-9 else float("nan")
         rows[name] = row
-    rank = {w: _spearman(pct[w], pct["frames"]) for w in worlds if w != "frames"}
-    err = {w: float(np.mean(np.abs(np.array(pct[w]) - np.array(pct["frames"]))))
-           for w in worlds if w != "frames"}
+    loops = [w for w in ("frames", "yolo") if w in worlds]  # the worlds with a real detector
+    rank = {lp: {w: _spearman(pct[w], pct[lp]) for w in worlds if w not in loops}
+            for lp in loops}
+    err = {lp: {w: float(np.mean(np.abs(np.array(pct[w]) - np.array(pct[lp]))))
+                for w in worlds if w not in loops} for lp in loops}
     return {"policies": names, "worlds": list(worlds), "rows": rows,
-            "spearman_with_frames": rank, "mean_abs_error_vs_frames": err}
+            "spearman_with_frames": rank["frames"], "mean_abs_error_vs_frames": err["frames"],
+            "spearman_with": rank, "mean_abs_error_vs": err}
 
 
 def _rho(x: float) -> str:
@@ -138,11 +141,13 @@ def worlds_tables(res: dict[str, Any], command: str | None) -> list[str]:
                      + " | ".join(cell(r[w]) for w in others) + " | "
                      + " | ".join(diff(r[f"{w}-formula"]) for w in others)
                      + f" | {100 * r['gap_closed']:.0f}% |")
-    lines += ["", "Ranking agreement with the frames loop (Spearman's rho over the policies' % "
-              "of max) and mean absolute error of % of max against the frames loop's: "
-              + "; ".join(f"{w}: rho {_rho(res['spearman_with_frames'][w])}, error "
-                          f"{res['mean_abs_error_vs_frames'][w]:.2f} points"
-                          for w in res["spearman_with_frames"]) + "."]
+    ranks = res.get("spearman_with") or {"frames": res["spearman_with_frames"]}
+    errs = res.get("mean_abs_error_vs") or {"frames": res["mean_abs_error_vs_frames"]}
+    for lp in ranks:
+        lines += ["", f"Ranking agreement with the {lp} loop (Spearman's rho over the policies' "
+                  f"% of max) and mean absolute error of % of max against the {lp} loop's: "
+                  + "; ".join(f"{w}: rho {_rho(ranks[lp][w])}, error {errs[lp][w]:.2f} points"
+                              for w in ranks[lp]) + "."]
     return lines
 
 
