@@ -23,10 +23,16 @@ CALIBRATE_SCENES = 10_000  # reload.evaluate.calibrate.DEFAULT_SCENES (not impor
 
 def register(app: typer.Typer) -> None:
     det = typer.Typer(help="The learned detectors: train the icon classifier "
-                      "(detector=learned) or the box detector on camera frames "
-                      "(detector=frames); calibrate the formula to a detector.",
+                      "(detector=learned), the box detector on camera frames "
+                      "(detector=frames) or YOLOv8n on them (detector=yolo-frames:PATH); "
+                      "calibrate the formula to a detector.",
                       no_args_is_help=True)
+    _add_train(det)
+    _add_calibrate(det)
+    app.add_typer(det, name="detector")
 
+
+def _add_train(det: typer.Typer) -> None:
     @det.command("train")
     def train_cmd(
         model: str = typer.Option("learned", "--model",
@@ -90,6 +96,8 @@ def register(app: typer.Typer) -> None:
             typer.echo(f"error: {' '.join(str(e).split())}", err=True)
             raise typer.Exit(2) from None
 
+
+def _add_calibrate(det: typer.Typer) -> None:
     @det.command("calibrate")
     def calibrate_cmd(
         detector: str = typer.Option(None, "--detector", help="the detector to measure: any "
@@ -112,8 +120,6 @@ def register(app: typer.Typer) -> None:
         except (ValueError, OSError) as e:  # bad input: one error line, as cliutil.fail
             typer.echo("error: " + " ".join(str(e).split()), err=True)
             raise typer.Exit(2) from None
-
-    app.add_typer(det, name="detector")
 
 
 def _misplaced_option(model: str, steps_given: bool, init, lr, frames, epochs) -> str | None:
