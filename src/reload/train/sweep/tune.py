@@ -373,10 +373,9 @@ def _tuner(args: SweepArgs, params: dict[str, Param], out: Path, resume: bool, l
             "its files are kept in .partial-*")
     if resume and has_state(exp_dir) and tune.Tuner.can_restore(str(exp_dir)):
         say(f"[sweep] resuming {exp_dir} (Tuner.restore)")
-        # param_space again: a restored Tuner gives its searcher the space only when
-        # it is passed here (without it, a sweep stopped before Tune's first whole
-        # checkpoint, with its tuner.pkl and no searcher state, fails in Optuna's
-        # suggest: "no search space has been defined")
+        # param_space again: without it a restored Tuner's searcher has a search space
+        # only if its saved state is restored (else Optuna's suggest fails: "no search
+        # space has been defined")
         return tune.Tuner.restore(str(exp_dir), trainable, resume_unfinished=True,
                                   resume_errored=True, param_space=_param_space(params))
     points = baseline_point(params, args.base) if args.baseline else None
