@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -206,15 +207,33 @@ def test_cli_refuses_a_missing_checkpoint(tmp_path):
     assert "no checkpoint file" in res.output
 
 
-def test_a_cell_is_named_by_its_detectors_weights_bytes(tmp_path):
-    """A world whose detector names a weights file (``yolo-frames:PATH``) caches
-    its cells by the file's bytes: new weights at the same path are a new cell."""
-    w = tmp_path / "yolo.pt"
-    world = {"detector": f"yolo-frames:{w}"}
-    w.write_bytes(b"first weights")
-    first = cell_file(tmp_path, "yolo", world, "handcrafted", "handcrafted", 8, 0)
-    assert cell_file(tmp_path, "yolo", world, "handcrafted", "handcrafted", 8, 0) == first
-    w.write_bytes(b"other weights")
-    assert cell_file(tmp_path, "yolo", world, "handcrafted", "handcrafted", 8, 0) != first
-    plain = cell_file(tmp_path, "plain", {}, "handcrafted", "handcrafted", 8, 0)
-    assert plain.parent.name == "plain" and plain != first
+def test_a_cell_is_named_by_the_bytes_of_the_files_its_world_reads(tmp_path):
+    """A world whose detector names a weights file (``frames:PATH``) or whose
+    generator names a scenario file caches its cells by the files' bytes: new
+    contents at the same path are a new cell."""
+    from reload.sim import boxnet
+
+    w = tmp_path / "boxes.msgpack"
+    world = {"detector": f"frames:{w}"}
+    shipped = boxnet.load_weights(boxnet.DEFAULT_WEIGHTS)
+
+    def write(meta):
+        w.write_bytes(boxnet.weights_bytes(shipped.params, num_classes=shipped.num_classes,
+                                           frame_size=shipped.frame_size,
+                                           features=shipped.features, meta=meta))
+
+    def cell(world, name="frames"):
+        return cell_file(tmp_path, name, world, "handcrafted", "handcrafted", 8, 0)
+
+    write({"run": 1})
+    first = cell(world)
+    assert cell(world) == first
+    write({"run": 2})  # other bytes at the same path
+    assert cell(world) != first
+    scenario = tmp_path / "room.yaml"
+    scenario.write_text((Path(boxnet.__file__).parents[1] / "scenarios" / "corridor.yaml")
+                        .read_text().replace("name: corridor", "name: room"))
+    world = {"generator": f"scenario:{scenario}"}
+    before = cell(world, "room")
+    scenario.write_text(scenario.read_text() + "\n# edited\n")
+    assert cell(world, "room") != before and before.parent.name == "room"

@@ -265,6 +265,14 @@ def test_cli_evaluates_a_few_episodes_with_the_frames_detector(tmp_path):
     r = _cli(["evaluate", "-p", "handcrafted", "--episodes", "3", "--seed", "0",
               "-e", "detector=frames", "-e", "max_budget=40", "--out", str(tmp_path / "ev")])
     assert r.exit_code == 0, r.output
+    import json
+
+    from reload import provenance
+
+    # the result file records the detector's weights by content, as a scenario file's
+    inputs = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["inputs"]
+    assert inputs == {str(boxnet.DEFAULT_WEIGHTS.resolve()):
+                      provenance.sha256_file(boxnet.DEFAULT_WEIGHTS)}
     r2 = _cli(["evaluate", "-p", "handcrafted", "--episodes", "3", "--seed", "0",
                "-e", "detector=frames", "-e", "max_budget=40", "-e",
                "missed_detection=unobserved", "--out", str(tmp_path / "ev2")])

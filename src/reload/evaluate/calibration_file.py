@@ -14,7 +14,7 @@ import yaml
 
 from reload import provenance
 from reload.fileio import atomic_write_json, atomic_write_text
-from reload.sim import detectors
+from reload.sim.inputs import detector_weights
 from reload.sim.params import PARAMS_FORMAT, PARAMS_FORMAT_VERSION, SimParams
 
 PARAMS_NAME = "params.yaml"
@@ -41,11 +41,8 @@ def weights_digest(params: SimParams) -> dict[str, Any] | None:
     """The detector's weights file and its sha256, for a detector that keeps its
     weights file's path in ``weights_path`` (the learned and YOLO detectors do);
     None for one without (the formula)."""
-    det = detectors.detector_of(params)
-    path = getattr(det, "weights_path", None)
-    if not isinstance(path, (str, os.PathLike)) or not Path(path).is_file():
-        return None
-    return {"path": str(path), "sha256": provenance.sha256_file(path)}
+    path = detector_weights(params)
+    return None if path is None else {"path": str(path), "sha256": provenance.sha256_file(path)}
 
 
 def fitted_world(report: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:

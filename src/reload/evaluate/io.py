@@ -28,11 +28,12 @@ from reload.sim.params import SimParams
 
 
 def input_files(params: SimParams) -> dict[str, str]:
-    """sha256 of each file the environment ``params`` reads (its scenario files), by
-    resolved path: what a result file records so that an edited file is told apart."""
-    from reload.sim.scenarios import scenario_files
+    """sha256 of each file the environment ``params`` reads (its scenario files and
+    its detector's weights), by resolved path: what a result file records so that an
+    edited file is told apart."""
+    from reload.sim.inputs import world_files
 
-    return provenance.input_hashes(scenario_files(params))
+    return provenance.input_hashes(world_files(params))
 
 
 def to_frame(r: EpisodeResults) -> pd.DataFrame:

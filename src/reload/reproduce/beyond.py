@@ -137,9 +137,11 @@ def _cell_summary(s: dict) -> dict[str, Any]:
 def cell_file(cache: Path, world: str, options: dict[str, Any], name: str, spec: str, n: int,
               seed: int) -> Path:
     """The cache file of one cell, named by all that decides its results: the world's
-    options (and the bytes of a detector's weights file they name), the policy (a
-    shipped or checkpointed one by its bytes), the episodes, the seed and the version."""
+    options and the bytes of the files it reads (a scenario's, a detector's weights;
+    :func:`reload.sim.inputs.world_files`), the policy (a shipped or checkpointed one
+    by its bytes), the episodes, the seed and the version."""
     from reload import __version__
+    from reload.evaluate.io import input_files
     from reload.policies.trained import pretrained_path
 
     if name == spec:  # a built-in policy; the shipped ones are known by their bytes
@@ -147,12 +149,9 @@ def cell_file(cache: Path, world: str, options: dict[str, Any], name: str, spec:
                   else [name])
     else:
         policy = ["checkpoint", file_digest(Path(spec))]
-    what = {"world": options, "policy": policy, "episodes": n, "seed": seed,
-            "version": __version__}
-    _, named, path = str(options.get("detector", "")).partition(":")
-    if named and Path(path).is_file():  # a detector's weights file ("yolo-frames:PATH"):
-        what["detector_weights"] = file_digest(Path(path))  # known by its bytes
-    key = stage_hash(what)
+    # the world's files (a scenario's, a detector's weights) by their bytes
+    key = stage_hash({"world": options, "inputs": sorted(input_files(_params(options)).values()),
+                      "policy": policy, "episodes": n, "seed": seed, "version": __version__})
     return cache / world_slug(world) / f"{_file_slug(name)}-{key}.npz"
 
 

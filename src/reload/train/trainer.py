@@ -186,13 +186,14 @@ def check_run_dir(run_dir: Path, resume: bool) -> None:
 
 def _input_hashes(config, sim: SimParams, worlds, init) -> dict[str, str]:
     """sha256 of each file the run reads: the ``--config`` file, the scenario files
-    of its worlds and the ``--init`` checkpoint (a resume refuses an edited one)."""
+    and detector weights of its worlds and the ``--init`` checkpoint (a resume
+    refuses an edited one)."""
     from reload import provenance
-    from reload.sim.scenarios import scenario_files
+    from reload.sim.inputs import world_files
 
     files: list[Any] = [config] if isinstance(config, (str, Path)) else []
     for w in [{}] + list(worlds or []):
-        files += scenario_files(sim.replace(**w))
+        files += world_files(sim.replace(**w))
     if init is not None:
         files.append(init)
     return provenance.input_hashes(files)
