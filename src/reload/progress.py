@@ -160,3 +160,11 @@ def started_bar(show: bool, description: str, total: int,
         bar.close()
 
     return bar, stop
+
+
+def line_sayer(progress: bool | Callable[[str], None] | None) -> Callable[[str], None]:
+    """Where a command's progress lines go: stderr for ``True``, the given function,
+    or nowhere (``False`` or None)."""
+    if progress is True:
+        return lambda s: print(s, file=sys.stderr, flush=True)
+    return progress or (lambda s: None)

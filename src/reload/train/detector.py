@@ -21,7 +21,6 @@ atomically.
 from __future__ import annotations
 
 import hashlib
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,7 +34,7 @@ import optax
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes, atomic_write_json
-from reload.progress import started_bar
+from reload.progress import line_sayer, started_bar
 from reload.sim import camera
 from reload.sim.learned import DEFAULT_FEATURES, Classifier, weights_bytes
 from reload.sim.params import SimParams
@@ -144,8 +143,7 @@ def train_detector(out: str | Path, *, steps: int = 3500, batch: int = 128, seed
     out = Path(out)
     if out.suffix != ".msgpack":
         raise ValueError(f"detector weights file {str(out)!r}: the name must end in .msgpack")
-    say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress is True else (
-        progress or (lambda s: None))
+    say = line_sayer(progress)
     params = SimParams()
     n = params.num_classes
     model = Classifier(n, tuple(features), hidden)

@@ -29,7 +29,6 @@ atomically (:mod:`reload.fileio`).
 from __future__ import annotations
 
 import hashlib
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -44,7 +43,7 @@ import optax
 from reload import provenance
 from reload.evaluate import box_map
 from reload.fileio import atomic_write_bytes, atomic_write_json
-from reload.progress import started_bar
+from reload.progress import line_sayer, started_bar
 from reload.sim import boxnet, core, frames
 from reload.sim.frames_detector import DEFAULT_MAX_BOXES
 from reload.sim.params import SimParams
@@ -297,8 +296,7 @@ def train_frames_detector(out: str | Path, *, steps: int = 1500, batch: int = 32
     out = Path(out)
     if out.suffix != ".msgpack":
         raise ValueError(f"detector weights file {str(out)!r}: the name must end in .msgpack")
-    say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress is True else (
-        progress or (lambda s: None))
+    say = line_sayer(progress)
     k_init, k_train, k_test = jax.random.split(jax.random.PRNGKey(seed), 3)
     net, features, init_info = starting_point(init, k_init, params, features)
     model = boxnet.BoxNet(params.num_classes, tuple(features))

@@ -24,7 +24,6 @@ provenance beside them. Use the weights with ``-e detector=yolo-frames:PATH``.
 from __future__ import annotations
 
 import hashlib
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,6 +34,7 @@ import numpy as np
 
 from reload import provenance
 from reload.fileio import atomic_write_bytes, atomic_write_json
+from reload.progress import line_sayer
 from reload.sim.params import SimParams
 from reload.sim.yolo import YoloFramesDetector, offline
 from reload.train.frames_detector import (
@@ -123,8 +123,7 @@ def train_yolo(out: str | Path, *, frames: int = 10_000, epochs: int = 15, batch
     if out.suffix != ".pt":
         raise ValueError(f"YOLO weights file {str(out)!r}: the name must end in .pt")
     torch, YOLO = _ultralytics()
-    say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress is True else (
-        progress or (lambda s: None))
+    say = line_sayer(progress)
     work = out.with_name(out.stem + "-work")
     t0 = time.perf_counter()
     data = write_yolo_dataset(work / "dataset", frames, seed=seed, params=params)
