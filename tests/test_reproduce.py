@@ -249,8 +249,12 @@ def test_the_detector_loop_stage_has_its_three_worlds_and_the_calibration(quick_
 
 
 def test_the_worlds_table_has_a_column_per_world_a_yolo_one_too():
-    from reload.reproduce.detector_loop import worlds_tables
+    from reload.reproduce.detector_loop import loop_command, worlds_tables
 
+    # the command it gives to regenerate it names what was added to the stage
+    assert loop_command(False, [("ft", "RUN/best.ckpt")], "y.pt") == (
+        "reload reproduce --out OUT --stage detector-loop --loop-policy ft=RUN/best.ckpt "
+        "--loop-yolo y.pt")
     c = {"pct_max": 50.0, "pct_max_ci95": [45.0, 55.0], "mean": 1.0}
     d = {"pct_max_difference": 1.5, "ci95": [0.5, 2.5], "wilcoxon_p": 0.1}
     worlds = ["formula", "frames", "yolo", "calibrated"]  # the order they are evaluated

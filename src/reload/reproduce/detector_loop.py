@@ -151,8 +151,12 @@ def worlds_tables(res: dict[str, Any], command: str | None) -> list[str]:
     return lines
 
 
-def loop_command(quick: bool) -> str:
-    return "reload reproduce" + (" --quick" if quick else "") + " --out OUT --stage detector-loop"
+def loop_command(quick: bool, checkpoints: list[tuple[str, str]] | None = None,
+                 yolo: str | None = None) -> str:
+    """The command that makes the stage's tables, with the options that add to them."""
+    return ("reload reproduce" + (" --quick" if quick else "") + " --out OUT --stage detector-loop"
+            + "".join(f" --loop-policy {label}={path}" for label, path in checkpoints or [])
+            + (f" --loop-yolo {yolo}" if yolo else ""))
 
 
 def run_loop(tmp: Path, cache: Path, cfg: dict[str, Any],
@@ -179,7 +183,7 @@ def run_loop(tmp: Path, cache: Path, cfg: dict[str, Any],
     worlds = {"formula": {}, "frames": dict(FRAMES_WORLD),
               **({"yolo": {"detector": f"yolo-frames:{yolo}"}} if yolo else {}),
               "calibrated": fit}
-    command = loop_command(cfg.get("quick", False))
+    command = loop_command(cfg.get("quick", False), checkpoints, yolo)
     inner = {**cfg, "world_options": worlds, "name": "loop", "command": command}
     meta = run_beyond(tmp, cache, inner, list(checkpoints or []))
     names = meta["policies"]
