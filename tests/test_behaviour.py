@@ -72,14 +72,20 @@ def _return_atol(budget, obs_count, ret) -> np.ndarray:
 
 # A network's forward pass also sums in another order on another CPU (its matrix
 # kernels block and vectorise by the vector width), so its actions, and with them
-# the robot's path, move by about (inputs + hidden) U relative each step; a path
-# shifted continuously changes a return smoothly, not by a bound this file can
-# derive. Measured: an AVX2-only EPYC gave 1190.9383544921875 for a return the
-# baseline's machine gave as 1190.939453125 (9e-7 relative, 2026-12-18); the
-# network cases allow 1e-4 relative (returns) and 1e-3 absolute (mean entropies),
-# a hundred times that, and keep their integers exact.
+# the robot's path, move by about (inputs + hidden) U relative each step. The loop
+# closes over the path (where the robot goes sets what it sees next), so the shift
+# grows along an episode and no bound follows from the arithmetic: the tolerance is
+# the measured spread across CPUs with a margin. Measured against the baseline's
+# machine: an AVX2-only EPYC gave 1190.9383544921875 for a return given as
+# 1190.939453125 (9e-7 relative, 2026-12-18); an AVX-512 EPYC gave the training
+# evaluator's first episode as 1682.08 against 1688.04 (3.5e-3 relative, its worst
+# of 4) and the harness's 20 network episodes within 8.4e-6 (2026-12-25). The
+# network cases allow 1e-2 relative (returns) and 1e-2 absolute (mean entropies),
+# about three times the worst measured; a wrong network, checkpoint or observation
+# moves a return by far more. Their integers stayed exact on both CPUs and are kept
+# exact.
 NETWORK_CASES = {"default/pretrained"}
-NETWORK_RTOL, NETWORK_ENTROPY_ATOL = 1e-4, 1e-3
+NETWORK_RTOL, NETWORK_ENTROPY_ATOL = 1e-2, 1e-2
 
 
 def _assert_close_case(got: dict, want: dict, case: str) -> None:
