@@ -272,28 +272,32 @@ def _whole_sweep(out: Path) -> None:
     assert not left, f"left behind: {left}"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_a_signal_stops_the_sweep_cleanly_and_resume_loses_nothing(tmp_path, sig):
-    """SIGTERM to the sweep, or Ctrl-C (SIGINT to its whole process group, as a
-    terminal sends it) while a trial trains: exit 128 + the signal with one line,
-    Tune's experiment state and every trial's files whole, no report of a part; then
-    ``--resume`` finishes both trials, the interrupted one from its last state."""
-    _need_ray()
-    space, cfg = _write(tmp_path)
-    out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
-           "--config", str(cfg), "--trials", "2", "--timesteps", str(STEPS), "--seeds", "1",
-           "--out", str(out), "--quiet"]
-    log_path = tmp_path / "first.log"
+def _state_steps(out: Path) -> dict[str, int]:
+    """Each trial's last state.ckpt step (a file being replaced is skipped)."""
+    from reload import ckpt
+
+    steps = {}
+    for f in (out / "runs").glob("*/state.ckpt") if (out / "runs").is_dir() else []:
+        try:
+            steps[f.parent.name] = ckpt.read_file(f)[0]["step"]
+        except ckpt.CheckpointError:
+            pass
+    return steps
+
+
+def _interrupted(cmd: list[str], log_path: Path, ready, sig: int) -> str:
+    """Run ``cmd`` until ``ready()`` holds, then send ``sig`` (SIGINT to its whole
+    process group, as a terminal's Ctrl-C does); checks exit 128 + sig with one
+    ``error:`` line and no traceback, and returns what it printed."""
     with open(log_path, "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
         try:
-            deadline, state = time.time() + 900, None
-            while time.time() < deadline and proc.poll() is None and state is None:
-                state = _first_state(out, 1024)
+            deadline, hit = time.time() + 900, False
+            while time.time() < deadline and proc.poll() is None and not hit:
+                hit = ready()
                 time.sleep(0.2)
-            assert state is not None, log_path.read_text()[-3000:]
+            assert hit, log_path.read_text()[-3000:]
             t0 = time.time()
             if sig == signal.SIGINT:
                 os.killpg(proc.pid, sig)
@@ -310,18 +314,50 @@ def test_a_signal_stops_the_sweep_cleanly_and_resume_loses_nothing(tmp_path, sig
     lines = [ln for ln in err.strip().splitlines() if ln.strip()]
     assert lines[-1].startswith(f"error: {signal.Signals(sig).name}: stopped;"), err[-3000:]
     assert "Traceback" not in err, err[-3000:]
+    return err
+
+
+LONG_STEPS = 2 * STEPS  # 8 chunks: room for a second interruption in the resumed run
+
+
+def test_sigterm_then_ctrl_c_in_the_resumed_sweep_and_resume_loses_nothing(tmp_path):
+    """SIGTERM to the sweep while a trial trains, then Ctrl-C (SIGINT to the whole
+    process group, as a terminal sends it) to the resumed sweep once it has gone
+    further: each exits 128 + the signal with one line, Tune's experiment state and
+    every trial's files whole, no report of a part; a last ``--resume`` finishes both
+    trials, each from its last state. (One chain: each run starts Ray again, the
+    suite's slowest part.)"""
+    _need_ray()
+    space, cfg = _write(tmp_path)
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
+           "--config", str(cfg), "--trials", "2", "--timesteps", str(LONG_STEPS),
+           "--seeds", "1", "--out", str(out), "--quiet"]
+    resume = [sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume", "--quiet"]
+    _interrupted(cmd, tmp_path / "first.log", lambda: _first_state(out, 1024) is not None,
+                 signal.SIGTERM)
     assert not (out / "report.md").exists()  # no report of a part of the sweep
     _whole_sweep(out)
-    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume",
-                        "--quiet"], capture_output=True, text=True, timeout=600)
+    before = _state_steps(out)
+
+    def went_further():  # a trial's state beyond where the first run left it
+        now = _state_steps(out)
+        return any(LONG_STEPS > v > before.get(k, -1) for k, v in now.items())
+
+    _interrupted(resume, tmp_path / "second.log", went_further, signal.SIGINT)
+    assert not (out / "report.md").exists()
+    _whole_sweep(out)
+    p = subprocess.run(resume, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     rows = _trials(out)
     assert len(rows) == 2, rows
     assert all(r["status"] in ("completed", "stopped early (ASHA)") for r in rows), rows
-    with open(state.parent / "curves.csv", newline="") as f:
-        steps = [int(r["step"]) for r in csv.DictReader(f)]
-    # the interrupted trial went on from its state: every evaluation once, none lost
-    assert steps == list(range(0, steps[-1] + 1, 512)) and steps[-1] >= 1024, steps
+    for run in (out / "runs").iterdir():
+        with open(run / "curves.csv", newline="") as f:
+            steps = [int(r["step"]) for r in csv.DictReader(f)]
+        # every trial went on from its state: every evaluation once, none lost
+        assert steps == list(range(0, steps[-1] + 1, 512)), (run.name, steps)
+        assert steps[-1] >= before.get(run.name, 0), (run.name, steps, before)
     assert (out / "report.md").is_file()
     _whole_sweep(out)
 
