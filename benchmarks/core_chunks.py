@@ -1,0 +1,91 @@
+"""The batched core with each step's batch split into chunks (issue 30's idea of
+keeping a chunk of envs in cache), against the unsplit step, in one run.
+
+    python benchmarks/core_chunks.py [--steps 2e6] [--chunks 256 1024 4096]
+
+The rollout is ``bench_targets.core_rollout``'s (``step_autoreset_batch`` under
+``lax.scan``, actions from the counter hash), with the step's envs split into
+chunks run one after another by ``lax.map`` (each chunk resets its own ended envs,
+at most a 16th of the chunk, as a batch of that size does). With and without
+``prob_sum``; at 1,024, 16,384 and 65,536 envs; interleaved, best of 3;
+env-steps/s. Not in the library: docs/speed.md has what it measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+
+from reload.sim import core, stream
+from reload.sim.params import SimParams
+
+
+def chunked_step(n: int, chunk: int | None, params: SimParams, prob_sum: bool):
+    """``step_autoreset_batch`` over ``n`` envs, in chunks of ``chunk`` (None: one)."""
+    if chunk is None or chunk >= n:
+        return lambda k, s, a: core.step_autoreset_batch(k, s, a, params, prob_sum=prob_sum)
+
+    def step(keys, st, acts):
+        def split(a):
+            return a.reshape((n // chunk, chunk) + a.shape[1:])
+
+        out = jax.lax.map(lambda x: core.step_autoreset_batch(*x, params, prob_sum=prob_sum),
+                          jax.tree.map(split, (keys, st, acts)))
+        return jax.tree.map(lambda a: a.reshape((n,) + a.shape[2:]), out)
+
+    return step
+
+
+def rollout(n: int, length: int, params: SimParams, prob_sum: bool, chunk: int | None):
+    step = chunked_step(n, chunk, params, prob_sum)
+
+    def one(carry, t):
+        keys, st = carry
+        w = stream.hash_words(t.astype(jnp.uint32), jnp.uint32(7),
+                              jnp.arange(2 * n, dtype=jnp.uint32))
+        acts = stream.bits_to_uniform(w).reshape(n, 2) * 2.0 - 1.0
+        keys, _, st, r, _, _ = step(keys, st, acts)
+        return (keys, st), r.sum()
+
+    @jax.jit
+    def f(keys):
+        keys, _, st = jax.vmap(lambda k: core.reset_stream(k, params))(keys)
+        _, r = jax.lax.scan(one, (keys, st), jnp.arange(length))
+        return r.sum()
+
+    return f
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=float, default=2e6, help="env-steps per measurement")
+    ap.add_argument("--chunks", type=int, nargs="+", default=[256, 1024, 4096])
+    args = ap.parse_args()
+    print("load at start " + "/".join(f"{x:.2f}" for x in os.getloadavg()), flush=True)
+    p, fns = SimParams(), {}
+    for n in (1024, 16384, 65536):
+        length = max(16, int(args.steps) // n)
+        keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n))
+        for prob in (True, False):
+            for chunk in [None] + [c for c in args.chunks if c < n]:
+                f = rollout(n, length, p, prob, chunk)
+                jax.block_until_ready(f(keys))
+                fns[(n, prob, chunk)] = (f, keys, length)
+    best = dict.fromkeys(fns, 0.0)
+    for _ in range(3):
+        for k, (f, keys, length) in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(keys))
+            best[k] = max(best[k], k[0] * length / (time.perf_counter() - t0))
+    for (n, prob, chunk), v in best.items():
+        print(f"{n:>6} envs  prob_sum {'yes' if prob else 'no ':<3}  chunk {chunk or 'none':>5}: "
+              f"{v:>11,.0f} env-steps/s")
+    print("load at end " + "/".join(f"{x:.2f}" for x in os.getloadavg()))
+
+
+if __name__ == "__main__":
+    main()
