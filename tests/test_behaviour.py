@@ -81,8 +81,9 @@ def _return_atol(budget, obs_count, ret) -> np.ndarray:
 # evaluator's first episode as 1682.08 against 1688.04 (3.5e-3 relative, its worst
 # of 4) and the harness's 20 network episodes within 8.4e-6 (2026-12-25). The
 # network cases allow 1e-2 relative (returns) and 1e-2 absolute (mean entropies),
-# about three times the worst measured; a wrong network, checkpoint or observation
-# moves a return by far more. Their integers stayed exact on both CPUs and are kept
+# about three times the worst measured, and still fail on a small real change (every
+# weight of the network scaled by 1.001 moves the evaluator's returns by up to 12%,
+# checked on the AVX-512 EPYC). Their integers stayed exact on both CPUs and are kept
 # exact.
 NETWORK_CASES = {"default/pretrained"}
 NETWORK_RTOL, NETWORK_ENTROPY_ATOL = 1e-2, 1e-2
