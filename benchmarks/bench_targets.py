@@ -55,17 +55,20 @@ def line(name: str, before: str, now: str, target: str, met: bool) -> None:
           f"{'met' if met else 'MISSED'}", flush=True)
 
 
-def core_rollout(n: int, length: int, params: SimParams, prob_sum: bool = True):
+def core_rollout(n: int, length: int, params: SimParams, prob_sum: bool = True, step=None):
     """A jitted rollout of ``length`` steps of ``n`` envs, auto-resetting, with
-    actions from the counter hash."""
+    actions from the counter hash; ``step(keys, state, actions)`` is
+    ``core.step_autoreset_batch`` unless given."""
+    if step is None:
+        def step(keys, st, acts):
+            return core.step_autoreset_batch(keys, st, acts, params, prob_sum=prob_sum)
 
     def one(carry, t):
         keys, st = carry
         w = stream.hash_words(t.astype(jnp.uint32), jnp.uint32(7),
                               jnp.arange(2 * n, dtype=jnp.uint32))
         acts = stream.bits_to_uniform(w).reshape(n, 2) * 2.0 - 1.0
-        keys, _, st, r, _, _ = core.step_autoreset_batch(keys, st, acts, params,
-                                                         prob_sum=prob_sum)
+        keys, _, st, r, _, _ = step(keys, st, acts)
         return (keys, st), r.sum()
 
     @jax.jit

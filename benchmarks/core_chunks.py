@@ -3,7 +3,7 @@ keeping a chunk of envs in cache), against the unsplit step, in one run.
 
     python benchmarks/core_chunks.py [--steps 2e6] [--chunks 256 1024 4096]
 
-The rollout is ``bench_targets.core_rollout``'s (``step_autoreset_batch`` under
+The rollout is ``bench_targets.core_rollout`` (``step_autoreset_batch`` under
 ``lax.scan``, actions from the counter hash), with the step's envs split into
 chunks run one after another by ``lax.map`` (each chunk resets its own ended envs,
 at most a 16th of the chunk, as a batch of that size does). With and without
@@ -19,8 +19,9 @@ import time
 
 import jax
 import jax.numpy as jnp
+from bench_targets import core_rollout
 
-from reload.sim import core, stream
+from reload.sim import core
 from reload.sim.params import SimParams
 
 
@@ -40,26 +41,6 @@ def chunked_step(n: int, chunk: int | None, params: SimParams, prob_sum: bool):
     return step
 
 
-def rollout(n: int, length: int, params: SimParams, prob_sum: bool, chunk: int | None):
-    step = chunked_step(n, chunk, params, prob_sum)
-
-    def one(carry, t):
-        keys, st = carry
-        w = stream.hash_words(t.astype(jnp.uint32), jnp.uint32(7),
-                              jnp.arange(2 * n, dtype=jnp.uint32))
-        acts = stream.bits_to_uniform(w).reshape(n, 2) * 2.0 - 1.0
-        keys, _, st, r, _, _ = step(keys, st, acts)
-        return (keys, st), r.sum()
-
-    @jax.jit
-    def f(keys):
-        keys, _, st = jax.vmap(lambda k: core.reset_stream(k, params))(keys)
-        _, r = jax.lax.scan(one, (keys, st), jnp.arange(length))
-        return r.sum()
-
-    return f
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=float, default=2e6, help="env-steps per measurement")
@@ -72,7 +53,7 @@ def main() -> None:
         keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n))
         for prob in (True, False):
             for chunk in [None] + [c for c in args.chunks if c < n]:
-                f = rollout(n, length, p, prob, chunk)
+                f = core_rollout(n, length, p, step=chunked_step(n, chunk, p, prob))
                 jax.block_until_ready(f(keys))
                 fns[(n, prob, chunk)] = (f, keys, length)
     best = dict.fromkeys(fns, 0.0)
