@@ -244,17 +244,23 @@ def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
     assert json.loads((out / "sweep.json").read_text())["trials"] == 2
 
 
-def _first_state(out: Path, step: int) -> Path | None:
-    """A trial's state.ckpt at ``step`` or later, if one is there yet."""
+def _state_steps(out: Path) -> dict[str, int]:
+    """Each trial's last state.ckpt step (a file being replaced is skipped)."""
     from reload import ckpt
 
+    steps = {}
     for f in (out / "runs").glob("*/state.ckpt") if (out / "runs").is_dir() else []:
         try:
-            if ckpt.read_file(f)[0]["step"] >= step:
-                return f
-        except ckpt.CheckpointError:  # being replaced right now
+            steps[f.parent.name] = ckpt.read_file(f)[0]["step"]
+        except ckpt.CheckpointError:
             pass
-    return None
+    return steps
+
+
+def _first_state(out: Path, step: int) -> Path | None:
+    """A trial's state.ckpt at ``step`` or later, if one is there yet."""
+    return next((out / "runs" / run / "state.ckpt" for run, at in _state_steps(out).items()
+                 if at >= step), None)
 
 
 def _whole_sweep(out: Path) -> None:
@@ -272,23 +278,10 @@ def _whole_sweep(out: Path) -> None:
     assert not left, f"left behind: {left}"
 
 
-def _state_steps(out: Path) -> dict[str, int]:
-    """Each trial's last state.ckpt step (a file being replaced is skipped)."""
-    from reload import ckpt
-
-    steps = {}
-    for f in (out / "runs").glob("*/state.ckpt") if (out / "runs").is_dir() else []:
-        try:
-            steps[f.parent.name] = ckpt.read_file(f)[0]["step"]
-        except ckpt.CheckpointError:
-            pass
-    return steps
-
-
-def _interrupted(cmd: list[str], log_path: Path, ready, sig: int) -> str:
+def _interrupted(cmd: list[str], log_path: Path, ready, sig: int) -> None:
     """Run ``cmd`` until ``ready()`` holds, then send ``sig`` (SIGINT to its whole
     process group, as a terminal's Ctrl-C does); checks exit 128 + sig with one
-    ``error:`` line and no traceback, and returns what it printed."""
+    ``error:`` line and no traceback."""
     with open(log_path, "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
@@ -314,7 +307,6 @@ def _interrupted(cmd: list[str], log_path: Path, ready, sig: int) -> str:
     lines = [ln for ln in err.strip().splitlines() if ln.strip()]
     assert lines[-1].startswith(f"error: {signal.Signals(sig).name}: stopped;"), err[-3000:]
     assert "Traceback" not in err, err[-3000:]
-    return err
 
 
 LONG_STEPS = 2 * STEPS  # 8 chunks: room for a second interruption in the resumed run
