@@ -26,9 +26,10 @@ from reload.sim.params import SimParams
 
 
 def chunked_step(n: int, chunk: int | None, params: SimParams, prob_sum: bool):
-    """``step_autoreset_batch`` over ``n`` envs, in chunks of ``chunk`` (None: one)."""
+    """``step_autoreset_batch`` over ``n`` envs in chunks of ``chunk``; None (the
+    rollout's own unsplit step) for no chunks."""
     if chunk is None or chunk >= n:
-        return lambda k, s, a: core.step_autoreset_batch(k, s, a, params, prob_sum=prob_sum)
+        return None
 
     def step(keys, st, acts):
         def split(a):
@@ -53,7 +54,7 @@ def main() -> None:
         keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(n))
         for prob in (True, False):
             for chunk in [None] + [c for c in args.chunks if c < n]:
-                f = core_rollout(n, length, p, step=chunked_step(n, chunk, p, prob))
+                f = core_rollout(n, length, p, prob, step=chunked_step(n, chunk, p, prob))
                 jax.block_until_ready(f(keys))
                 fns[(n, prob, chunk)] = (f, keys, length)
     best = dict.fromkeys(fns, 0.0)

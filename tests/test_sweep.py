@@ -165,6 +165,19 @@ def _trials(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def _sweep_cmd(tmp_path: Path, out: Path, steps: int = STEPS, quiet: bool = True) -> list[str]:
+    """``reload sweep`` of 2 PPO trials of the tiny config into ``out``, as a command line."""
+    space, cfg = _write(tmp_path)
+    return [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
+            "--config", str(cfg), "--trials", "2", "--timesteps", str(steps), "--seeds", "1",
+            "--out", str(out)] + (["--quiet"] if quiet else [])
+
+
+def _resume_cmd(out: Path, quiet: bool = True) -> list[str]:
+    return [sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume"] + (
+        ["--quiet"] if quiet else [])
+
+
 def test_sweep_four_trials_exports_best(local_ray, tmp_path):
     from reload.policies import get_policy
     from reload.train.sweep import sweep
@@ -206,11 +219,8 @@ def test_sweep_four_trials_exports_best(local_ray, tmp_path):
 
 def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
     _need_ray()
-    space, cfg = _write(tmp_path)
     out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
-           "--config", str(cfg), "--trials", "2", "--timesteps", str(STEPS), "--seeds", "1",
-           "--out", str(out)]
+    cmd = _sweep_cmd(tmp_path, out, quiet=False)
     log = open(tmp_path / "first.log", "w")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     first = None
@@ -231,8 +241,8 @@ def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
     assert not (out / "report.md").exists()  # it did not get to the end
     saved = first.read_text()
     first_ckpt = (first.parent / "best.ckpt").read_bytes()
-    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume"],
-                       capture_output=True, text=True, timeout=600)
+    p = subprocess.run(_resume_cmd(out, quiet=False), capture_output=True, text=True,
+                       timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     rows = _trials(out)
     assert len(rows) == 2
@@ -320,14 +330,10 @@ def test_sigterm_then_ctrl_c_in_the_resumed_sweep_and_resume_loses_nothing(tmp_p
     trials, each from its last state. (One chain: each run starts Ray again, the
     suite's slowest part.)"""
     _need_ray()
-    space, cfg = _write(tmp_path)
     out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
-           "--config", str(cfg), "--trials", "2", "--timesteps", str(LONG_STEPS),
-           "--seeds", "1", "--out", str(out), "--quiet"]
-    resume = [sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume", "--quiet"]
-    _interrupted(cmd, tmp_path / "first.log", lambda: _first_state(out, 1024) is not None,
-                 signal.SIGTERM)
+    resume = _resume_cmd(out)
+    _interrupted(_sweep_cmd(tmp_path, out, LONG_STEPS), tmp_path / "first.log",
+                 lambda: _first_state(out, 1024) is not None, signal.SIGTERM)
     assert not (out / "report.md").exists()  # no report of a part of the sweep
     _whole_sweep(out)
     before = _state_steps(out)
@@ -365,11 +371,8 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path,
     """The sweep directory's disk fills while a trial trains: exit 2 with one line
     naming the full disk, every file whole; with space again, ``--resume`` finishes."""
     _need_ray()
-    space, cfg = _write(tmp_path)
     out = small_disk / "sweep"
-    cmd = [sys.executable, "-m", "reload", "sweep", "--algo", "ppo", "--space", str(space),
-           "--config", str(cfg), "--trials", "2", "--timesteps", str(STEPS), "--seeds", "1",
-           "--out", str(out), "--quiet"]
+    cmd = _sweep_cmd(tmp_path, out)
     log_path = tmp_path / "first.log"
     filler = small_disk / "filler"
     with open(log_path, "w") as log:
@@ -395,8 +398,7 @@ def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path,
     assert not (out / "report.md").exists()
     _whole_sweep(out)
     filler.unlink()
-    p = subprocess.run([sys.executable, "-m", "reload", "sweep", "--out", str(out), "--resume",
-                        "--quiet"], capture_output=True, text=True, timeout=600)
+    p = subprocess.run(_resume_cmd(out), capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     rows = _trials(out)
     assert len(rows) == 2 and all(r["status"] != "error" for r in rows), rows
