@@ -11,9 +11,10 @@ jitted functions whose programs cost most, with how many distinct programs
 (shapes, configs, policies) each compiled to: a function with many programs
 is one where tests that share shapes would share compilations.
 
-Written here because JAX has no reader of its cache's entries; the entry format
-is ``jax._src.compilation_cache.extract_executable_and_time``'s, after the
-zlib or zstandard compression JAX applies.
+Written here because JAX has no public reader of its cache's entries; the entry
+format is ``jax._src.compilation_cache.extract_executable_and_time``'s (a private
+module: the jax of constraints.txt), after the zlib or zstandard compression JAX
+applies.
 """
 
 from __future__ import annotations
