@@ -34,9 +34,7 @@ SLOW_FIRST = (
     "tests/test_faults.py",  # one uninterrupted run, then kills, signals, full disks
     "tests/test_headline.py",  # 1000 episodes of two policies
     "tests/test_sweep.py::test_sweep_four_trials_exports_best",
-    "tests/test_sweep.py::test_sweep_killed_then_resumed_loses_nothing",
-    "tests/test_sweep.py::test_sigterm_then_ctrl_c",  # three sweep runs, each starting Ray
-    "tests/test_sweep.py::test_a_full_disk_stops_the_sweep",
+    "tests/test_sweep.py::test_one_sweep_through",  # five sweep runs, each starting Ray
     "tests/test_planner.py",
     "tests/test_set_ppo.py",
     "tests/test_behaviour.py",

@@ -217,43 +217,6 @@ def test_sweep_four_trials_exports_best(local_ray, tmp_path):
     assert len(list((tmp_path / "ev").glob("*/summary.json"))) == 1
 
 
-def test_sweep_killed_then_resumed_loses_nothing(tmp_path):
-    _need_ray()
-    out = tmp_path / "sweep"
-    cmd = _sweep_cmd(tmp_path, out, quiet=False)
-    log = open(tmp_path / "first.log", "w")
-    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    first = None
-    try:
-        deadline = time.time() + 300
-        while time.time() < deadline and proc.poll() is None:
-            done = list((out / "runs").glob("*/result.json")) if (out / "runs").is_dir() else []
-            if done:
-                first = done[0]
-                break
-            time.sleep(0.5)
-        assert first is not None, (tmp_path / "first.log").read_text()[-3000:]
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)  # the sweep's own process group
-        proc.wait()
-        log.close()
-    assert not (out / "report.md").exists()  # it did not get to the end
-    saved = first.read_text()
-    first_ckpt = (first.parent / "best.ckpt").read_bytes()
-    p = subprocess.run(_resume_cmd(out, quiet=False), capture_output=True, text=True,
-                       timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
-    rows = _trials(out)
-    assert len(rows) == 2
-    assert all(r["status"] in ("completed", "stopped early (ASHA)") for r in rows), rows
-    assert first.read_text() == saved  # the finished trial was not run again
-    assert (first.parent / "best.ckpt").read_bytes() == first_ckpt
-    assert first.parent.name in {r["trial"] for r in rows}
-    assert (out / "best.ckpt").is_file() and (out / "report.md").is_file()
-    assert json.loads((out / "sweep.json").read_text())["trials"] == 2
-
-
 def _state_steps(out: Path) -> dict[str, int]:
     """Each trial's last state.ckpt step (a file being replaced is skipped)."""
     from reload import ckpt
@@ -288,10 +251,9 @@ def _whole_sweep(out: Path) -> None:
     assert not left, f"left behind: {left}"
 
 
-def _interrupted(cmd: list[str], log_path: Path, ready, sig: int) -> None:
-    """Run ``cmd`` until ``ready()`` holds, then send ``sig`` (SIGINT to its whole
-    process group, as a terminal's Ctrl-C does); checks exit 128 + sig with one
-    ``error:`` line and no traceback."""
+def _run_until(cmd: list[str], log_path: Path, ready, act) -> tuple[int, str]:
+    """Run ``cmd`` until ``ready()`` holds, then ``act(proc)``; returns its exit code and
+    what it printed, once it has exited."""
     with open(log_path, "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
@@ -302,61 +264,119 @@ def _interrupted(cmd: list[str], log_path: Path, ready, sig: int) -> None:
                 time.sleep(0.2)
             assert hit, log_path.read_text()[-3000:]
             t0 = time.time()
-            if sig == signal.SIGINT:
-                os.killpg(proc.pid, sig)
-            else:
-                proc.send_signal(sig)
-            proc.wait(timeout=120)  # a guard against a hang, not a speed test
-            print(f"{signal.Signals(sig).name}: the sweep stopped in {time.time() - t0:.1f} s")
+            act(proc)
+            proc.wait(timeout=300)  # a guard against a hang, not a speed test
+            print(f"{log_path.stem}: the sweep stopped in {time.time() - t0:.1f} s")
         finally:
             if proc.poll() is None:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
-    err = log_path.read_text()
-    assert proc.returncode == 128 + sig, err[-3000:]
+    return proc.returncode, log_path.read_text()
+
+
+def _signal(sig: int):
+    """An ``act`` for :func:`_run_until`: SIGINT to the whole process group, as a
+    terminal's Ctrl-C sends it; another signal to the sweep's own process."""
+    def act(proc):
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+    return act
+
+
+def _one_error_line(code: int, err: str, want_code: int, start: str) -> None:
+    """Exit ``want_code``, and the last line printed is one ``error:`` line starting
+    with ``start``; no traceback, no Python warning (a resumed trial's reports made
+    Optuna warn once a report before 2026-12-25)."""
+    assert code == want_code, err[-3000:]
     lines = [ln for ln in err.strip().splitlines() if ln.strip()]
-    assert lines[-1].startswith(f"error: {signal.Signals(sig).name}: stopped;"), err[-3000:]
-    assert "Traceback" not in err, err[-3000:]
+    assert lines[-1].startswith(start), err[-3000:]
+    assert "Traceback" not in err and "Warning:" not in err, err[-3000:]
 
 
-LONG_STEPS = 2 * STEPS  # 8 chunks: room for a second interruption in the resumed run
+# 24 chunks a trial: a stopped sweep's trials train on for the 2-3 s Tune takes to
+# stop them (about 9 chunks, warm), and each of the four stops must find a trial
+# still training
+LONG_STEPS = 6 * STEPS
 
 
-def test_sigterm_then_ctrl_c_in_the_resumed_sweep_and_resume_loses_nothing(tmp_path):
-    """SIGTERM to the sweep while a trial trains, then Ctrl-C (SIGINT to the whole
-    process group, as a terminal sends it) to the resumed sweep once it has gone
-    further: each exits 128 + the signal with one line, Tune's experiment state and
-    every trial's files whole, no report of a part; a last ``--resume`` finishes both
-    trials, each from its last state. (One chain: each run starts Ray again, the
-    suite's slowest part.)"""
+def test_one_sweep_through_sigterm_ctrl_c_a_full_disk_and_kill_9_loses_nothing(
+        tmp_path, small_disk, small_disks):
+    """One sweep (its directory on a 16 MiB tmpfs), stopped four times while a trial
+    trains, each in a run resumed from the last:
+
+    1. SIGTERM, once a trial has a state;
+    2. Ctrl-C (SIGINT to the whole process group, as a terminal sends it), once a
+       trial has gone further;
+    3. the disk filled, once a trial has gone further again;
+    4. kill -9 of the whole process group, once a trial has finished.
+
+    Signals exit 128 + the signal and the full disk 2, each with one line (the
+    disk's naming it); every time Tune's experiment state and every trial's files
+    are whole and no report of a part is written. A last ``--resume`` finishes both
+    trials, each from its last state (every evaluation once, none lost), and does
+    not run the finished trial again. (One chain: each run starts Ray again, the
+    suite's slowest part; four tests started it nine times, this one five.)"""
     _need_ray()
-    out = tmp_path / "sweep"
+    out = small_disk / "sweep"
     resume = _resume_cmd(out)
-    _interrupted(_sweep_cmd(tmp_path, out, LONG_STEPS), tmp_path / "first.log",
-                 lambda: _first_state(out, 1024) is not None, signal.SIGTERM)
+    code, err = _run_until(_sweep_cmd(tmp_path, out, LONG_STEPS), tmp_path / "sigterm.log",
+                           lambda: _first_state(out, 1024) is not None,
+                           _signal(signal.SIGTERM))
+    _one_error_line(code, err, 128 + signal.SIGTERM, "error: SIGTERM: stopped;")
     assert not (out / "report.md").exists()  # no report of a part of the sweep
     _whole_sweep(out)
-    before = _state_steps(out)
+    first = _state_steps(out)
 
-    def went_further():  # a trial's state beyond where the first run left it
-        now = _state_steps(out)
-        return any(LONG_STEPS > v > before.get(k, -1) for k, v in now.items())
+    def went_further(before):  # a trial's state beyond where the last run left it
+        def ready():
+            now = _state_steps(out)
+            return any(LONG_STEPS > v > before.get(k, -1) for k, v in now.items())
+        return ready
 
-    _interrupted(resume, tmp_path / "second.log", went_further, signal.SIGINT)
+    code, err = _run_until(resume, tmp_path / "sigint.log", went_further(first),
+                           _signal(signal.SIGINT))
+    _one_error_line(code, err, 128 + signal.SIGINT, "error: SIGINT: stopped;")
     assert not (out / "report.md").exists()
     _whole_sweep(out)
+
+    code, err = _run_until(resume, tmp_path / "full.log", went_further(_state_steps(out)),
+                           lambda proc: small_disks.fill(small_disk))  # to ENOSPC
+    _one_error_line(code, err, 2, "error: ")
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "no space left on device" in lines[0].lower(), lines
+    assert not (out / "report.md").exists()
+    _whole_sweep(out)
+    (small_disk / "filler").unlink()
+
+    def finished():
+        return next(iter((out / "runs").glob("*/result.json")), None)
+
+    code, err = _run_until(resume, tmp_path / "kill.log", lambda: finished() is not None,
+                           lambda proc: os.killpg(proc.pid, signal.SIGKILL))
+    assert code == -signal.SIGKILL, err[-3000:]
+    assert not (out / "report.md").exists()  # it did not get to the end
+    done = finished()
+    saved, saved_ckpt = done.read_text(), (done.parent / "best.ckpt").read_bytes()
+
     p = subprocess.run(resume, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
+    assert "Warning:" not in p.stderr + p.stdout, p.stderr[-3000:]
     rows = _trials(out)
     assert len(rows) == 2, rows
     assert all(r["status"] in ("completed", "stopped early (ASHA)") for r in rows), rows
+    assert done.read_text() == saved  # the finished trial was not run again
+    assert (done.parent / "best.ckpt").read_bytes() == saved_ckpt
+    assert done.parent.name in {r["trial"] for r in rows}
     for run in (out / "runs").iterdir():
         with open(run / "curves.csv", newline="") as f:
             steps = [int(r["step"]) for r in csv.DictReader(f)]
         # every trial went on from its state: every evaluation once, none lost
         assert steps == list(range(0, steps[-1] + 1, 512)), (run.name, steps)
-        assert steps[-1] >= before.get(run.name, 0), (run.name, steps, before)
-    assert (out / "report.md").is_file()
+        assert steps[-1] >= first.get(run.name, 0), (run.name, steps, first)
+    assert (out / "best.ckpt").is_file() and (out / "report.md").is_file()
+    assert json.loads((out / "sweep.json").read_text())["trials"] == 2
     _whole_sweep(out)
 
 
@@ -364,48 +384,6 @@ def test_sigterm_then_ctrl_c_in_the_resumed_sweep_and_resume_loses_nothing(tmp_p
 def small_disk(small_disks):
     """A 16 MiB tmpfs (tests/conftest.py)."""
     return small_disks.mount(16)
-
-
-def test_a_full_disk_stops_the_sweep_with_one_line_and_resume_finishes(tmp_path, small_disk,
-                                                                       small_disks):
-    """The sweep directory's disk fills while a trial trains: exit 2 with one line
-    naming the full disk, every file whole; with space again, ``--resume`` finishes."""
-    _need_ray()
-    out = small_disk / "sweep"
-    cmd = _sweep_cmd(tmp_path, out)
-    log_path = tmp_path / "first.log"
-    filler = small_disk / "filler"
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
-        try:
-            deadline, state = time.time() + 900, None
-            while time.time() < deadline and proc.poll() is None and state is None:
-                state = _first_state(out, 1024)
-                time.sleep(0.2)
-            assert state is not None, log_path.read_text()[-3000:]
-            small_disks.fill(small_disk)  # to ENOSPC
-            proc.wait(timeout=300)
-        finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-    err = log_path.read_text()
-    assert proc.returncode == 2, err[-3000:]
-    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: "), err[-3000:]
-    assert "no space left on device" in lines[0].lower(), lines
-    assert not (out / "report.md").exists()
-    _whole_sweep(out)
-    filler.unlink()
-    p = subprocess.run(_resume_cmd(out), capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr[-3000:]
-    rows = _trials(out)
-    assert len(rows) == 2 and all(r["status"] != "error" for r in rows), rows
-    with open(state.parent / "curves.csv", newline="") as f:
-        steps = [int(r["step"]) for r in csv.DictReader(f)]
-    assert steps == list(range(0, steps[-1] + 1, 512)) and steps[-1] >= 1024, steps
-    _whole_sweep(out)
 
 
 def test_the_first_signal_asks_tunes_loop_to_stop_and_a_second_raises():

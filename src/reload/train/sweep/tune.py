@@ -16,6 +16,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -354,6 +355,13 @@ def _import_tune():
         raise ConfigError(f"reload sweep needs Ray Tune and Optuna: pip install "
                           f"'reload[sweep]' ({e})") from None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    # A resumed trial reports again from Tune's iteration 1 (the trial keeps its own
+    # state.ckpt, not a Tune checkpoint), and OptunaSearch gives Optuna that iteration
+    # as the step: Optuna keeps the value it has for the step and warns, once a report,
+    # in the middle of the sweep's output. Its sampler reads only a trial's final
+    # value, which the resumed run reports, so the warning says nothing to a user.
+    warnings.filterwarnings("ignore", category=UserWarning, module=r"optuna\.",
+                            message=r"The reported value is ignored because this `step=")
     return tune, ASHAScheduler, OptunaSearch
 
 
