@@ -118,6 +118,41 @@ def test_a_signal_during_train_stops_cleanly_and_resumes(tiny, tmp_path, sig):
     assert _curves(resumed.curves_csv) == straight
 
 
+def _interrupt(*args):
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("at", ["the file made", "its content half written"])
+def test_an_interruption_as_a_temporary_file_is_made_leaves_none(tmp_path, monkeypatch, at):
+    """An interruption (as reload.cliutil raises it) the moment ``atomic_write``'s
+    temporary file exists, before or while its content is written: the file it
+    replaces is as it was, and no temporary file is left. (With ``tempfile.mkstemp``
+    the first case left one: a ``.curves.csv.XXXXXXXX.tmp`` after a Ctrl-C in the
+    suite, 2026-12-25.)"""
+    from reload import fileio
+
+    target = tmp_path / "curves.csv"
+    target.write_text("old\n")
+    real_close = os.close
+
+    def close_then_interrupt(fd):
+        real_close(fd)
+        _interrupt()
+
+    def half_then_interrupt(tmp):
+        with open(tmp, "w") as f:
+            f.write("ne")
+        _interrupt()
+
+    if at == "the file made":
+        monkeypatch.setattr(fileio.os, "close", close_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        fileio.atomic_write(target, half_then_interrupt)
+    monkeypatch.undo()
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["curves.csv"]
+
+
 def _dropping_the_first_interruption(sig):
     """A command in which Python drops the first interruption, as C code that
     clears errors does (the cause of an evaluation that ran on to exit 0 in CI)."""

@@ -12,8 +12,8 @@ import errno
 import json
 import os
 import re
+import secrets
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,15 +28,25 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], Any], *,
     file's ending, for writers that pick a format from it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
+    tmp = None
     try:
+        # Not tempfile.mkstemp: it names its file only once the file exists, so a
+        # SIGTERM or Ctrl-C raised in between (reload.cliutil.Interrupted) left a
+        # temporary file that no ``finally`` knew of (seen once in the suite). Here the
+        # name is bound first, and the file created inside this ``try``.
+        while True:
+            tmp = os.path.join(path.parent, f".{path.name}.{_random_name()}{suffix}")
+            try:
+                os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+                break
+            except FileExistsError:  # another writer's name: not ours to remove
+                tmp = None
         write(tmp)
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files
+        os.chmod(tmp, 0o666 & ~umask)  # created 0600, as mkstemp does
         os.replace(tmp, path)
     except OSError as e:
         if e.errno == errno.ENOSPC:  # name the file the full disk refused
@@ -45,9 +55,16 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], Any], *,
                            "(train and sweep: with --resume)") from None
         raise
     finally:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+_NAME_CHARS = "abcdefghijklmnopqrstuvwxyz0123456789_"  # mkstemp's
+
+
+def _random_name() -> str:
+    return "".join(secrets.choice(_NAME_CHARS) for _ in range(8))
 
 
 class DiskFull(OSError):
@@ -116,7 +133,7 @@ def _read_lock(lock: Path) -> tuple[int, str]:
         return -1, text.strip()
 
 
-_TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.[A-Za-z0-9]+")  # atomic_write's mkstemp names
+_TEMPORARY = re.compile(r"\..+\.[a-z0-9_]{8}\.[A-Za-z0-9]+")  # atomic_write's names
 
 
 def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
