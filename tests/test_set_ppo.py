@@ -162,14 +162,17 @@ def test_option_search_follows_its_best_option_and_keeps_the_planners_memory(set
     carry = search.init(params)
     act = jax.jit(lambda k, o, c, s: search.act(k, o, c, s, params))
     step = jax.jit(lambda k, s, a: core.step(k, s, a, params))
+    # each compiled once for the three decisions (eagerly, the simulations took 10 s a call)
+    plan_act = jax.jit(lambda o, c: _plan_act(o, c, params, search))
+    option_values = jax.jit(lambda k, o, s, c, ll: search.option_values(k, o, s, c, ll, params))
     options = []
     for t in range(12):
         key = jax.random.PRNGKey(100 + t)
         action, new = act(key, obs, carry, state)
         options.append(int(new.option))
         if t % 4 == 0:  # a decision: the option of higher mean simulated value
-            _, plan = jax.jit(lambda o, c: _plan_act(o, c, params, search))(obs, carry.plan)
-            values = search.option_values(key, obs, state, carry.plan, plan.facing_ll, params)
+            _, plan = plan_act(obs, carry.plan)
+            values = option_values(key, obs, state, carry.plan, plan.facing_ll)
             assert values.shape == (2, 3) and np.all(np.isfinite(values))
             assert options[-1] == int(np.argmax(np.asarray(values).mean(axis=1)))
         else:
