@@ -369,6 +369,10 @@ def test_one_sweep_through_sigterm_ctrl_c_a_full_disk_and_kill_9_loses_nothing(
     assert done.read_text() == saved  # the finished trial was not run again
     assert (done.parent / "best.ckpt").read_bytes() == saved_ckpt
     assert done.parent.name in {r["trial"] for r in rows}
+    # one run directory for each trial of the table (a trial the disk stopped as it
+    # started, before Tune's state held it, is run again in its place: its empty
+    # directory was left behind before 2026-12-25)
+    assert {p.name for p in (out / "runs").iterdir()} == {r["trial"] for r in rows}
     for run in (out / "runs").iterdir():
         with open(run / "curves.csv", newline="") as f:
             steps = [int(r["step"]) for r in csv.DictReader(f)]
@@ -509,6 +513,27 @@ def test_tunes_state_cut_short_is_put_back_with_its_searchers_state(tmp_path):
     searcher.write_bytes(searcher.read_bytes()[:-3])  # the searcher's pickle cut short
     assert keep_whole(tmp_path) == [] and put_back_whole(tmp_path) == [state]
     assert files() == two
+
+
+def test_a_run_the_restored_sweep_forgot_is_removed_only_if_it_trained_nothing(tmp_path):
+    """The run directory of a trial Tune's restored state does not hold: removed when
+    it has nothing trained in it (its config and a dead lock), kept and named when it
+    has; the table's trials are not touched."""
+    from reload.train.sweep.tune import _tidy_forgotten_runs
+
+    runs = tmp_path / "runs"
+    for name, files in (("intable", ["config.yaml"]), ("started", ["config.yaml", ".reload.lock"]),
+                        ("trained", ["config.yaml", "state.ckpt"])):
+        (runs / name).mkdir(parents=True)
+        for f in files:
+            (runs / name / f).write_text("x")
+    said = []
+    _tidy_forgotten_runs(runs, {"intable"}, said.append)
+    assert sorted(p.name for p in runs.iterdir()) == ["intable", "trained"]
+    assert len(said) == 2 and "removed" in said[0] and "started" in said[0]
+    assert "kept" in said[1] and "trained" in said[1] and "not in the table" in said[1]
+    _tidy_forgotten_runs(tmp_path / "none", set(), said.append)  # no runs yet
+    assert len(said) == 2
 
 
 def test_a_tune_state_never_written_whole_is_set_aside(tmp_path):

@@ -165,3 +165,23 @@ def whole_state_callback(exp_dir: str | os.PathLike):
             keep_whole(exp)
 
     return KeepWhole()
+
+
+# The run directories of trials Tune's state does not hold. A trial that started
+# after Tune's last whole checkpoint (above) is unknown to the restored sweep, which
+# asks its searcher for another; the trial's own run directory stays behind.
+TRAINED = ("state.ckpt", "curves.csv", "result.json", "best.ckpt")
+
+
+def forgotten_runs(runs_dir: str | os.PathLike, trials: set[str]) -> list[Path]:
+    """The directories under ``runs_dir`` named for no trial in ``trials``."""
+    runs = Path(runs_dir)
+    return sorted(p for p in runs.iterdir() if p.is_dir() and p.name not in trials) \
+        if runs.is_dir() else []
+
+
+def trained_nothing(run: Path) -> bool:
+    """Whether ``run`` holds nothing its trial trained or evaluated (its config and a
+    dead lock at most: stopped as it started)."""
+    return not any((run / name).exists() for name in TRAINED) and not any(
+        p.is_dir() for p in run.iterdir())

@@ -12,6 +12,7 @@ import json
 import logging
 import math
 import os
+import shutil
 import signal
 import sys
 import threading
@@ -38,9 +39,11 @@ from reload.train.sweep.space import (
     parse_space,
 )
 from reload.train.sweep.state import (
+    forgotten_runs,
     has_state,
     put_back_whole,
     set_aside_partial,
+    trained_nothing,
     whole_state_callback,
 )
 
@@ -501,11 +504,28 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
         raise _disk_full_error(disk_error)
     if stop.signals:  # Tune saved the experiment, stopped the trials: no report of a part
         raise SweepStopped(stop.signals[0])
-    res = write_results(out, trial_rows(grid, params, args.steps), params, algo=args.algo,
-                        timesteps=args.timesteps, steps=args.steps, seeds=args.seeds,
-                        base=args.base, wall=time.perf_counter() - t0)
+    rows = trial_rows(grid, params, args.steps)
+    _tidy_forgotten_runs(out / "runs", {r["trial"] for r in rows}, say)
+    res = write_results(out, rows, params, algo=args.algo, timesteps=args.timesteps,
+                        steps=args.steps, seeds=args.seeds, base=args.base,
+                        wall=time.perf_counter() - t0)
     say(f"[sweep] report: {res.report}; best checkpoint: {res.best_checkpoint}")
     return res
+
+
+def _tidy_forgotten_runs(runs_dir: Path, trials: set[str], say: Callable[[str], None]
+                         ) -> None:
+    """Remove the run directory of a trial the restored sweep does not hold when it
+    trained nothing (the disk filled, or the sweep was stopped, as it started: the
+    sweep ran another trial in its place); say where one that did train is kept."""
+    for run in forgotten_runs(runs_dir, trials):
+        if trained_nothing(run):
+            shutil.rmtree(run)
+            say(f"[sweep] removed {run}: a trial stopped as it started, before Tune's "
+                "state held it (another trial ran in its place)")
+        else:
+            say(f"[sweep] kept {run}: a trial Tune's restored state does not hold, so it is "
+                "not in the table; its files are as the trial left them")
 
 
 def write_report(out_dir: str | Path) -> SweepResult:
