@@ -16,9 +16,11 @@ os.environ.setdefault("RELOAD_JAX_CACHE", "0")
 # same executable, so no result changes.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(
     os.environ.get("TMPDIR", "/tmp"), "reload-test-jax-cache"))
-# the CLI's own threshold (reload.cli): the evaluations' rollouts compile in 0.2 s and
-# up, and the tests' subprocesses and both workers compile them again otherwise
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+# Every program, however quick to compile: with the CLI's threshold of 0.2 s
+# (reload.cli) a warm run still compiled the programs under it, 192 s of the warm
+# suite's CPU time in its two workers alone (jax.monitoring's backend_compile events,
+# 2026-12-25).
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 
 # ---------------------------------------------------------------- scheduling
