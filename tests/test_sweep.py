@@ -369,10 +369,12 @@ def test_one_sweep_through_sigterm_ctrl_c_a_full_disk_and_kill_9_loses_nothing(
     assert done.read_text() == saved  # the finished trial was not run again
     assert (done.parent / "best.ckpt").read_bytes() == saved_ckpt
     assert done.parent.name in {r["trial"] for r in rows}
-    # one run directory for each trial of the table (a trial the disk stopped as it
-    # started, before Tune's state held it, is run again in its place: its empty
-    # directory was left behind before 2026-12-25)
+    # one run directory for each trial of the table: a trial the disk stopped before
+    # Tune's state held it is run again in its place, and its own directory (left in
+    # runs/ before 2026-12-25) is removed, or moved to forgotten/ if it trained
     assert {p.name for p in (out / "runs").iterdir()} == {r["trial"] for r in rows}
+    for run in (out / "forgotten").iterdir() if (out / "forgotten").is_dir() else []:
+        assert (run / "curves.csv").is_file() or (run / "state.ckpt").is_file(), run
     for run in (out / "runs").iterdir():
         with open(run / "curves.csv", newline="") as f:
             steps = [int(r["step"]) for r in csv.DictReader(f)]
@@ -515,10 +517,11 @@ def test_tunes_state_cut_short_is_put_back_with_its_searchers_state(tmp_path):
     assert files() == two
 
 
-def test_a_run_the_restored_sweep_forgot_is_removed_only_if_it_trained_nothing(tmp_path):
-    """The run directory of a trial Tune's restored state does not hold: removed when
-    it has nothing trained in it (its config and a dead lock), kept and named when it
-    has; the table's trials are not touched."""
+def test_a_run_the_restored_sweep_forgot_leaves_runs(tmp_path):
+    """The run directory of a trial Tune's restored state does not hold leaves
+    ``runs/``: removed when it has nothing trained in it (its config and a dead lock),
+    moved to ``forgotten/`` and named when it has; the table's trials are not
+    touched."""
     from reload.train.sweep.tune import _tidy_forgotten_runs
 
     runs = tmp_path / "runs"
@@ -529,9 +532,10 @@ def test_a_run_the_restored_sweep_forgot_is_removed_only_if_it_trained_nothing(t
             (runs / name / f).write_text("x")
     said = []
     _tidy_forgotten_runs(runs, {"intable"}, said.append)
-    assert sorted(p.name for p in runs.iterdir()) == ["intable", "trained"]
+    assert sorted(p.name for p in runs.iterdir()) == ["intable"]
+    assert (tmp_path / "forgotten" / "trained" / "state.ckpt").read_text() == "x"
     assert len(said) == 2 and "removed" in said[0] and "started" in said[0]
-    assert "kept" in said[1] and "trained" in said[1] and "not in the table" in said[1]
+    assert "moved" in said[1] and str(tmp_path / "forgotten" / "trained") in said[1]
     _tidy_forgotten_runs(tmp_path / "none", set(), said.append)  # no runs yet
     assert len(said) == 2
 

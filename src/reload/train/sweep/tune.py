@@ -515,17 +515,21 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
 
 def _tidy_forgotten_runs(runs_dir: Path, trials: set[str], say: Callable[[str], None]
                          ) -> None:
-    """Remove the run directory of a trial the restored sweep does not hold when it
-    trained nothing (the disk filled, or the sweep was stopped, as it started: the
-    sweep ran another trial in its place); say where one that did train is kept."""
+    """Take the run directory of a trial the restored sweep does not hold out of
+    ``runs_dir`` (the disk filled, or the sweep was stopped, before Tune's state held
+    the trial: the sweep ran another in its place): removed when it trained nothing,
+    else moved to ``forgotten/`` beside it, saying so."""
     for run in forgotten_runs(runs_dir, trials):
         if trained_nothing(run):
             shutil.rmtree(run)
             say(f"[sweep] removed {run}: a trial stopped as it started, before Tune's "
                 "state held it (another trial ran in its place)")
         else:
-            say(f"[sweep] kept {run}: a trial Tune's restored state does not hold, so it is "
-                "not in the table; its files are as the trial left them")
+            dest = runs_dir.parent / "forgotten" / run.name
+            dest.parent.mkdir(exist_ok=True)
+            os.replace(run, dest)
+            say(f"[sweep] moved {run} to {dest}: a trial stopped before Tune's state held "
+                "it (another trial ran in its place); what it trained is kept there")
 
 
 def write_report(out_dir: str | Path) -> SweepResult:
