@@ -274,10 +274,11 @@ def test_a_full_disk_during_train_exits_2_and_resumes(tiny, small_disk):
     saved = ckpt.read_file(out / "state.ckpt")[0]["step"]
     assert 1024 <= saved < TOTAL
     filler.unlink()  # space freed: the run goes on from its last whole state
-    res = subprocess.run(_train_cmd(cfg, out) + ["--resume"], capture_output=True, text=True,
-                         env=ENV, timeout=600)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert _curves(out / "curves.csv") == straight
+    # in this process, where the uninterrupted run compiled the same programs (the
+    # command line's --resume runs in test_train.py's CLI test)
+    resumed = train("ppo", TOTAL, seeds=1, config=cfg, out_dir=out, resume=True,
+                    progress=False)
+    assert _curves(resumed.curves_csv) == straight
 
 
 @pytest.mark.parametrize("leave_pages", [0, 1, 2, 3])
