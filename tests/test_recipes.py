@@ -158,26 +158,22 @@ def _summary(out: Path, policy: str = "handcrafted") -> dict:
     return json.loads((out / policy / "summary.json").read_text())
 
 
-def test_recipe_an_observation_runs_through_the_cli(tmp_path):
+def test_recipes_an_observation_and_a_detector_run_through_the_cli(tmp_path):
+    """Both against one run of the packaged parts (each run is a fresh process)."""
     base = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
                    "--out", str(tmp_path / "base"))
     mine = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
                    "-e", "observation=recipe-relative+time", "--out", str(tmp_path / "mine"))
-    assert base.returncode == 0 and mine.returncode == 0, mine.stderr[-2000:]
+    perfect = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
+                      "-e", "detector=recipe-perfect", "--out", str(tmp_path / "perfect"))
+    for p in (base, mine, perfect):
+        assert p.returncode == 0, p.stderr[-2000:]
     # the baseline reads the observation through its format: the same episodes
     assert (_summary(tmp_path / "mine")["mean"]
             == _summary(tmp_path / "base")["mean"])
-
-
-def test_recipe_a_detector_runs_through_the_cli(tmp_path):
-    r = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
-                "-e", "detector=recipe-perfect", "--out", str(tmp_path / "perfect"))
-    f = _reload(tmp_path, "evaluate", "-p", "handcrafted", "--episodes", "3", "--quiet",
-                "--out", str(tmp_path / "formula"))
-    assert r.returncode == 0 and f.returncode == 0, r.stderr[-2000:]
     # a certain detector's looks have entropy 0: every look pays the most it can
     assert (_summary(tmp_path / "perfect")["mean"]
-            > _summary(tmp_path / "formula")["mean"])
+            > _summary(tmp_path / "base")["mean"])
 
 
 def test_recipe_a_reward_trains_through_the_cli(tmp_path):
