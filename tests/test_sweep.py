@@ -317,7 +317,7 @@ def test_one_sweep_through_sigterm_ctrl_c_a_full_disk_and_kill_9_loses_nothing(
     are whole and no report of a part is written. A last ``--resume`` finishes both
     trials, each from its last state (every evaluation once, none lost), and does
     not run the finished trial again. (One chain: each run starts Ray again, the
-    suite's slowest part; four tests started it nine times, this one five.)"""
+    suite's slowest part; three tests started it seven times, this one five.)"""
     _need_ray()
     out = small_disk / "sweep"
     resume = _resume_cmd(out)
@@ -372,7 +372,7 @@ def test_one_sweep_through_sigterm_ctrl_c_a_full_disk_and_kill_9_loses_nothing(
     # one run directory for each trial of the table: a trial the disk stopped before
     # Tune's state held it is run again in its place, and its own directory (left in
     # runs/ before 2026-12-25) is removed, or moved to forgotten/ if it trained
-    assert {p.name for p in (out / "runs").iterdir()} == {r["trial"] for r in rows}
+    assert {d.name for d in (out / "runs").iterdir()} == {r["trial"] for r in rows}
     for run in (out / "forgotten").iterdir() if (out / "forgotten").is_dir() else []:
         assert (run / "curves.csv").is_file() or (run / "state.ckpt").is_file(), run
     for run in (out / "runs").iterdir():
