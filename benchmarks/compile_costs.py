@@ -2,9 +2,9 @@
 
     python benchmarks/compile_costs.py [CACHE_DIR] [--top 15]
 
-The test suite keeps every program it compiles for 0.2 s or more in one cache
-(tests/conftest.py: ``$TMPDIR/reload-test-jax-cache``, the default here); a cold
-run of the suite fills it. JAX stores each program's compile time in whole
+The test suite keeps every program it compiles in one cache (tests/conftest.py:
+``$TMPDIR/reload-test-jax-cache``, the default here); a cold run of the suite
+fills it. JAX stores each program's compile time in whole
 seconds (rounded down) at the head of its entry, so the sums below are lower
 bounds. Prints the total, how the programs spread by compile time, and the
 jitted functions whose programs cost most, with how many distinct programs
