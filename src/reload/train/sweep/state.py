@@ -173,15 +173,25 @@ def whole_state_callback(exp_dir: str | os.PathLike):
 TRAINED = ("state.ckpt", "curves.csv", "result.json", "best.ckpt")
 
 
-def forgotten_runs(runs_dir: str | os.PathLike, trials: set[str]) -> list[Path]:
-    """The directories under ``runs_dir`` named for no trial in ``trials``."""
+def set_aside_forgotten(runs_dir: str | os.PathLike, trials: set[str]
+                        ) -> list[tuple[Path, Path | None]]:
+    """Take each directory under ``runs_dir`` named for no trial in ``trials`` out of
+    it: removed when it holds nothing its trial trained or evaluated (its config and a
+    dead lock at most: stopped as it started), else moved to ``forgotten/`` beside
+    ``runs_dir``. Returns ``(directory, where it went or None)`` for each."""
     runs = Path(runs_dir)
-    return sorted(p for p in runs.iterdir() if p.is_dir() and p.name not in trials) \
-        if runs.is_dir() else []
-
-
-def trained_nothing(run: Path) -> bool:
-    """Whether ``run`` holds nothing its trial trained or evaluated (its config and a
-    dead lock at most: stopped as it started)."""
-    return not any((run / name).exists() for name in TRAINED) and not any(
-        p.is_dir() for p in run.iterdir())
+    done: list[tuple[Path, Path | None]] = []
+    for run in sorted(runs.iterdir()) if runs.is_dir() else []:
+        if not run.is_dir() or run.name in trials:
+            continue
+        trained = any((run / n).exists() for n in TRAINED) or any(
+            p.is_dir() for p in run.iterdir())
+        if not trained:
+            shutil.rmtree(run)
+            done.append((run, None))
+        else:
+            dest = runs.parent / "forgotten" / run.name
+            dest.parent.mkdir(exist_ok=True)
+            os.replace(run, dest)
+            done.append((run, dest))
+    return done

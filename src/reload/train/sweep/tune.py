@@ -12,7 +12,6 @@ import json
 import logging
 import math
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -39,11 +38,10 @@ from reload.train.sweep.space import (
     parse_space,
 )
 from reload.train.sweep.state import (
-    forgotten_runs,
     has_state,
     put_back_whole,
+    set_aside_forgotten,
     set_aside_partial,
-    trained_nothing,
     whole_state_callback,
 )
 
@@ -515,19 +513,14 @@ def sweep(algo: str | None = None, space: str | Path | None = None, trials: int 
 
 def _tidy_forgotten_runs(runs_dir: Path, trials: set[str], say: Callable[[str], None]
                          ) -> None:
-    """Take the run directory of a trial the restored sweep does not hold out of
-    ``runs_dir`` (the disk filled, or the sweep was stopped, before Tune's state held
-    the trial: the sweep ran another in its place): removed when it trained nothing,
-    else moved to ``forgotten/`` beside it, saying so."""
-    for run in forgotten_runs(runs_dir, trials):
-        if trained_nothing(run):
-            shutil.rmtree(run)
+    """:func:`~reload.train.sweep.state.set_aside_forgotten` (a trial the disk filled, or
+    a stop came, before Tune's state held it: the sweep ran another in its place),
+    saying what went where."""
+    for run, dest in set_aside_forgotten(runs_dir, trials):
+        if dest is None:
             say(f"[sweep] removed {run}: a trial stopped as it started, before Tune's "
                 "state held it (another trial ran in its place)")
         else:
-            dest = runs_dir.parent / "forgotten" / run.name
-            dest.parent.mkdir(exist_ok=True)
-            os.replace(run, dest)
             say(f"[sweep] moved {run} to {dest}: a trial stopped before Tune's state held "
                 "it (another trial ran in its place); what it trained is kept there")
 
