@@ -538,6 +538,11 @@ def test_a_run_the_restored_sweep_forgot_leaves_runs(tmp_path):
     assert "moved" in said[1] and str(tmp_path / "forgotten" / "trained") in said[1]
     _tidy_forgotten_runs(tmp_path / "none", set(), said.append)  # no runs yet
     assert len(said) == 2
+    # a trial that reported nothing is named by its id, as its run directory is
+    from reload.train.sweep.report import _trial_id_of
+
+    assert _trial_id_of("_trial_4931f286_1_rejax.clip_eps=0.2000_2026-12-25_16-34-58") \
+        == "4931f286"
 
 
 def test_a_tune_state_never_written_whole_is_set_aside(tmp_path):

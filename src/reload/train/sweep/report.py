@@ -36,6 +36,15 @@ class SweepResult:
     wall_time_s: float
 
 
+def _trial_id_of(name: str) -> str:
+    """A trial's id from its Tune directory's name, ``<trainable>_<id>_<N>_<params>``
+    (Tune's ids are 8 hex digits), for a trial that reported nothing: the id names its
+    run directory (``runs/<id>``), which the resumed sweep keeps only for the table's
+    trials."""
+    found = re.match(r".*?_([0-9a-f]{8})_\d+(_|$)", name)
+    return found.group(1) if found else name
+
+
 def trial_rows(grid, params: dict[str, Param], max_t: int) -> list[dict[str, Any]]:
     """One row per trial of a Ray Tune ``ResultGrid``: its config, best and last
     evaluation, steps, wall time and status."""
@@ -43,7 +52,7 @@ def trial_rows(grid, params: dict[str, Param], max_t: int) -> list[dict[str, Any
     for r in grid:
         m = r.metrics or {}
         cfg = r.config or {}
-        trial_id = m.get("trial_id") or Path(r.path).name
+        trial_id = m.get("trial_id") or _trial_id_of(Path(r.path).name)
         run_dir = Path(m["run_dir"]) if m.get("run_dir") else None
         best = m.get(METRIC)
         df = r.metrics_dataframe
